@@ -4,7 +4,7 @@
 layout: six_dof
 state_convention: body_flu
 units: thesis_nondimensional
-source: 'flap-ros design pd (2026-12-14T19:16:19+00:00): hover trim residual |F|/W 6.7e-15, |M|/(W R) 7.3e-15; six-DoF
+source: 'flap-ros design pd (2026-12-14T21:15:16+00:00): hover trim residual |F|/W 6.7e-15, |M|/(W R) 7.3e-15; six-DoF
   linearization of the cycle-averaged CDAM (thesis) at the trimmed hover, 256 samples/wingbeat, step study converged;
   modal design by the restoring criterion, direct delay 1 stroke(s), indirect latency 3 strokes'
 direct:
@@ -23,3 +23,4 @@ indirect:
   x: {k: -0.16606282805829878, tau: 197.91684423812734}
   y: {k: -0.23111708551054244, tau: 201.07591010086114}
   latency_strokes: 3.0
+limits: {desired_attitude_max_deg: 15.0}

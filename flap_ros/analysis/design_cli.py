@@ -69,6 +69,9 @@ def register(subparsers) -> None:
     d.add_argument("--criterion", choices=("restoring", "closed_loop"), default="restoring",
                    help="per-mode optimum: restoring time (section 4.5.3, default) or closed-loop time (4.3)")
     d.add_argument("--samples", type=int, default=256, help="time samples per wingbeat (default 256)")
+    d.add_argument("--desired-attitude-max-deg", type=float, default=15.0,
+                   help="bound of the indirect loop's desired pitch/roll change written to the file (deg; "
+                        "default 15; 0 = unbounded)")
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.set_defaults(func=_pd)
 
@@ -239,6 +242,10 @@ def _modal(args) -> int:
     return 0
 
 
+def _fmt_strokes(v) -> str:
+    return "not restored" if v is None else f"{v:.1f} strokes"
+
+
 def _human_pd(r: dict) -> str:
     rep = r["report"]
     lines = [f"stroke period T+ = {rep['t_stroke']:.4g} c_m/U_ref; eigenvalues of D: "
@@ -249,6 +256,11 @@ def _human_pd(r: dict) -> str:
     for a, d in rep["indirect"].items():
         lines.append(f"  indirect {a}: k {d['k']:.4g}  tau {d['tau']:.4g}  t_CL {d['t_cl']:.4g} "
                      f"({d['t_cl_strokes']:.2f} strokes)")
+    sp = rep.get("sampled_loop")
+    if sp:
+        lines.append(f"  in the sampled loop (per-stroke command, readings {sp['rate_delay_strokes']} stroke(s) old): "
+                     f"spectral radius {sp['spectral_radius']:.4f}; worst restoring time of z/roll/pitch/yaw "
+                     f"{_fmt_strokes(sp['worst_fast_strokes'])}, of x/y {_fmt_strokes(sp['worst_slow_strokes'])}")
     if r.get("out"):
         lines.append(f"wrote {r['out']}")
     return "\n".join(lines)
@@ -267,15 +279,18 @@ def _pd(args) -> int:
     from flap_ros.core.config import ConfigError
     from flap_ros.core.params import load_insect
 
-    bad = _finite_args(args, ["delay_strokes", "vision_delay_strokes"])
+    bad = _finite_args(args, ["delay_strokes", "vision_delay_strokes", "desired_attitude_max_deg"])
     if bad:
         return fail(bad)
     if args.delay_strokes <= 0 or args.vision_delay_strokes < 0:
         return fail("--delay-strokes must be > 0 and --vision-delay-strokes >= 0")
+    if not 0 <= args.desired_attitude_max_deg <= 90:
+        return fail(f"--desired-attitude-max-deg must be in [0, 90] (0 = unbounded), got {args.desired_attitude_max_deg}")
     try:
         av = CycleAverager.from_insect(load_insect(args.config), n_samples=args.samples)
         res = design_pd(av, delay_strokes=args.delay_strokes, vision_delay_strokes=args.vision_delay_strokes,
-                        criterion=args.criterion)
+                        criterion=args.criterion,
+                        desired_attitude_max_deg=args.desired_attitude_max_deg or None)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     if args.out:

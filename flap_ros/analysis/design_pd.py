@@ -31,9 +31,26 @@ from flap_ros.analysis import trim as trim_mod
 from flap_ros.analysis.cycle import CycleAverager
 
 
+#: default bound of the indirect loop's desired pitch and roll change (deg), written to the gains file
+DESIRED_ATTITUDE_MAX_DEG = 15.0
+
+
 def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_strokes: float = 1.0,
-              attitude_latency_strokes: float = 2.0, criterion: str = "restoring") -> dict:
-    """Run the pipeline; returns ``{"gains": <controller_gains.yaml document>, "report": {...}}``."""
+              attitude_latency_strokes: float = 2.0, criterion: str = "restoring",
+              desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG) -> dict:
+    """Run the pipeline; returns ``{"gains": <controller_gains.yaml document>, "report": {...}}``.
+
+    ``desired_attitude_max_deg`` bounds the indirect loop's desired pitch and roll change (not in the
+    thesis; ``None``: unbounded). The linear design does not see it (small perturbations never reach
+    it); in the nonlinear loop, a large velocity kick otherwise asks for a desired attitude of tens of
+    degrees and the insect tumbles: measured with the gains of the default design, the 10x kicks
+    ``kick_vx_large``, ``kick_vy_large``, ``kick_wx_large``, ``kick_wy_large`` recover with 15 deg and
+    diverge without (``kick_vz_large`` recovers either way, ``kick_wz_large`` diverges either way).
+
+    The report's ``sampled_loop`` block predicts the gains in the loop as the nodes run it (per-stroke
+    command held over the stroke, readings one sensor delay old; :mod:`flap_ros.analysis.sampled_loop`):
+    spectral radius and restoring times of the six small kicks.
+    """
     ins = averager.insect
     if ins.hover_trim is None:
         raise ValueError("the insect has no hover trim: run `flap-ros trim --hover --write` first")
@@ -79,6 +96,10 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
                      "y": {"k": design.indirect["y"].k, "tau": design.indirect["y"].tau},
                      "latency_strokes": float(indirect_latency)},
     }
+    if desired_attitude_max_deg is not None:
+        if not (math.isfinite(desired_attitude_max_deg) and 0 < desired_attitude_max_deg <= 90):
+            raise ValueError(f"desired_attitude_max_deg must be in (0, 90], got {desired_attitude_max_deg!r}")
+        gains["limits"] = {"desired_attitude_max_deg": float(desired_attitude_max_deg)}
     T = design.t_stroke
     report = {
         "t_stroke": T,
@@ -88,4 +109,12 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
         "D": L["six_dof"]["D"], "W": L["six_dof"]["W"], "xy": xy,
         "hover_trim": fresh.as_dict(),
     }
+    if float(delay_strokes).is_integer() and float(vision_delay_strokes).is_integer():
+        from flap_ros.analysis import sampled_loop as sl
+        model = sl.linear_hover_model(averager)
+        report["sampled_loop"] = sl.predict(model, design.K_position, design.K_rate,
+                                            (gains["indirect"]["x"]["k"], gains["indirect"]["x"]["tau"],
+                                             gains["indirect"]["y"]["k"], gains["indirect"]["y"]["tau"]),
+                                            rate_delay_strokes=int(delay_strokes),
+                                            position_delay_strokes=int(vision_delay_strokes))
     return {"gains": gains, "report": report}

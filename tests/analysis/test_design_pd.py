@@ -96,3 +96,18 @@ def test_cli_writes_a_file_the_controller_accepts(tmp_path):
     p = subprocess.run([sys.executable, "-m", "flap_ros.cli", "design", "pd", "--delay-strokes", "-1"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode != 0 and "delay" in p.stderr
+
+
+def test_gains_file_bounds_the_desired_attitude_and_reports_the_sampled_loop(result):
+    assert result["gains"]["limits"] == {"desired_attitude_max_deg": 15.0}
+    sp = result["report"]["sampled_loop"]
+    assert sp["rate_delay_strokes"] == 1 and sp["position_delay_strokes"] == 1
+    assert 0 < sp["spectral_radius"] < 1
+    assert set(sp["restoring_strokes"]) == {"kick_vx", "kick_vy", "kick_vz", "kick_wx", "kick_wy", "kick_wz"}
+    # the continuous-time design restores within 10 strokes on its own model (test above) but not in
+    # the sampled loop the nodes run: the report says so instead of promising 10
+    assert sp["worst_fast_strokes"] is None or sp["worst_fast_strokes"] > 10
+    unbounded = design_pd(CycleAverager.from_insect(n_samples=128), desired_attitude_max_deg=None)
+    assert "limits" not in unbounded["gains"]
+    with pytest.raises(ValueError, match="desired_attitude_max_deg"):
+        design_pd(CycleAverager.from_insect(n_samples=128), desired_attitude_max_deg=120.0)

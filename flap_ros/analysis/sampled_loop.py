@@ -1,0 +1,506 @@
+r"""The closed loop as the nodes run it, linearised: per-stroke commands, delayed readings, both PD loops.
+
+Why this exists
+---------------
+The thesis designs its gains for the time-continuous loop ``p(t) = -k [xi(t - T) + tau xi'(t - T)]``
+(eq. 5.13, 5.27) and notes that the real controller is time-discrete (section 5.2.2, 5.3.3). The
+flap_ros loop is discrete by construction (``flap_ros.core.closed_loop``): at ``n T`` the haltere
+reading carries the state of ``(n - 1) T`` (one-stroke sensor delay), the controller turns it into
+the command of stroke ``n``, and that command is held over ``[n T, (n + 1) T)``. The command thus
+acts on average 1.5 strokes after the state it came from, not 1. On the linearised hover, gains
+designed for the continuous 1-stroke delay (``flap-ros design pd --loop continuous``) restore a rate
+kick of the decoupled modes in 23-42 strokes in this sampled loop instead of the 8-10 they were
+designed for, which is what the recorded bags show (issue 5). This module models the sampled loop
+exactly (for the linearised cycle-averaged dynamics) and designs the gains for it.
+
+Model (nondimensional: length ``c_m``, velocity ``U_ref``, time ``c_m/U_ref``; thesis eq. 5.1-5.3 /
+5.17 with the cycle-averaged CDAM, wing inertia neglected, as :mod:`flap_ros.analysis.linearize`)
+----------------------------------------------------------------------------------------------------
+State ``s = (x, y, z, theta_x, theta_y, theta_z, v_x, v_y, v_z, w_x, w_y, w_z)``
+(:data:`STATES`): CoM position and velocity in the world frame W (x forward, y left, z up),
+attitude deviation ``theta_B`` as a body-axis rotation vector from the trimmed hover
+(``R_WB = R_WB0 exp([theta_B]x)``, B: x head, y left, z dorsal; to first order ``theta_B' = w_B``,
+which is also what the haltere's per-axis integral of the rate gives) and the body rate ``w_B``::
+
+    s' = A s + B u,     u = (dPhi, dphi_mean, dPhi_RL, deta_RL, deta_mean)  (flap_ros.core.commands)
+
+with ``A``, ``B`` the central-difference Jacobians of the cycle-mean accelerations at the trimmed
+hover (:func:`linear_hover_model`). Unlike eq. 5.23 it keeps every coupling (longitudinal and
+lateral blocks, the force tilt of all three attitude angles).
+
+Sampled loop (:class:`SampledLoop`): zero-order hold over one stroke ``T``,
+``s_{n+1} = Ad s_n + Bd u_n``; the reading of stroke ``n`` is the state ``d_rate`` strokes before for
+the attitude and rate channels and ``d_pos`` strokes before for the vision-like position and velocity
+(integers; the sensor defaults are one stroke each); the controller is the hierarchical PD of
+:mod:`flap_ros.core.controller` (eq. 5.29 + 5.32, heading frame = W to first order)::
+
+    u_n = -(G_pos s_{n - d_pos} + G_att s_{n - d_rate})
+
+Closed loop on ``(s_n, s_{n-1}, ..., s_{n-d})``: its spectral radius ``rho`` (< 1 stable; the
+equivalent closed-loop time constant is ``-1 / ln rho`` strokes) and the responses to the scenario
+kicks (velocity kick in W, angular-velocity kick in B, applied at ``n = 0`` after a steady hover),
+sampled within strokes (exact ZOH propagation) and mapped to the six DoF the bag analysis uses
+(``x, y, z`` and the REP-103 roll, pitch, yaw, linearised at the hover attitude), with the restoring
+times of :func:`flap_ros.analysis.bag_metrics.dof_metrics` (5 % of the peak, one-stroke moving mean).
+
+Design (:func:`design_sampled`): the modal structure of the thesis is kept (``K_position =
+W^-1 P^-1 diag(k) P``, ``K_rate = W^-1 P^-1 diag(k tau) P`` with the decoupling ``P`` of eq. 5.24 and
+the effect matrix ``W`` of eq. 5.23) and so is the indirect law (eq. 5.32); the eight direct and four
+indirect numbers ``(k_i, tau_i, k_x, tau_x, k_y, tau_y)`` are chosen by CMA-ES (``cma``) to minimise
+the worst restoring time, over the six small kicks of the thesis (section 5.3.2), of z, roll, pitch
+and yaw, plus the x and y restoring times against their own (softer) target, on this sampled loop,
+optionally over a set of effect-matrix scalings (robustness to the nonlinear plant). The result is
+then checked in the nonlinear simulation (``flap-ros sim``, ``bench/ros_targets.py``).
+
+Pure numpy/scipy (and cma); no ROS import.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping, NamedTuple, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from flap_ros.core import frames as F
+
+__all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
+           "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
+           "SampledDesign"]
+
+STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
+DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
+FAST_DOFS = ("z", "roll", "pitch", "yaw")
+SLOW_DOFS = ("x", "y")
+
+#: the thesis' small perturbations (section 5.3.2): 0.03 m/s along W x, y, z; 5 rad/s about B x, y, z.
+#: name -> (state index of the kicked velocity or rate, SI magnitude)
+KICKS = {"kick_vx": (6, 0.03), "kick_vy": (7, 0.03), "kick_vz": (8, 0.03),
+         "kick_wx": (9, 5.0), "kick_wy": (10, 5.0), "kick_wz": (11, 5.0)}
+
+
+# ------------------------------------------------------------------------------------------------
+# linear model
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearHover:
+    """Continuous linear model ``s' = A s + B u`` of the cycle-averaged hover (module docstring).
+
+    Attributes
+    ----------
+    A : (12, 12), B : (12, 5)
+        Nondimensional (time ``c_m/U_ref``), states :data:`STATES`, inputs of flap_ros.core.commands.
+    t_stroke : float
+        Stroke period in ``c_m/U_ref``.
+    length_m, velocity_m_s : float
+        ``c_m`` and ``U_ref``.
+    R_WB0 : (3, 3)
+        Hover attitude.
+    rel_change : float
+        Relative change of the Jacobians when the steps are halved (finite-difference check).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    t_stroke: float
+    length_m: float
+    velocity_m_s: float
+    R_WB0: np.ndarray
+    rel_change: float
+
+    @property
+    def time_s(self) -> float:
+        return self.length_m / self.velocity_m_s
+
+    def kick_state(self, name: str, magnitude_si: float | None = None) -> np.ndarray:
+        """Nondimensional state increment of a kick of :data:`KICKS` (magnitude in m/s or rad/s)."""
+        if name not in KICKS:
+            raise ValueError(f"unknown kick {name!r}; expected one of {sorted(KICKS)}")
+        i, mag = KICKS[name]
+        mag = mag if magnitude_si is None else float(magnitude_si)
+        s = np.zeros(len(STATES))
+        s[i] = mag / self.velocity_m_s if i < 9 else mag * self.time_s
+        return s
+
+    def euler_jacobian(self) -> np.ndarray:
+        """d(roll, pitch, yaw)/d theta_B (REP-103 ZYX angles of ``R_WB0 exp([theta]x)``), (3, 3)."""
+        h = 1e-6
+        J = np.zeros((3, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = h
+            p = F.quat_to_euler_rpy(F.R_to_quat(self.R_WB0 @ scipy.linalg.expm(F.skew(e))))
+            m = F.quat_to_euler_rpy(F.R_to_quat(self.R_WB0 @ scipy.linalg.expm(F.skew(-e))))
+            J[:, j] = (p - m) / (2 * h)
+        return J
+
+
+def linear_hover_model(averager=None, h_state: float = 2e-3, h_input: float = 4e-3) -> LinearHover:
+    """Jacobians of the cycle-mean accelerations at the trimmed hover (central differences).
+
+    Parameters
+    ----------
+    averager : flap_ros.analysis.cycle.CycleAverager, optional
+        Default: the shipped insect, 256 samples per wingbeat.
+    h_state, h_input : float
+        Steps in nondimensional velocity/rate/angle and in rad of wing command; the Jacobians are
+        also computed with half the steps and their relative change is reported.
+    """
+    from flap_ros.analysis.cycle import CycleAverager
+    from flap_ros.analysis.linearize import HoverLinearizer
+    from flap_ros.analysis.modal_design import stroke_time
+
+    averager = averager or CycleAverager.from_insect(n_samples=256)
+    lin = HoverLinearizer(averager)
+    U, c = lin.U, lin.c_m
+    R0 = F.R_WB_pitch(lin.chi0)
+
+    def acc(theta, v, w, u):
+        kl, kr = _kin(lin, u)
+        R = R0 @ scipy.linalg.expm(F.skew(theta))
+        loads = lin.averager.loads(kl, kr, R, lin.R_BS, v_W=np.asarray(v) * U, w_B=np.asarray(w) * U / c)
+        a = loads.F_W / lin.mass + np.array([0.0, 0.0, -lin.g])
+        al = np.linalg.solve(lin.I_B, loads.M_B)
+        return np.concatenate([a * c / U ** 2, al * c ** 2 / U ** 2])
+
+    def jac(hs, hi):
+        z3, z5 = np.zeros(3), np.zeros(5)
+        Js = np.zeros((6, 9))
+        for j in range(9):
+            e = np.zeros(9)
+            e[j] = hs
+            args = lambda d: (d[0:3], d[3:6], d[6:9], z5)
+            Js[:, j] = (acc(*args(e)) - acc(*args(-e))) / (2 * hs)
+        Ju = np.zeros((6, 5))
+        for j in range(5):
+            e = np.zeros(5)
+            e[j] = hi
+            Ju[:, j] = (acc(z3, z3, z3, e) - acc(z3, z3, z3, -e)) / (2 * hi)
+        return Js, Ju
+
+    Js, Ju = jac(h_state, h_input)
+    Js2, Ju2 = jac(h_state / 2, h_input / 2)
+    rel = max(float(np.abs(Js - Js2).max() / np.abs(Js2).max()), float(np.abs(Ju - Ju2).max() / np.abs(Ju2).max()))
+    A = np.zeros((12, 12))
+    A[0:3, 6:9] = np.eye(3)          # x' = v_W
+    A[3:6, 9:12] = np.eye(3)         # theta_B' = w_B (first order)
+    A[6:12, 3:12] = Js2              # accelerations by attitude, velocity, rate
+    B = np.zeros((12, 5))
+    B[6:12, :] = Ju2
+    hover = averager.insect.hover()
+    m = averager.insect.morphology
+    T = stroke_time(hover.frequency_hz, m.mean_chord_m, m.reference_velocity_m_s)
+    return LinearHover(A=A, B=B, t_stroke=T, length_m=c, velocity_m_s=U, R_WB0=R0, rel_change=rel)
+
+
+def _kin(lin, u):
+    from flap_ros.analysis.cycle import commanded_kinematics
+    return commanded_kinematics(lin.hover, u)
+
+
+# ------------------------------------------------------------------------------------------------
+# controller as matrices
+
+
+def loop_gains_matrices(K_position, K_rate, indirect=(0.0, 0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """``(G_pos, G_att)`` (5 x 12) with ``u = -(G_pos s_pos + G_att s_att)`` for the six-DoF law of
+    :class:`flap_ros.core.controller.HierarchicalPD` linearised at hover (heading frame = W).
+
+    ``K_position``, ``K_rate``: (4, 4) on ``e = (z, theta_x - roll_des, theta_y + chi_des, theta_z)``
+    and ``(z', w_x, w_y, w_z)``; ``indirect = (k_x, tau_x, k_y, tau_y)`` in our axes
+    (``chi_des = -k_x (x + tau_x x')``, ``roll_des = -k_y (y + tau_y y')``). Position-channel terms
+    (x, y, z and their rates) go into ``G_pos``, attitude and body-rate terms into ``G_att``.
+    """
+    Kp, Kd = np.asarray(K_position, float), np.asarray(K_rate, float)
+    kx, tx, ky, ty = (float(v) for v in indirect)
+    Ep = np.zeros((4, 12))   # position-channel part of e
+    Ea = np.zeros((4, 12))   # attitude part of e
+    Ep[0, 2] = 1.0
+    Ea[1, 3] = 1.0
+    Ep[1, 1], Ep[1, 7] = ky, ky * ty                   # - roll_des = k_y (y + tau_y v_y)
+    Ea[2, 4] = 1.0
+    Ep[2, 0], Ep[2, 6] = -kx, -kx * tx                 # + chi_des = -k_x (x + tau_x v_x)
+    Ea[3, 5] = 1.0
+    Qp = np.zeros((4, 12))
+    Qa = np.zeros((4, 12))
+    Qp[0, 8] = 1.0
+    Qa[1, 9] = Qa[2, 10] = Qa[3, 11] = 1.0
+    G_pos = np.zeros((5, 12))
+    G_att = np.zeros((5, 12))
+    G_pos[:4] = Kp @ Ep + Kd @ Qp
+    G_att[:4] = Kp @ Ea + Kd @ Qa
+    return G_pos, G_att
+
+
+# ------------------------------------------------------------------------------------------------
+# sampled loop
+
+
+class KickResponse(NamedTuple):
+    """Response of the sampled loop to one kick.
+
+    t_strokes : (M,) time after the kick in strokes (samples within strokes).
+    dofs : dict DoF -> (M,) deviation (x, y, z in c_m; roll, pitch, yaw in rad).
+    u : (N, 5) commands per stroke (rad).
+    metrics : dict DoF -> restoring metrics of :func:`flap_ros.analysis.bag_metrics.dof_metrics`.
+    """
+
+    t_strokes: np.ndarray
+    dofs: Mapping[str, np.ndarray]
+    u: np.ndarray
+    metrics: Mapping[str, dict]
+
+
+class SampledLoop:
+    """The linear sampled-data closed loop (module docstring).
+
+    Parameters
+    ----------
+    model : LinearHover
+    rate_delay_strokes, position_delay_strokes : int
+        Sensor delays (whole strokes, >= 0).
+    effect_scale : float
+        Factor on ``B`` (robustness studies: the nonlinear plant's effect differs from the Jacobian).
+    substeps : int
+        Samples per stroke of the responses.
+    """
+
+    def __init__(self, model: LinearHover, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
+                 effect_scale: float = 1.0, substeps: int = 10):
+        for name, d in (("rate_delay_strokes", rate_delay_strokes), ("position_delay_strokes", position_delay_strokes)):
+            if int(d) != d or d < 0:
+                raise ValueError(f"{name} must be a whole number of strokes >= 0 for the sampled model, got {d!r}")
+        if not (int(substeps) == substeps and substeps >= 1):
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.model = model
+        self.d_rate, self.d_pos = int(rate_delay_strokes), int(position_delay_strokes)
+        self.substeps = int(substeps)
+        n, m = model.B.shape
+        B = model.B * float(effect_scale)
+        self._sub = [self._zoh(model.A, B, model.t_stroke * j / self.substeps) for j in range(self.substeps + 1)]
+        self.Ad, self.Bd = self._sub[-1]
+        self.J_euler = model.euler_jacobian()
+
+    @staticmethod
+    def _zoh(A, B, t):
+        n, m = B.shape
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:] = A * t, B * t
+        E = scipy.linalg.expm(M)
+        return E[:n, :n], E[:n, n:]
+
+    def closed_loop_matrix(self, G_pos, G_att) -> np.ndarray:
+        """One-stroke transition of ``(s_n, s_{n-1}, ..., s_{n-d})``, ``d = max(delays)``."""
+        d = max(self.d_rate, self.d_pos)
+        n = self.Ad.shape[0]
+        M = np.zeros((n * (d + 1), n * (d + 1)))
+        M[:n, :n] = self.Ad
+        M[:n, self.d_pos * n:(self.d_pos + 1) * n] -= self.Bd @ G_pos
+        M[:n, self.d_rate * n:(self.d_rate + 1) * n] -= self.Bd @ G_att
+        for k in range(d):
+            M[(k + 1) * n:(k + 2) * n, k * n:(k + 1) * n] = np.eye(n)
+        return M
+
+    def spectral_radius(self, G_pos, G_att) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(self.closed_loop_matrix(G_pos, G_att)))))
+
+    def simulate(self, G_pos, G_att, s0, strokes: int) -> tuple[np.ndarray, np.ndarray]:
+        """States at the samples ``(strokes * substeps + 1, 12)`` and commands ``(strokes, 5)`` after
+        ``s(0) = s0`` with a steady (zero) history before ``t = 0``."""
+        d = max(self.d_rate, self.d_pos)
+        hist = [np.zeros(12) for _ in range(d)]   # s_{-1}, s_{-2}, ...
+        s = np.asarray(s0, float).copy()
+        states = [s]
+        us = []
+        for _ in range(int(strokes)):
+            past = [s] + hist
+            u = -(G_pos @ past[self.d_pos] + G_att @ past[self.d_rate])
+            us.append(u)
+            hist = past[:d]
+            s = self.Ad @ s + self.Bd @ u
+            states.append(s)
+        S = np.array(states)
+        U = np.array(us).reshape(-1, 5)
+        # within strokes: s(nT + jT/m) = Phi_j s_n + Gam_j u_n
+        m = self.substeps
+        out = np.zeros((int(strokes) * m + 1, 12))
+        for j in range(m):
+            Phi, Gam = self._sub[j]
+            out[j:-1:m] = S[:-1] @ Phi.T + U @ Gam.T
+        out[-1] = S[-1]
+        return out, U
+
+    def response(self, G_pos, G_att, s0, strokes: int = 150, pre_strokes: int = 2,
+                 attitude_reference=None) -> KickResponse:
+        """Kick response as the bag analysis would measure it (module docstring).
+
+        ``attitude_reference = (k_x, tau_x, k_y, tau_y)``: measure roll, pitch and yaw as the
+        direct loop's tracking error, the attitude minus the reference the indirect loop set for
+        that stroke (``theta_B - (roll_des, -chi_des, 0)`` from the reading of the stroke, mapped to
+        REP-103 angles), instead of the deviation from the hover attitude.
+        """
+        from flap_ros.analysis.bag_metrics import dof_metrics
+
+        X, U = self.simulate(G_pos, G_att, s0, strokes)
+        m = self.substeps
+        t = np.arange(X.shape[0]) / m
+        theta = X[:, 3:6].copy()
+        if attitude_reference is not None:
+            kx, tx, ky, ty = (float(v) for v in attitude_reference)
+            S = X[::m]                                     # states at the stroke starts
+            past = np.vstack([np.zeros((self.d_pos, 12)), S])[:S.shape[0]]   # s_{n - d_pos}
+            ref = np.zeros((S.shape[0], 3))
+            ref[:, 0] = -ky * (past[:, 1] + ty * past[:, 7])      # roll_des
+            ref[:, 1] = kx * (past[:, 0] + tx * past[:, 6])       # theta_y reference = -chi_des
+            idx = np.minimum(np.arange(X.shape[0]) // m, S.shape[0] - 1)
+            theta -= ref[idx]
+        att = theta @ self.J_euler.T
+        dofs = {"x": X[:, 0], "y": X[:, 1], "z": X[:, 2], "roll": att[:, 0], "pitch": att[:, 1], "yaw": att[:, 2]}
+        pre = pre_strokes * m
+        t_all = np.concatenate([np.arange(-pre, 0) / m, t])
+        arrays = {"t_s": t_all}
+        for k, v in dofs.items():
+            arrays[k] = np.concatenate([np.zeros(pre), v])
+        scale = float(np.max(np.abs(X))) or 1.0
+        # the metrics treat peaks below 1e-9 as "not deviated": scale so resolution is relative
+        arrays = {k: (v if k == "t_s" else v * (1.0 / scale)) for k, v in arrays.items()}
+        met = dof_metrics(arrays, t_perturbation_s=0.0, stroke_period_s=1.0)
+        return KickResponse(t, dofs, U, met)
+
+
+def restoring_times(metrics: Mapping[str, dict], rel_resolution: float = 1e-6) -> dict:
+    """``{dof: t_restore_strokes}`` (0 for a DoF the kick does not excite, None if not restored)."""
+    peaks = {k: abs(m.get("peak") or 0.0) for k, m in metrics.items()}
+    big = max(peaks.values()) if peaks else 0.0
+    out = {}
+    for k, m in metrics.items():
+        out[k] = 0.0 if peaks[k] <= rel_resolution * big else m.get("t_restore_strokes")
+    return out
+
+
+def predict(model: LinearHover, K_position, K_rate, indirect, rate_delay_strokes: int = 1,
+            position_delay_strokes: int = 1, strokes: int = 150) -> dict:
+    """JSON-ready prediction of gains in the sampled loop: spectral radius, per-kick restoring times
+    (strokes; 0 = DoF not excited, None = not restored within ``strokes``) and the worst ones of the
+    fast (z, roll, pitch, yaw) and slow (x, y) DoFs (None if any is not restored)."""
+    loop = SampledLoop(model, rate_delay_strokes, position_delay_strokes)
+    Gp, Ga = loop_gains_matrices(K_position, K_rate, indirect)
+    rho = loop.spectral_radius(Gp, Ga)
+    table = {name: restoring_times(loop.response(Gp, Ga, model.kick_state(name), strokes).metrics)
+             for name in KICKS}
+
+    def worst(dofs):
+        vals = [t for r in table.values() for k, t in r.items() if k in dofs]
+        return None if any(v is None for v in vals) else float(max(vals))
+
+    return {"rate_delay_strokes": int(rate_delay_strokes), "position_delay_strokes": int(position_delay_strokes),
+            "spectral_radius": rho, "time_constant_strokes": (-1.0 / math.log(rho) if 0 < rho < 1 else None),
+            "strokes": int(strokes), "restoring_strokes": table,
+            "worst_fast_strokes": worst(FAST_DOFS), "worst_slow_strokes": worst(SLOW_DOFS)}
+
+
+# ------------------------------------------------------------------------------------------------
+# design
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledDesign:
+    """Result of :func:`design_sampled`.
+
+    k, tau : (4,) modal gains; indirect : (k_x, tau_x, k_y, tau_y) in our axes; K_position, K_rate :
+    (4, 4); spectral_radius; restoring : {kick: {dof: strokes}} on the nominal sampled loop;
+    objective; evaluations.
+    """
+
+    k: np.ndarray
+    tau: np.ndarray
+    indirect: tuple
+    K_position: np.ndarray
+    K_rate: np.ndarray
+    spectral_radius: float
+    restoring: dict
+    objective: float
+    evaluations: int
+    effect_scales: tuple
+
+
+def _modal_matrices(W, P, k, tau):
+    WiPi = np.linalg.solve(W, np.linalg.inv(P))
+    return WiPi @ np.diag(k) @ P, WiPi @ np.diag(np.asarray(k) * np.asarray(tau)) @ P
+
+
+def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
+                   fast_target: float = 10.0, slow_target: float = 100.0,
+                   attitude_reference=None) -> tuple[float, dict]:
+    """Objective of :func:`design_sampled` and the restoring times on the first loop.
+
+    Objective: the largest ``t_fast / fast_target`` and ``t_slow / slow_target`` over kicks, DoFs
+    and loops (a DoF not restored within the horizon counts ``strokes / target + 1``; an unstable
+    loop ``100 + 10 rho``, worse than any stable one).
+    """
+    worst = 0.0
+    table = {}
+    for i, loop in enumerate(loops):
+        rho = loop.spectral_radius(G_pos, G_att)
+        if not rho < 1.0:
+            return 100.0 + 10.0 * rho, table
+        for name, s0 in kicks.items():
+            r = restoring_times(loop.response(G_pos, G_att, s0, strokes,
+                                              attitude_reference=attitude_reference).metrics)
+            if i == 0:
+                table[name] = r
+            for dof, t in r.items():
+                target = fast_target if dof in FAST_DOFS else slow_target
+                v = strokes / target + 1.0 if t is None else t / target
+                worst = max(worst, v)
+    return worst, table
+
+
+def design_sampled(model: LinearHover, W, P, *, k0, tau0, indirect0, rate_delay_strokes: int = 1,
+                   position_delay_strokes: int = 1, effect_scales: Sequence[float] = (1.0,),
+                   strokes: int = 150, seed: int = 1, maxfevals: int = 2500, sigma0: float = 0.3,
+                   attitude: str = "absolute", verbose: bool = False) -> SampledDesign:
+    """CMA-ES over ``log |k_i|, log tau_i`` (direct modes) and ``log |k_x|, log tau_x, log |k_y|,
+    log tau_y`` (indirect; signs kept from ``indirect0``) from the starting gains, minimising
+    :func:`evaluate_gains` over the six small kicks and the loops with the given effect scalings.
+    """
+    import cma
+
+    W, P = np.asarray(W, float), np.asarray(P, float)
+    k0, tau0 = np.asarray(k0, float), np.asarray(tau0, float)
+    ind0 = np.asarray(indirect0, float)
+    sx, sy = math.copysign(1.0, ind0[0]), math.copysign(1.0, ind0[2])
+    loops = [SampledLoop(model, rate_delay_strokes, position_delay_strokes, effect_scale=e, substeps=5)
+             for e in effect_scales]
+    kicks = {name: model.kick_state(name) for name in KICKS}
+
+    def unpack(z):
+        k = np.exp(z[0:4])
+        tau = np.exp(z[4:8])
+        ind = (sx * math.exp(z[8]), math.exp(z[9]), sy * math.exp(z[10]), math.exp(z[11]))
+        return k, tau, ind
+
+    def f(z):
+        k, tau, ind = unpack(z)
+        Kp, Kd = _modal_matrices(W, P, k, tau)
+        Gp, Ga = loop_gains_matrices(Kp, Kd, ind)
+        return evaluate_gains(loops, Gp, Ga, kicks, strokes,
+                              attitude_reference=ind if attitude == "tracking" else None)[0]
+
+    z0 = np.concatenate([np.log(k0), np.log(tau0), [math.log(abs(ind0[0])), math.log(ind0[1]),
+                                                     math.log(abs(ind0[2])), math.log(ind0[3])]])
+    es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed, "maxfevals": maxfevals, "verbose": -9 if not verbose else 1})
+    es.optimize(f)
+    z = es.result.xbest
+    k, tau, ind = unpack(z)
+    Kp, Kd = _modal_matrices(W, P, k, tau)
+    Gp, Ga = loop_gains_matrices(Kp, Kd, ind)
+    nominal = SampledLoop(model, rate_delay_strokes, position_delay_strokes)
+    obj, table = evaluate_gains([nominal], Gp, Ga, kicks, strokes,
+                                attitude_reference=ind if attitude == "tracking" else None)
+    return SampledDesign(k=k, tau=tau, indirect=ind, K_position=Kp, K_rate=Kd,
+                         spectral_radius=nominal.spectral_radius(Gp, Ga), restoring=table,
+                         objective=float(es.result.fbest), evaluations=int(es.result.evaluations),
+                         effect_scales=tuple(float(e) for e in effect_scales))
