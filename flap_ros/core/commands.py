@@ -95,12 +95,16 @@ class CommandLimits:
         Largest |change of the mean positional angle|, rad (20 deg).
     mean_feathering_max_rad : float or None
         Optional bound of |mean feathering change| (not in the thesis; None = unbounded).
+    feathering_rl_max_rad : float or None
+        Optional bound of |right-minus-left mean feathering difference| (not in the thesis; None =
+        unbounded).
     """
 
     amplitude_min_ratio: float = 0.1
     amplitude_max_ratio: float = 1.2
     mean_positional_max_rad: float = math.radians(20.0)
     mean_feathering_max_rad: float | None = None
+    feathering_rl_max_rad: float | None = None
 
     def __post_init__(self):
         if not (0.0 <= self.amplitude_min_ratio <= self.amplitude_max_ratio):
@@ -116,10 +120,12 @@ class Saturation(NamedTuple):
     amplitude_right: bool
     mean_positional: bool
     mean_feathering: bool
+    feathering_rl: bool = False
 
     @property
     def any(self) -> bool:
-        return bool(self.amplitude_left or self.amplitude_right or self.mean_positional or self.mean_feathering)
+        return bool(self.amplitude_left or self.amplitude_right or self.mean_positional or self.mean_feathering
+                    or self.feathering_rl)
 
 
 def apply_limits(u, hover_amplitude_rad: float, limits: CommandLimits = CommandLimits()):
@@ -173,7 +179,12 @@ def apply_limits(u, hover_amplitude_rad: float, limits: CommandLimits = CommandL
         mf = limits.mean_feathering_max_rad
         out[4] = min(max(u[4], -mf), mf)
         sat_f = out[4] != u[4]
-    return out, Saturation(bool(sat_l), bool(sat_r), bool(sat_m), bool(sat_f))
+    sat_rl = False
+    if limits.feathering_rl_max_rad is not None:
+        mr = limits.feathering_rl_max_rad
+        out[3] = min(max(u[3], -mr), mr)
+        sat_rl = out[3] != u[3]
+    return out, Saturation(bool(sat_l), bool(sat_r), bool(sat_m), bool(sat_f), bool(sat_rl))
 
 
 class HoverReference(NamedTuple):

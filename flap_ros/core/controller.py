@@ -189,6 +189,8 @@ class ControllerLimits:
         Optional bound of |mean feathering change| (longitudinal layout), deg.
     desired_attitude_max_deg : float or None
         Optional bound of |chi_des|, |roll_des| of the indirect loop, deg.
+    feathering_rl_max_deg : float or None
+        Optional bound of |right-minus-left mean feathering difference|, deg.
     """
 
     amplitude_min_ratio: float = field_spec(0.1, nonnegative=True)
@@ -196,13 +198,16 @@ class ControllerLimits:
     mean_positional_max_deg: float = field_spec(20.0, nonnegative=True, maximum=180.0)
     mean_feathering_max_deg: float | None = field_spec(None, nonnegative=True, maximum=180.0)
     desired_attitude_max_deg: float | None = field_spec(None, nonnegative=True, maximum=90.0)
+    feathering_rl_max_deg: float | None = field_spec(None, nonnegative=True, maximum=180.0)
 
     def command_limits(self) -> CommandLimits:
         return CommandLimits(
             amplitude_min_ratio=self.amplitude_min_ratio, amplitude_max_ratio=self.amplitude_max_ratio,
             mean_positional_max_rad=math.radians(self.mean_positional_max_deg),
             mean_feathering_max_rad=(None if self.mean_feathering_max_deg is None
-                                     else math.radians(self.mean_feathering_max_deg)))
+                                     else math.radians(self.mean_feathering_max_deg)),
+            feathering_rl_max_rad=(None if self.feathering_rl_max_deg is None
+                                   else math.radians(self.feathering_rl_max_deg)))
 
 
 def _optional(cls, value, key: str):

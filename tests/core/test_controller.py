@@ -369,3 +369,15 @@ def test_indirect_latency_note(tmp_path):
     c = HierarchicalPD(load_controller_gains(_write(tmp_path, d)), UNITS, PHI_H, period_s=T_S)
     c.update(_reading())
     assert c.notes == []
+
+
+def test_feathering_difference_limit_from_the_gains_file(tmp_path):
+    d = _gains_dict()
+    d["limits"] = {"feathering_rl_max_deg": 1e-3}
+    c = HierarchicalPD(load_controller_gains(_write(tmp_path, d)), UNITS, PHI_H)
+    out = c.update(_reading(att=(0.05, 0.0, 0.05), w=(0.0, 0.0, 0.0)))
+    assert abs(out.command[3]) == pytest.approx(math.radians(1e-3))
+    assert abs(out.command_unlimited[3]) > math.radians(1e-3) and out.saturation.feathering_rl and out.saturated
+    d["limits"] = {"feathering_rl_max_deg": -1.0}
+    with pytest.raises(ConfigError, match="feathering_rl_max_deg"):
+        load_controller_gains(_write(tmp_path, d, "bad.yaml"))

@@ -107,3 +107,15 @@ def test_integrator_applies_limits_and_reports_saturation():
         # stroke 1 (after its blend): amplitude 1.2 Phi_h, not 1.9 Phi_h
         seg = phi[55:100]
         assert np.ptp(phi[50:101]) <= 1.2 * Ph + 1e-9 and np.ptp(seg) > 1.0 * Ph
+
+
+def test_optional_feathering_difference_limit():
+    Ph = math.radians(120.0)
+    lim = CommandLimits(feathering_rl_max_rad=math.radians(30.0))
+    ua, sat = apply_limits([0.0, 0.0, 0.0, math.radians(45.0), 0.0], Ph, lim)
+    assert ua[3] == pytest.approx(math.radians(30.0)) and sat.feathering_rl and sat.any
+    ua, sat = apply_limits([0.0, 0.0, 0.0, -math.radians(10.0), 0.0], Ph, lim)
+    assert ua[3] == pytest.approx(-math.radians(10.0)) and not sat.any
+    # unbounded by default (the thesis has no such limit)
+    ua, sat = apply_limits([0.0, 0.0, 0.0, math.radians(45.0), 0.0], Ph, CommandLimits())
+    assert ua[3] == pytest.approx(math.radians(45.0)) and not sat.feathering_rl
