@@ -17,6 +17,7 @@ imported inside the handlers only. No rclpy.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -70,6 +71,9 @@ def _common(p) -> None:
                    help="analyse the raw samples instead of the one-stroke moving mean")
     p.add_argument("--restore-fraction", type=float, default=0.05, metavar="F",
                    help="restoring-time band as a fraction of the peak deviation (default 0.05, section 4.5.3)")
+    p.add_argument("--baseline", metavar="BAG",
+                   help="reference flight (e.g. the unperturbed hover run, same seed): measure the deviation from "
+                        "it instead of from the value before the perturbation")
 
 
 def _check_args(args) -> str | None:
@@ -93,7 +97,7 @@ def _analyze(path: str, args):
     try:
         result = bm.analyze_bag(bag, t_perturbation_s=args.perturbation_time, stroke_period_s=args.stroke_period,
                                 scenario=args.scenario, cycle_average=not args.no_cycle_average,
-                                restore_fraction=args.restore_fraction)
+                                restore_fraction=args.restore_fraction, baseline=args.baseline)
     except BaseException:
         bag.close()
         raise
@@ -119,10 +123,14 @@ def cmd_analyze(args) -> int:
     problem = _check_args(args)
     if problem:
         return fail(problem)
+    if args.baseline is not None and not os.path.exists(args.baseline):
+        return fail(f"--baseline {args.baseline}: no such bag")
     try:
         result, bag = _analyze(args.bag, args)
     except br.BagReadError as exc:
-        return fail(f"nothing readable in {args.bag}: {exc}", 1)
+        return fail(f"nothing readable in {args.bag if args.baseline is None else args.bag + ' or ' + args.baseline}: {exc}", 1)
+    except ValueError as exc:
+        return fail(f"--baseline {args.baseline}: {exc}" if args.baseline is not None else str(exc))
     try:
         report = result.report
         _say_recovery(report)
@@ -173,7 +181,8 @@ def format_analysis(r: dict) -> str:
                          f"{_num(m['t_restore_strokes'], '{:.1f}'):>11}"
                          f"{_num(m['overshoot'] is not None and m['overshoot'] * 100, '{:.1f}'):>11}"
                          f"{_num(m['time_constant_strokes'], '{:.2f}'):>9}")
-        lines.append("(deviations from the pre-perturbation value; "
+        lines.append(("(deviations from the baseline flight " + r["baseline"]["bag"] + "; "
+                      if r.get("baseline") else "(deviations from the pre-perturbation value; ")
                      + ("one-stroke moving mean" if any(m.get("cycle_averaged") for m in r["dofs"].values())
                         else "raw samples") + "; restoring time: 5 % criterion, section 4.5.3)")
     lines.append("")

@@ -87,7 +87,7 @@ from flap_ros.core.frames import quat_to_euler_rpy
 
 __all__ = [
     "DOFS", "DOF_UNITS", "DOF_RESOLUTION", "TOPICS", "APPLIED_PREFIX", "RESTORE_FRACTION", "PoseSeries",
-    "pose_series",
+    "pose_series", "subtract_baseline",
     "cycle_average", "response_metrics", "dof_metrics", "stroke_period", "perturbation_time",
     "stroke_table", "stroke_power", "diagnostic_events", "Analysis", "analyze_bag", "custom_data",
 ]
@@ -347,9 +347,50 @@ def _as_pose(source) -> PoseSeries:
                     f"of arrays; got {type(source).__name__}")
 
 
+def subtract_baseline(pose: PoseSeries, baseline: PoseSeries) -> PoseSeries:
+    """The flight's deviation from a reference flight: ``pose - baseline`` per DoF.
+
+    The baseline (typically the unperturbed ``hover`` run with the same seed and start) is linearly
+    interpolated onto the flight's sample times; the result covers only the time both span. Angles
+    are the unwrapped REP-103 angles of both, so their difference is continuous. This isolates the
+    response to a perturbation from what the unperturbed flight does anyway (start-up transient,
+    slow drift of the position loop, flapping ripple), which matters for a DoF the perturbation
+    moves only a little.
+
+    Raises
+    ------
+    ValueError
+        If the two do not overlap in time or the baseline lacks a DoF of the flight.
+    """
+    tb = np.asarray(baseline.t_s, float)
+    t = np.asarray(pose.t_s, float)
+    if t.size == 0 or tb.size < 2:
+        raise ValueError("the flight and its baseline need samples (baseline at least two)")
+    keep = (t >= tb[0]) & (t <= tb[-1])
+    if not keep.any():
+        raise ValueError(f"the baseline ({tb[0]:.6g}-{tb[-1]:.6g} s) does not overlap the flight "
+                         f"({t[0]:.6g}-{t[-1]:.6g} s)")
+    missing = [k for k in pose.values if k not in baseline.values]
+    if missing:
+        raise ValueError(f"the baseline lacks {', '.join(missing)}")
+    vals = {k: np.asarray(v, float)[keep] - np.interp(t[keep], tb, np.asarray(baseline.values[k], float))
+            for k, v in pose.values.items()}
+    return PoseSeries(t[keep], vals)
+
+
+def _baseline_pose(baseline, state_topic: str) -> PoseSeries:
+    if isinstance(baseline, (str, os.PathLike)):
+        with br.open_bag(baseline) as bag:
+            return _baseline_pose(bag, state_topic)
+    if isinstance(baseline, br.Bag):
+        baseline.require([state_topic])
+        return pose_series(br.odometry(baseline, state_topic))
+    return _as_pose(baseline)
+
+
 def dof_metrics(source, *, t_perturbation_s: float | None = None, stroke_period_s: float | None = None,
                 cycle_average: bool = True, restore_fraction: float = RESTORE_FRACTION,
-                state_topic: str = TOPICS["state"], scenario=None) -> dict:
+                state_topic: str = TOPICS["state"], scenario=None, baseline=None) -> dict:
     """Per-DoF response metrics of a flight: ``{x, y, z, roll, pitch, yaw: {...}}``.
 
     This is the ``dofs`` part of ``flap-ros analyze --json`` (``flap-ros sim`` may report it too).
@@ -375,6 +416,9 @@ def dof_metrics(source, *, t_perturbation_s: float | None = None, stroke_period_
         Odometry topic when ``source`` is a bag.
     scenario : str or path, optional
         Scenario for the perturbation time when the bag has no applied-perturbation message.
+    baseline : path, Bag, PoseSeries or mapping, optional
+        A reference flight (e.g. the unperturbed ``hover`` run): the metrics are of the deviation from
+        it (:func:`subtract_baseline`) instead of from the value before the perturbation.
 
     Returns
     -------
@@ -395,7 +439,7 @@ def dof_metrics(source, *, t_perturbation_s: float | None = None, stroke_period_
         with br.open_bag(source) as bag:
             return dof_metrics(bag, t_perturbation_s=t_perturbation_s, stroke_period_s=stroke_period_s,
                                cycle_average=cycle_average, restore_fraction=restore_fraction,
-                               state_topic=state_topic, scenario=scenario)
+                               state_topic=state_topic, scenario=scenario, baseline=baseline)
     if isinstance(source, br.Bag):
         bag = source
         bag.require([state_topic])
@@ -409,6 +453,8 @@ def dof_metrics(source, *, t_perturbation_s: float | None = None, stroke_period_
         pose = _as_pose(source)
         if t_perturbation_s is None:
             t_perturbation_s = float(pose.t_s[0]) if pose.t_s.size else 0.0
+    if baseline is not None:
+        pose = subtract_baseline(pose, _baseline_pose(baseline, state_topic))
     return _dof_metrics_pose(pose, float(t_perturbation_s), stroke_period_s, cycle_average, restore_fraction)
 
 
@@ -784,7 +830,7 @@ class Analysis:
 
 def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_s: float | None = None,
                 scenario=None, cycle_average: bool = True, restore_fraction: float = RESTORE_FRACTION,
-                topics: Mapping[str, str] | None = None) -> Analysis:
+                topics: Mapping[str, str] | None = None, baseline=None) -> Analysis:
     """Everything ``flap-ros analyze`` reports about one bag.
 
     Parameters
@@ -795,6 +841,9 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         As in :func:`dof_metrics` (overrides of what the bag says).
     topics : mapping, optional
         Overrides of :data:`TOPICS` (``{"state": "/ns/flap/state", ...}``).
+    baseline : path or Bag, optional
+        Reference flight (e.g. the unperturbed hover run): ``dofs`` are then of the deviation from it
+        (:func:`subtract_baseline`) and ``report["baseline"]`` names it.
 
     Returns
     -------
@@ -816,7 +865,7 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         with br.open_bag(source) as bag:
             return analyze_bag(bag, t_perturbation_s=t_perturbation_s, stroke_period_s=stroke_period_s,
                                scenario=scenario, cycle_average=cycle_average,
-                               restore_fraction=restore_fraction, topics=topics)
+                               restore_fraction=restore_fraction, topics=topics, baseline=baseline)
     bag: br.Bag = source
     if bag.message_count == 0:
         raise br.BagReadError(f"{bag.path}: no readable message"
@@ -873,7 +922,15 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         report["perturbation"]["stroke"] = pert["t_s"] / T
     series["t_perturbation_s"] = pert["t_s"]
     if pose is not None:
-        report["dofs"] = _dof_metrics_pose(pose, pert["t_s"], T, cycle_average, restore_fraction)
+        if baseline is not None:
+            base = _baseline_pose(baseline, tp["state"])
+            pose_d = subtract_baseline(pose, base)
+            report["baseline"] = {"bag": str(getattr(baseline, "path", baseline)),
+                                  "overlap_s": [float(pose_d.t_s[0]), float(pose_d.t_s[-1])]}
+            series["baseline_values"] = {k: np.interp(pose.t_s, base.t_s, base.values[k]) for k in pose.values}
+            report["dofs"] = _dof_metrics_pose(pose_d, pert["t_s"], T, cycle_average, restore_fraction)
+        else:
+            report["dofs"] = _dof_metrics_pose(pose, pert["t_s"], T, cycle_average, restore_fraction)
     else:
         omitted["dofs"] = why(tp["state"]) + " (nav_msgs/Odometry)"
     # per stroke

@@ -390,3 +390,22 @@ def test_a_single_mcap_from_another_writer(tmp_path, capsys):
     assert x["restored"] is False and yaw["peak"] == pytest.approx(0.01 * (N - 1))
     assert z["peak"] == 0.0 and z["restored"] is True and z["t_restore_s"] == 0.0
     assert "/flap/wing_command" in r["missing_topics"] and "recovery" not in r
+
+
+def test_analyze_against_a_baseline_bag(flight, tmp_path, capsys):
+    """A flight measured against a slower copy of itself: the metrics are of the difference of the two
+    closed forms (ripple and hover values cancel); a missing baseline is refused with its name."""
+    slow = write_synthetic_flight(tmp_path / "slow", time_scale=2.0)
+    rc, out, err = run_cli(capsys, "analyze", str(flight.path), "--baseline", str(slow.path), "--json")
+    assert rc == 0, err
+    r = json.loads(out)
+    assert r["baseline"]["bag"] == str(slow.path)
+    t = np.arange(0, 0.3, 1e-5)
+    d = deviation("x", t) - deviation("x", t, time_scale=2.0)
+    i = int(np.argmax(np.abs(d)))
+    assert r["dofs"]["x"]["peak"] == pytest.approx(d[i], rel=0.03)
+    assert r["dofs"]["pitch"]["value_before"] == pytest.approx(0.0, abs=1e-9)    # hover pitch cancels
+    rc, out, err = run_cli(capsys, "analyze", str(flight.path), "--baseline", str(tmp_path / "nope"))
+    assert rc != 0 and "--baseline" in err and "nope" in err
+    rc, out, err = run_cli(capsys, "analyze", str(flight.path), "--baseline", str(flight.path))
+    assert rc == 0 and "deviations from the baseline flight" in out
