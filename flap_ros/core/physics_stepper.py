@@ -49,8 +49,14 @@ class AppliedKick(NamedTuple):
     requested_t_s: float
 
 
+#: time between the pre- and post-kick samples of a velocity kick (one nanosecond: one stamp tick)
+_JUMP_S = 1e-9
+
+
 class StrokeResult(NamedTuple):
-    """What one stroke produced (arrays over the ``N`` decimated samples ``k = 1..N``).
+    """What one stroke produced (arrays over the ``N`` decimated samples ``k = 1..N``, plus the
+    post-kick sample at ``t_k + 1 ns`` (and the pre-kick one at ``t_k`` when that is not a regular
+    sample) of every velocity kick in the stroke; see :meth:`PhysicsStepper._result`).
 
     Attributes
     ----------
@@ -333,9 +339,13 @@ class PhysicsStepper:
         p_act = np.empty((S + 1, 2))
         x = self.x.copy()
         applied: list[AppliedKick] = []
+        jumps: list[tuple] = []          # (step index, pre-kick row) of every step with a kick
         cmds = [u, u]
         for a, b in zip(bounds[:-1], bounds[1:]):
             t_a = t_n if a == 0 else t_n + a * h
+            if due.get(a):
+                pre = None if a == 0 else (T_all[a], X_all[a].copy(), tau[a].copy(), aero[a].copy())
+                jumps.append((a, pre))
             for kk in due.get(a, []):
                 applied.append(self._apply_kick(x, t_a, kk[0], kk[1], kk[2], kk[3]))
             try:
@@ -347,7 +357,7 @@ class PhysicsStepper:
                     tr = exc.trajectory
                     self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m)
                     partial = self._result(n, T_all[: a + m], X_all[: a + m], tau[: a + m], aero[: a + m],
-                                           None, None, u, applied, t_n, decimate_upto=a + m - 1)
+                                           None, None, u, applied, t_n, decimate_upto=a + m - 1, jumps=jumps)
                 raise Divergence(exc.t, exc.quantity, exc.value, exc.reason, partial) from None
             self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, b - a + 1)
             x = tr.x[-1].copy()
@@ -356,7 +366,7 @@ class PhysicsStepper:
         pa = 0.5 * (p_aero[1:] + p_aero[:-1]).mean(axis=0)
         pp_inst = np.maximum(p_act, 0.0).sum(axis=1)
         pp = float(0.5 * (pp_inst[1:] + pp_inst[:-1]).mean())
-        res = self._result(n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n)
+        res = self._result(n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, jumps=jumps)
         bad = self._check(res.t_s, res.x)
         if bad is not None:
             k, qty, val, why = bad
@@ -383,11 +393,36 @@ class PhysicsStepper:
         p_aero[sl] = tr.power["aero"][:m]
         p_act[sl] = tr.power["actuator"][:m]
 
-    def _result(self, n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, decimate_upto=None) -> StrokeResult:
+    def _result(self, n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, decimate_upto=None,
+                jumps=()) -> StrokeResult:
+        """The decimated samples, plus the two one-sided states of every velocity kick.
+
+        A kick makes the velocity jump at a step time ``t_k``. Besides the regular samples, the
+        result carries the state just before (stamp ``t_k``; for a kick at the stroke start that
+        sample is the previous stroke's last one) and just after it (stamp ``t_k`` + 1 ns), so a
+        consumer interpolating or integrating the samples (the haltere's attitude integral) sees the
+        jump where it happened instead of a ramp over a whole sample interval (an integration error
+        of ``dw dt / 2`` that the attitude estimate would keep for good).
+        """
         S, N = self.steps_per_stroke, self.samples_per_stroke
         every = S // N
         last = S if decimate_upto is None else decimate_upto
         idx = np.arange(every, last + 1, every)
-        return StrokeResult(n, T_all[idx].copy(), X_all[idx].copy(), tau[idx].copy(), aero[idx].copy(),
+        rows = {int(i): (float(T_all[i]), X_all[i], tau[i], aero[i]) for i in idx}
+        extra = []
+        for a, pre in jumps:
+            if a > last:
+                continue
+            if pre is not None:
+                rows[int(a)] = (float(pre[0]), pre[1], pre[2], pre[3])
+            extra.append((float(T_all[a]) + _JUMP_S, X_all[a], tau[a], aero[a]))
+        out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
+        if not out:
+            z = np.zeros((0,))
+            return StrokeResult(n, z, np.zeros((0, X_all.shape[1])), np.zeros((0, 6)), np.zeros((0, 6)),
+                                pa if pa is not None else np.full(2, np.nan),
+                                pp if pp is not None else float("nan"), u.copy(), applied, [], [])
+        return StrokeResult(n, np.array([r[0] for r in out]), np.array([r[1] for r in out]),
+                            np.array([r[2] for r in out]), np.array([r[3] for r in out]),
                             pa if pa is not None else np.full(2, np.nan),
                             pp if pp is not None else float("nan"), u.copy(), applied, [], [])

@@ -231,7 +231,11 @@ def test_closed_loop_is_deterministic_and_holds_hover():
                   sensor={"rate_noise_sigma_rad_s": [0.5, 0.5, 0.5]})
     a = run_closed_loop(sc)
     b = run_closed_loop(sc)
-    assert a.divergence is None and a.x.shape == (12 * 10 + 1, 25)
+    # 10 samples per stroke + t = 0 + the post-kick sample 1 ns after the kick (msg_docs/state.md)
+    assert a.divergence is None and a.x.shape == (12 * 10 + 2, 25)
+    i = int(np.flatnonzero(np.diff(a.t_ns) == 1)[0])          # the pre/post-kick pair, one stamp tick apart
+    assert abs(a.t_ns[i] - 3 * a.period_s * 1e9) <= 1                  # at the stroke-3 boundary
+    assert a.x[i + 1, 10] - a.x[i, 10] == pytest.approx(5.0, abs=1e-9)     # the whole jump in w_x
     assert np.array_equal(a.x, b.x) and np.array_equal(a.t_ns, b.t_ns) and np.array_equal(a.commands, b.commands)
     c = run_closed_loop(sc, seed=6)                 # another sensor-noise stream
     assert not np.array_equal(a.commands, c.commands)

@@ -82,7 +82,9 @@ def test_two_runs_identical_and_equal_to_the_in_process_loop(tmp_path):
         assert r.report["strokes_done"] == 25
     a, b = (state_arrays(r.bag) for r in runs)
     assert a["complete"] and b["complete"]
-    assert len(a["stamp_ns"]) == 25 * 10 + 1
+    # 10 per stroke, t = 0, and a post-kick sample 1 ns after each of the two kicks (msg_docs/state.md)
+    assert len(a["stamp_ns"]) == 25 * 10 + 1 + 2
+    assert sorted(a["stamp_ns"][1:][np.diff(a["stamp_ns"]) == 1] - 1) == [stroke_stamp_ns(5, T), stroke_stamp_ns(8, T)]
     for k in ("stamp_ns", "p", "q", "v", "w"):
         assert np.array_equal(a[k], b[k]), f"{k} differs between two runs of the same scenario and seed"
     ref = run_closed_loop(str(sc))
