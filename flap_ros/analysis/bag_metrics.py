@@ -87,7 +87,7 @@ from flap_ros.core.frames import quat_to_euler_rpy
 
 __all__ = [
     "DOFS", "DOF_UNITS", "DOF_RESOLUTION", "TOPICS", "APPLIED_PREFIX", "RESTORE_FRACTION", "PoseSeries",
-    "pose_series", "subtract_baseline",
+    "pose_series", "continuous_euler", "subtract_baseline",
     "cycle_average", "response_metrics", "dof_metrics", "stroke_period", "perturbation_time",
     "stroke_table", "stroke_power", "diagnostic_events", "Analysis", "analyze_bag", "custom_data",
 ]
@@ -147,6 +147,36 @@ class PoseSeries:
     values: Mapping[str, np.ndarray]
 
 
+def continuous_euler(rpy) -> np.ndarray:
+    """ZYX Euler angles ``(N, 3)`` made continuous in time, through the pitch singularity too.
+
+    ``(roll, pitch, yaw)`` and ``(roll + pi, +-pi - pitch, yaw + pi)`` are the same attitude;
+    :func:`flap_ros.core.frames.quat_to_euler_rpy` always returns the one with ``|pitch| <= pi/2``,
+    so an attitude that pitches past the vertical (a large nose-up kick of the 45 deg nose-up
+    bumblebee) would show roll and yaw jumping by pi and pitch folding back. Here a sample where roll
+    and yaw both jump by more than pi/2 while ``|pitch| > 60 deg`` switches to the other triple
+    (and back at the next such crossing), and the three angles are then unwrapped: pitch runs on
+    beyond -+90 deg and roll and yaw stay put, as the motion does.
+    """
+    a = np.array(rpy, float).reshape(-1, 3)
+    if a.shape[0] < 2:
+        return a
+    wrap = lambda v: (v + math.pi) % (2 * math.pi) - math.pi      # noqa: E731
+    jump_r = np.abs(wrap(np.diff(a[:, 0]))) > math.pi / 2
+    jump_y = np.abs(wrap(np.diff(a[:, 2]))) > math.pi / 2
+    near = np.abs(a[1:, 1]) > math.radians(60.0)          # only at the pitch singularity
+    toggles = jump_r & jump_y & near
+    flip = np.concatenate([[False], np.cumsum(toggles) % 2 == 1])
+    out = a.copy()
+    out[flip, 0] += math.pi
+    out[flip, 1] = np.copysign(math.pi, a[flip, 1]) - a[flip, 1]
+    out[flip, 2] += math.pi
+    out[:, 0] = np.unwrap(out[:, 0])
+    out[:, 1] = np.unwrap(out[:, 1])
+    out[:, 2] = np.unwrap(out[:, 2])
+    return out
+
+
 def pose_series(odom: br.OdometrySeries) -> PoseSeries:
     """:class:`PoseSeries` of an Odometry topic (time-sorted, duplicate stamps dropped)."""
     t = np.asarray(odom.t_s, float)
@@ -156,10 +186,7 @@ def pose_series(odom: br.OdometrySeries) -> PoseSeries:
     idx = order[keep]
     p = np.asarray(odom.position_m, float)[idx]
     q_xyzw = np.asarray(odom.quat_xyzw, float)[idx]
-    rpy = quat_to_euler_rpy(q_xyzw[:, [3, 0, 1, 2]]) if idx.size else np.zeros((0, 3))
-    if idx.size:
-        rpy[:, 0] = np.unwrap(rpy[:, 0])
-        rpy[:, 2] = np.unwrap(rpy[:, 2])
+    rpy = continuous_euler(quat_to_euler_rpy(q_xyzw[:, [3, 0, 1, 2]])) if idx.size else np.zeros((0, 3))
     vals = {"x": p[:, 0], "y": p[:, 1], "z": p[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
     return PoseSeries(t[keep], vals)
 

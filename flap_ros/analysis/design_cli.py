@@ -69,6 +69,15 @@ def register(subparsers) -> None:
     d.add_argument("--criterion", choices=("restoring", "closed_loop"), default="restoring",
                    help="per-mode optimum: restoring time (section 4.5.3, default) or closed-loop time (4.3)")
     d.add_argument("--samples", type=int, default=256, help="time samples per wingbeat (default 256)")
+    d.add_argument("--loop", choices=("continuous", "sampled"), default="continuous",
+                   help="design for the thesis' time-continuous delayed loop (eq. 5.27, default) or re-design the "
+                        "modal gains for the sampled loop the nodes run (per-stroke command, readings one sensor "
+                        "delay old; analysis/sampled_loop.py; whole-stroke delays only)")
+    d.add_argument("--objective", choices=("all", "kicked"), default="all",
+                   help="--loop sampled: minimise the worst restoring time of z/roll/pitch/yaw over every DoF of "
+                        "the six small kicks (all) or of the DoF each kick perturbs (kicked); x/y <= 100 strokes")
+    d.add_argument("--evaluations", type=int, default=3000, help="--loop sampled: CMA-ES evaluations (default 3000)")
+    d.add_argument("--seed", type=int, default=1, help="--loop sampled: CMA-ES seed (default 1)")
     d.add_argument("--desired-attitude-max-deg", type=float, default=15.0,
                    help="bound of the indirect loop's desired pitch/roll change written to the file (deg; "
                         "default 15; 0 = unbounded)")
@@ -256,6 +265,19 @@ def _human_pd(r: dict) -> str:
     for a, d in rep["indirect"].items():
         lines.append(f"  indirect {a}: k {d['k']:.4g}  tau {d['tau']:.4g}  t_CL {d['t_cl']:.4g} "
                      f"({d['t_cl_strokes']:.2f} strokes)")
+    sm = rep.get("sampled")
+    if sm:
+        c = rep["continuous"]
+        lines.append(f"  continuous-time design in the sampled loop: worst z/roll/pitch/yaw "
+                     f"{_fmt_strokes(c['worst_fast_strokes'])}, x/y {_fmt_strokes(c['worst_slow_strokes'])}")
+        lines.append(f"  re-designed for the sampled loop ({sm['evaluations']} CMA-ES evaluations, objective "
+                     f"'{sm['settings']['objective']}'): k {', '.join(f'{v:.4g}' for v in sm['k'])}; "
+                     f"tau {', '.join(f'{v:.4g}' for v in sm['tau'])}; indirect "
+                     f"{', '.join(f'{v:.4g}' for v in sm['indirect'])}")
+        lines.append(f"  predicted: spectral radius {sm['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
+                     f"{_fmt_strokes(sm['worst_fast_strokes'])}, x/y {_fmt_strokes(sm['worst_slow_strokes'])}")
+        for kick, r in sm["restoring_strokes"].items():
+            lines.append(f"    {kick}: " + "  ".join(f"{k} {_fmt_strokes(v) if v else '-'}" for k, v in r.items()))
     sp = rep.get("sampled_loop")
     if sp:
         lines.append(f"  in the sampled loop (per-stroke command, readings {sp['rate_delay_strokes']} stroke(s) old): "
@@ -282,15 +304,26 @@ def _pd(args) -> int:
     bad = _finite_args(args, ["delay_strokes", "vision_delay_strokes", "desired_attitude_max_deg"])
     if bad:
         return fail(bad)
-    if args.delay_strokes <= 0 or args.vision_delay_strokes < 0:
-        return fail("--delay-strokes must be > 0 and --vision-delay-strokes >= 0")
+    if args.vision_delay_strokes < 0 or args.delay_strokes < 0 or (args.delay_strokes == 0 and args.loop != "sampled"):
+        return fail("--delay-strokes must be > 0 (>= 0 with --loop sampled) and --vision-delay-strokes >= 0")
     if not 0 <= args.desired_attitude_max_deg <= 90:
         return fail(f"--desired-attitude-max-deg must be in [0, 90] (0 = unbounded), got {args.desired_attitude_max_deg}")
     try:
         av = CycleAverager.from_insect(load_insect(args.config), n_samples=args.samples)
-        res = design_pd(av, delay_strokes=args.delay_strokes, vision_delay_strokes=args.vision_delay_strokes,
-                        criterion=args.criterion,
-                        desired_attitude_max_deg=args.desired_attitude_max_deg or None)
+        if args.loop == "sampled":
+            from flap_ros.analysis.design_pd import design_pd_sampled
+
+            if not (float(args.delay_strokes).is_integer() and float(args.vision_delay_strokes).is_integer()):
+                return fail("--loop sampled needs whole-stroke --delay-strokes and --vision-delay-strokes")
+            if args.evaluations < 1:
+                return fail(f"--evaluations must be >= 1, got {args.evaluations}")
+            res = design_pd_sampled(av, int(args.delay_strokes), int(args.vision_delay_strokes),
+                                    objective=args.objective, evaluations=args.evaluations, seed=args.seed,
+                                    desired_attitude_max_deg=args.desired_attitude_max_deg or None)
+        else:
+            res = design_pd(av, delay_strokes=args.delay_strokes, vision_delay_strokes=args.vision_delay_strokes,
+                            criterion=args.criterion,
+                            desired_attitude_max_deg=args.desired_attitude_max_deg or None)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     if args.out:
@@ -300,10 +333,20 @@ def _pd(args) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         rep = res["report"]
         header = ["# Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design pd`; loaded by the",
-                  "# controller node (flap_ros/core/controller.py). Regenerate, do not edit.",
-                  "# Modal closed-loop time constants (strokes): "
-                  + ", ".join(f"{m['t_cl_strokes']:.2f}" for m in rep["modes"])
-                  + "; indirect x, y: " + ", ".join(f"{d['t_cl_strokes']:.2f}" for d in rep["indirect"].values())]
+                  "# controller node (flap_ros/core/controller.py). Regenerate, do not edit."]
+        if "sampled" in rep:
+            sm = rep["sampled"]
+            header += [f"# `flap-ros design pd --loop sampled --objective {sm['settings']['objective']} --evaluations "
+                       f"{sm['settings']['maxfevals']} --seed {sm['settings']['seed']}`: modal gains for the loop the",
+                       "# nodes run (analysis/sampled_loop.py). Predicted there for the six small kicks: worst restoring time",
+                       f"# of z/roll/pitch/yaw {_fmt_strokes(sm['worst_fast_strokes'])}, of x/y "
+                       f"{_fmt_strokes(sm['worst_slow_strokes'])} (the continuous-time design: "
+                       f"{_fmt_strokes(rep['continuous']['worst_fast_strokes'])}, "
+                       f"{_fmt_strokes(rep['continuous']['worst_slow_strokes'])})."]
+        else:
+            header += ["# Modal closed-loop time constants (strokes): "
+                       + ", ".join(f"{m['t_cl_strokes']:.2f}" for m in rep["modes"])
+                       + "; indirect x, y: " + ", ".join(f"{d['t_cl_strokes']:.2f}" for d in rep["indirect"].values())]
         fd, tmp = tempfile.mkstemp(prefix=out.name, dir=out.parent)
         with os.fdopen(fd, "w") as fh:
             fh.write("\n".join(header) + "\n")

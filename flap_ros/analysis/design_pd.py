@@ -118,3 +118,57 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
                                             rate_delay_strokes=int(delay_strokes),
                                             position_delay_strokes=int(vision_delay_strokes))
     return {"gains": gains, "report": report}
+
+
+def _strokes(v) -> str:
+    return "not restored" if v is None else f"{v:.1f} strokes"
+
+
+def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
+                      objective: str = "all", evaluations: int = 3000, seed: int = 1,
+                      desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG) -> dict:
+    """The pipeline of :func:`design_pd`, then the gains re-designed for the sampled loop.
+
+    The continuous-time design (sensor delay ``rate_delay_strokes``) is the starting point; its modal
+    structure (``P``, ``W``) is kept and the four modal ``(k, tau)`` pairs and the indirect gains are
+    chosen by :func:`flap_ros.analysis.sampled_loop.design_sampled` (CMA-ES, seeded) for the loop as
+    the nodes run it. Returns ``{"gains", "report"}`` like :func:`design_pd`, the report with
+    ``continuous`` (the starting design's sampled-loop prediction) and ``sampled`` (the result's).
+    """
+    from flap_ros.analysis import sampled_loop as sl
+
+    base = design_pd(averager, delay_strokes=float(rate_delay_strokes) or 1.0,
+                     vision_delay_strokes=float(position_delay_strokes),
+                     desired_attitude_max_deg=desired_attitude_max_deg)
+    rep, g = base["report"], base["gains"]
+    D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
+    _, P = md.diagonalise(D)
+    ind0 = (g["indirect"]["x"]["k"], g["indirect"]["x"]["tau"], g["indirect"]["y"]["k"], g["indirect"]["y"]["tau"])
+    model = sl.linear_hover_model(averager)
+    res = sl.design_sampled(model, W, P, k0=[m["k"] for m in rep["modes"]], tau0=[m["tau"] for m in rep["modes"]],
+                            indirect0=ind0, rate_delay_strokes=rate_delay_strokes,
+                            position_delay_strokes=position_delay_strokes, objective=objective,
+                            seed=seed, maxfevals=evaluations)
+    start = sl.predict(model, np.asarray(g["direct"]["K_position"]), np.asarray(g["direct"]["K_rate"]), ind0,
+                       rate_delay_strokes, position_delay_strokes)
+    kx, tx, ky, ty = res.indirect
+    stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    pr = res.prediction
+    gains = dict(g)
+    gains["source"] = (
+        f"flap-ros design pd --loop sampled ({stamp}): modal structure (P, W) of the continuous-time design "
+        f"[{g['source'].split(': ', 1)[1]}]; modal (k, tau) and indirect gains re-designed for the sampled loop "
+        f"(per-stroke command, readings {rate_delay_strokes}/{position_delay_strokes} stroke(s) old) by CMA-ES "
+        f"(seed {seed}, {res.evaluations} evaluations, objective '{objective}'); predicted worst restoring time "
+        f"z/roll/pitch/yaw {_strokes(pr['worst_fast_strokes'])}, x/y {_strokes(pr['worst_slow_strokes'])}")
+    gains["direct"] = {"K_position": res.K_position.tolist(), "K_rate": res.K_rate.tolist(),
+                       "delay_strokes": float(rate_delay_strokes)}
+    gains["indirect"] = {"x": {"k": kx, "tau": tx}, "y": {"k": ky, "tau": ty},
+                         "latency_strokes": g["indirect"]["latency_strokes"]}
+    report = dict(rep)
+    report.pop("sampled_loop", None)
+    report["continuous"] = start
+    report["sampled"] = dict(pr, k=res.k.tolist(), tau=res.tau.tolist(), indirect=list(res.indirect),
+                             objective=res.objective, start_objective=res.start_objective,
+                             evaluations=res.evaluations, settings=res.settings)
+    return {"gains": gains, "report": report}

@@ -67,7 +67,7 @@ from flap_ros.core import frames as F
 
 __all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
            "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
-           "SampledDesign"]
+           "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES"]
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -405,13 +405,57 @@ def predict(model: LinearHover, K_position, K_rate, indirect, rate_delay_strokes
 # design
 
 
+#: the DoF each small kick perturbs directly (``objective="kicked"``)
+KICKED_DOF = {"kick_vx": "x", "kick_vy": "y", "kick_vz": "z", "kick_wx": "roll", "kick_wy": "pitch", "kick_wz": "yaw"}
+OBJECTIVES = ("all", "kicked")
+
+
+def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
+                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all",
+                   attitude_reference=None) -> tuple[float, dict]:
+    """Objective of :func:`design_sampled` and the restoring times on the first loop.
+
+    The objective is the largest ``t / fast_target`` over the kicks and the fast DoFs (z, roll,
+    pitch, yaw; with ``objective="kicked"`` only the DoF a kick perturbs directly,
+    :data:`KICKED_DOF`) and over the loops, plus ``0.1`` times the largest ``t / slow_target`` of x
+    and y (a tie-breaker: the minimax of the fast DoFs is flat, and among its solutions the one that
+    also returns x and y sooner is preferred); x and y above ``slow_target`` add ``10 + t /
+    slow_target``. A DoF not restored within the horizon counts as restored at ``strokes +
+    slow_target``; an unstable loop scores ``1000 + rho``, worse than any stable one.
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    worst = 0.0
+    slow = 0.0
+    penalty = 0.0
+    table = {}
+    for i, loop in enumerate(loops):
+        rho = loop.spectral_radius(G_pos, G_att)
+        if not rho < 1.0:
+            return 1000.0 + rho, table
+        for name, s0 in kicks.items():
+            r = restoring_times(loop.response(G_pos, G_att, s0, strokes,
+                                              attitude_reference=attitude_reference).metrics)
+            if i == 0:
+                table[name] = r
+            for dof, t in r.items():
+                t = strokes + slow_target if t is None else t
+                if dof in SLOW_DOFS:
+                    slow = max(slow, t / slow_target)
+                    if t > slow_target:
+                        penalty = max(penalty, 10.0 + t / slow_target)
+                elif objective == "all" or KICKED_DOF.get(name) == dof:
+                    worst = max(worst, t / fast_target)
+    return worst + 0.1 * slow + penalty, table
+
+
 @dataclasses.dataclass(frozen=True)
 class SampledDesign:
     """Result of :func:`design_sampled`.
 
-    k, tau : (4,) modal gains; indirect : (k_x, tau_x, k_y, tau_y) in our axes; K_position, K_rate :
-    (4, 4); spectral_radius; restoring : {kick: {dof: strokes}} on the nominal sampled loop;
-    objective; evaluations.
+    k, tau : (4,) modal gains (1/time^2, time); indirect : (k_x, tau_x, k_y, tau_y) in our axes;
+    K_position, K_rate : (4, 4) of eq. 5.29; prediction : :func:`predict` on the nominal loop;
+    objective, start_objective : of :func:`evaluate_gains`; evaluations; settings.
     """
 
     k: np.ndarray
@@ -419,88 +463,67 @@ class SampledDesign:
     indirect: tuple
     K_position: np.ndarray
     K_rate: np.ndarray
-    spectral_radius: float
-    restoring: dict
+    prediction: dict
     objective: float
+    start_objective: float
     evaluations: int
-    effect_scales: tuple
+    settings: dict
 
 
-def _modal_matrices(W, P, k, tau):
-    WiPi = np.linalg.solve(W, np.linalg.inv(P))
+def modal_matrices(W, P, k, tau) -> tuple[np.ndarray, np.ndarray]:
+    """``K_position = W^-1 P^-1 diag(k) P``, ``K_rate = W^-1 P^-1 diag(k tau) P`` (eq. 5.29)."""
+    WiPi = np.linalg.solve(np.asarray(W, float), np.linalg.inv(np.asarray(P, float)))
     return WiPi @ np.diag(k) @ P, WiPi @ np.diag(np.asarray(k) * np.asarray(tau)) @ P
 
 
-def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
-                   fast_target: float = 10.0, slow_target: float = 100.0,
-                   attitude_reference=None) -> tuple[float, dict]:
-    """Objective of :func:`design_sampled` and the restoring times on the first loop.
-
-    Objective: the largest ``t_fast / fast_target`` and ``t_slow / slow_target`` over kicks, DoFs
-    and loops (a DoF not restored within the horizon counts ``strokes / target + 1``; an unstable
-    loop ``100 + 10 rho``, worse than any stable one).
-    """
-    worst = 0.0
-    table = {}
-    for i, loop in enumerate(loops):
-        rho = loop.spectral_radius(G_pos, G_att)
-        if not rho < 1.0:
-            return 100.0 + 10.0 * rho, table
-        for name, s0 in kicks.items():
-            r = restoring_times(loop.response(G_pos, G_att, s0, strokes,
-                                              attitude_reference=attitude_reference).metrics)
-            if i == 0:
-                table[name] = r
-            for dof, t in r.items():
-                target = fast_target if dof in FAST_DOFS else slow_target
-                v = strokes / target + 1.0 if t is None else t / target
-                worst = max(worst, v)
-    return worst, table
-
-
 def design_sampled(model: LinearHover, W, P, *, k0, tau0, indirect0, rate_delay_strokes: int = 1,
-                   position_delay_strokes: int = 1, effect_scales: Sequence[float] = (1.0,),
-                   strokes: int = 150, seed: int = 1, maxfevals: int = 2500, sigma0: float = 0.3,
-                   attitude: str = "absolute", verbose: bool = False) -> SampledDesign:
-    """CMA-ES over ``log |k_i|, log tau_i`` (direct modes) and ``log |k_x|, log tau_x, log |k_y|,
-    log tau_y`` (indirect; signs kept from ``indirect0``) from the starting gains, minimising
-    :func:`evaluate_gains` over the six small kicks and the loops with the given effect scalings.
+                   position_delay_strokes: int = 1, objective: str = "all",
+                   effect_scales: Sequence[float] = (1.0,), strokes: int = 150, seed: int = 1,
+                   maxfevals: int = 3000, sigma0: float = 0.3) -> SampledDesign:
+    """Gains of the modal direct loop and the indirect loop for the sampled loop (module docstring).
+
+    CMA-ES (``cma``, seeded: the same arguments give the same gains) over ``log k_i, log tau_i``
+    (the four modes of eq. 5.28) and ``log |k_x|, log tau_x, log |k_y|, log tau_y`` (eq. 5.32, the
+    signs of ``indirect0`` kept), started from ``(k0, tau0, indirect0)`` (e.g. the continuous-time
+    design), minimising :func:`evaluate_gains` over the six small kicks of :data:`KICKS` on the
+    loops with the given scalings of the effect matrix.
     """
     import cma
 
     W, P = np.asarray(W, float), np.asarray(P, float)
     k0, tau0 = np.asarray(k0, float), np.asarray(tau0, float)
     ind0 = np.asarray(indirect0, float)
+    if np.any(k0 <= 0) or np.any(tau0 <= 0) or ind0[1] <= 0 or ind0[3] <= 0 or ind0[0] == 0 or ind0[2] == 0:
+        raise ValueError("starting gains must have k_i > 0, tau_i > 0, k_x, k_y != 0 and tau_x, tau_y > 0")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     sx, sy = math.copysign(1.0, ind0[0]), math.copysign(1.0, ind0[2])
     loops = [SampledLoop(model, rate_delay_strokes, position_delay_strokes, effect_scale=e, substeps=5)
              for e in effect_scales]
     kicks = {name: model.kick_state(name) for name in KICKS}
 
     def unpack(z):
-        k = np.exp(z[0:4])
-        tau = np.exp(z[4:8])
-        ind = (sx * math.exp(z[8]), math.exp(z[9]), sy * math.exp(z[10]), math.exp(z[11]))
-        return k, tau, ind
+        return (np.exp(z[0:4]), np.exp(z[4:8]),
+                (sx * math.exp(z[8]), math.exp(z[9]), sy * math.exp(z[10]), math.exp(z[11])))
 
     def f(z):
         k, tau, ind = unpack(z)
-        Kp, Kd = _modal_matrices(W, P, k, tau)
+        Kp, Kd = modal_matrices(W, P, k, tau)
         Gp, Ga = loop_gains_matrices(Kp, Kd, ind)
-        return evaluate_gains(loops, Gp, Ga, kicks, strokes,
-                              attitude_reference=ind if attitude == "tracking" else None)[0]
+        return evaluate_gains(loops, Gp, Ga, kicks, strokes, objective=objective)[0]
 
     z0 = np.concatenate([np.log(k0), np.log(tau0), [math.log(abs(ind0[0])), math.log(ind0[1]),
                                                      math.log(abs(ind0[2])), math.log(ind0[3])]])
-    es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed, "maxfevals": maxfevals, "verbose": -9 if not verbose else 1})
+    start = f(z0)
+    es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": int(seed), "maxfevals": int(maxfevals), "verbose": -9})
     es.optimize(f)
-    z = es.result.xbest
+    z, best = (es.result.xbest, float(es.result.fbest)) if es.result.fbest < start else (z0, start)
     k, tau, ind = unpack(z)
-    Kp, Kd = _modal_matrices(W, P, k, tau)
-    Gp, Ga = loop_gains_matrices(Kp, Kd, ind)
-    nominal = SampledLoop(model, rate_delay_strokes, position_delay_strokes)
-    obj, table = evaluate_gains([nominal], Gp, Ga, kicks, strokes,
-                                attitude_reference=ind if attitude == "tracking" else None)
-    return SampledDesign(k=k, tau=tau, indirect=ind, K_position=Kp, K_rate=Kd,
-                         spectral_radius=nominal.spectral_radius(Gp, Ga), restoring=table,
-                         objective=float(es.result.fbest), evaluations=int(es.result.evaluations),
-                         effect_scales=tuple(float(e) for e in effect_scales))
+    Kp, Kd = modal_matrices(W, P, k, tau)
+    pred = predict(model, Kp, Kd, ind, rate_delay_strokes, position_delay_strokes, strokes)
+    settings = {"rate_delay_strokes": int(rate_delay_strokes), "position_delay_strokes": int(position_delay_strokes),
+                "objective": objective, "effect_scales": [float(e) for e in effect_scales], "strokes": int(strokes),
+                "seed": int(seed), "maxfevals": int(maxfevals), "sigma0": float(sigma0)}
+    return SampledDesign(k=k, tau=tau, indirect=tuple(float(v) for v in ind), K_position=Kp, K_rate=Kd,
+                         prediction=pred, objective=best, start_objective=float(start),
+                         evaluations=int(es.result.evaluations), settings=settings)

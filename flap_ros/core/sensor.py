@@ -18,16 +18,21 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
 3. Attitude for the proportional term: the integral of the *sensed* (delayed, noisy, biased) rate,
    trapezoidal between successive samples (exact for piecewise-linear rates), two ways:
 
-   - ``theta_B`` (``attitude_integration = 'per_axis'``, the default): the per-axis integral
-     ``theta_B(t) = int w_s dt``. This is what the thesis does: by eq. 5.16 at hover
+   - ``theta_B`` (``attitude_integration = 'per_axis'``): the per-axis integral
+     ``theta_B(t) = int w_s dt``. This is what the thesis writes: by eq. 5.16 at hover
      (chi = pi/4) the body-rate components are ``(rho' - psi'/sqrt2, chi', psi'/sqrt2)`` (thesis body
-     axes), and the direct loop's generalised positions (eq. 5.29) are exactly their integrals. The
-     controller's gains are designed for these coordinates, so the default keeps them.
-   - ``q_WB`` (``'quaternion'``): the attitude quaternion integrated from the initial attitude
-     ``q_WB0`` with ``q_k = q_{k-1} (x) exp(w_mid dt / 2)`` (body-frame rate, eq. 2.40; exact for a rate
-     constant over the sample), and ``attitude_B = log(q_WB0^-1 (x) q_WB)`` its rotation vector. It
-     agrees with ``theta_B`` to second order in the angle and stays a proper rotation for large
-     perturbations (per-axis integrals do not commute; the thesis notes the limitation in 5.3.3).
+     axes), and the direct loop's generalised positions (eq. 5.29) are exactly their integrals.
+   - ``q_WB`` (``'quaternion'``, the default): the attitude quaternion integrated from the initial
+     attitude ``q_WB0`` with ``q_k = q_{k-1} (x) exp(w_mid dt / 2)`` (body-frame rate, eq. 2.40; exact
+     for a rate constant over the sample), and ``attitude_B = log(q_WB0^-1 (x) q_WB)`` its rotation
+     vector. It agrees with ``theta_B`` to second order in the angle (the gains, designed on the
+     linearised model, see the same coordinates) and stays a proper rotation for large perturbations:
+     per-axis integrals do not commute (the thesis notes the limitation in 5.3.3), and after a
+     rotation about two axes they keep an attitude error for good. Measured in the closed loop
+     (shipped gains, ``run_closed_loop``, deviation from the unperturbed hover): after ``kick_vy``
+     the per-axis estimate leaves x displaced by 100 % of its peak for good, the quaternion one lets it
+     return to 0.7 %; after ``kick_vy_large`` and ``kick_wx_large`` yaw returns only with the
+     quaternion estimate, and ``kick_wz_large`` recovers only with it.
 
    Both are always computed and reported; :attr:`SensorReading.attitude_B_rad` is the one the
    configuration selects, and ``heading_W_rad`` (yaw of the estimate, for the indirect loop's heading
@@ -189,7 +194,7 @@ class SensorConfig:
     rate_bias_rad_s: tuple[float, float, float] = field_spec((0.0, 0.0, 0.0))
     rate_bias_walk_rad_s_per_sqrt_s: tuple[float, float, float] = field_spec((0.0, 0.0, 0.0),
                                                                              nonnegative=True)
-    attitude_integration: Literal["per_axis", "quaternion"] = "per_axis"
+    attitude_integration: Literal["per_axis", "quaternion"] = "quaternion"
     position_delay_strokes: float | None = field_spec(None, nonnegative=True)
     position_delay_s: float | None = field_spec(None, nonnegative=True)
     position_noise_sigma_m: tuple[float, float, float] = field_spec((0.0, 0.0, 0.0), nonnegative=True)

@@ -65,3 +65,22 @@ def test_bad_baselines_are_rejected_with_a_reason():
     partial = PoseSeries(t, {"x": np.zeros_like(t)})
     with pytest.raises(ValueError, match="lacks z, roll, pitch"):
         subtract_baseline(flight, partial)
+
+
+def test_euler_angles_stay_continuous_through_the_pitch_singularity():
+    """A pure nose-up rotation of the 45 deg nose-up body past the vertical and back: REP-103 folds
+    pitch back at -90 deg and flips roll and yaw by pi; the continued angles do not."""
+    from flap_ros.analysis.bag_metrics import continuous_euler
+    from flap_ros.core import frames
+
+    pitch = -np.radians(45.0) - np.radians(70.0) * np.sin(np.linspace(0.0, np.pi, 401))   # to -115 deg
+    R = np.stack([frames.rot_z(0.01) @ frames.rot_y(p) @ frames.rot_x(0.02) for p in pitch])
+    raw = frames.quat_to_euler_rpy(np.stack([frames.R_to_quat(r) for r in R]))
+    assert np.abs(raw[:, 0]).max() > 3.0                          # the folded representation flips
+    c = continuous_euler(raw)
+    assert np.allclose(c[:, 1], pitch, atol=1e-9)
+    assert np.allclose(c[:, 0], 0.02, atol=1e-9) and np.allclose(c[:, 2], 0.01, atol=1e-9)
+    # the same attitudes: each continued triple gives the original rotation
+    for k in (0, 150, 200, 400):
+        q = frames.euler_rpy_to_quat(*c[k])
+        assert np.allclose(frames.quat_to_R(q), R[k], atol=1e-9)

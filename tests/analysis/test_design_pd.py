@@ -76,13 +76,38 @@ def test_closed_loop_criterion_gives_the_triple_pole_and_restores_slower(result)
 
 
 def test_shipped_gains_are_what_the_pipeline_computes(result):
-    shipped = load_controller_gains(REPO / "config" / "controller_gains.yaml")
+    """The shipped file is `flap-ros design pd --loop sampled` (its header says so): the modal structure
+    of the continuous-time design (P W K_position P^-1 and P W K_rate P^-1 diagonal, eq. 5.29), and the
+    sampled-loop prediction written in its header is what the model gives for it (re-running the
+    seeded CMA-ES here would need the 256-sample averager; the structure and the prediction are what
+    matter), better than the continuous-time design in that loop."""
+    import re
+
+    from flap_ros.analysis import modal_design as md
+    from flap_ros.analysis import sampled_loop as sl
+
+    path = REPO / "config" / "controller_gains.yaml"
+    shipped = load_controller_gains(path)
     assert shipped.layout == "six_dof" and shipped.state_convention == "body_flu"
-    assert np.allclose(np.array(shipped.direct.K_position), result["gains"]["direct"]["K_position"],
-                       rtol=1e-3, atol=1e-6)
-    assert np.allclose(np.array(shipped.direct.K_rate), result["gains"]["direct"]["K_rate"], rtol=1e-3, atol=1e-4)
-    assert np.isclose(shipped.indirect.x.k, result["gains"]["indirect"]["x"]["k"], rtol=1e-3)
+    assert "--loop sampled" in shipped.source and shipped.limits.desired_attitude_max_deg == 15.0
+    rep = result["report"]
+    D, W = np.array(rep["D"]), np.array(rep["W"])
+    _, P = md.diagonalise(D)
+    Kp, Kd = shipped.matrices()
+    for K in (Kp, Kd):
+        M = P @ W @ K @ np.linalg.inv(P)
+        assert np.abs(M - np.diag(np.diag(M))).max() < 2e-3 * np.abs(np.diag(M)).max()
+        assert np.all(np.diag(M) > 0)
     assert shipped.indirect.latency_strokes == 3.0
+    header = " ".join(path.read_text().splitlines()[:6])
+    fast, slow = (float(v) for v in re.search(r"z/roll/pitch/yaw ([\d.]+) strokes, of x/y ([\d.]+) strokes",
+                                                header).groups())
+    model = sl.linear_hover_model(CycleAverager.from_insect(n_samples=256))
+    pred = sl.predict(model, Kp, Kd, shipped.indirect_gains())
+    assert pred["worst_fast_strokes"] == pytest.approx(fast, abs=0.1)
+    assert pred["worst_slow_strokes"] == pytest.approx(slow, abs=0.1)
+    cont = rep["sampled_loop"]
+    assert pred["worst_fast_strokes"] < 0.6 * cont["worst_fast_strokes"]
 
 
 def test_cli_writes_a_file_the_controller_accepts(tmp_path):
@@ -111,3 +136,24 @@ def test_gains_file_bounds_the_desired_attitude_and_reports_the_sampled_loop(res
     assert "limits" not in unbounded["gains"]
     with pytest.raises(ValueError, match="desired_attitude_max_deg"):
         design_pd(CycleAverager.from_insect(n_samples=128), desired_attitude_max_deg=120.0)
+
+
+def test_design_pd_loop_sampled_writes_a_loadable_file(tmp_path, capsys):
+    from flap_ros.cli import main
+    from flap_ros.core.controller import load_controller_gains
+
+    out = tmp_path / "g.yaml"
+    rc = main(["design", "pd", "--loop", "sampled", "--evaluations", "30", "--samples", "128", "--out", str(out),
+               "--json"])
+    assert rc == 0
+    import json
+    r = json.loads(capsys.readouterr().out)
+    sm, c = r["report"]["sampled"], r["report"]["continuous"]
+    assert sm["objective"] <= sm["start_objective"]
+    assert sm["settings"]["objective"] == "all" and sm["settings"]["seed"] == 1
+    g = load_controller_gains(out)
+    assert g.limits.desired_attitude_max_deg == 15.0
+    assert "--loop sampled" in g.source and "--loop sampled" in out.read_text().splitlines()[2]
+    assert set(c["restoring_strokes"]) == set(sm["restoring_strokes"])
+    rc = main(["design", "pd", "--loop", "sampled", "--delay-strokes", "1.5"])
+    assert rc != 0 and "whole-stroke" in capsys.readouterr().err

@@ -119,14 +119,14 @@ def test_bad_delays_are_rejected_with_the_name(model):
         model.kick_state("kick_q")
 
 
-def _nonlinear_restoring(names, strokes=150):
+def _nonlinear_restoring(names, gains, strokes=150):
     """Restoring times of the nodes' closed loop (run_closed_loop), perturbed run minus hover."""
     from flap_ros.analysis.bag_metrics import PoseSeries, dof_metrics
     from flap_ros.core.closed_loop import run_closed_loop
     from flap_ros.core.frames import quat_to_euler_rpy
 
     def pose(name, n=None):
-        r = run_closed_loop(name, strokes=n)
+        r = run_closed_loop(name, strokes=n, gains=gains)
         t = r.t_ns / 1e9
         keep = np.concatenate([[True], np.diff(t) > 0])
         x = r.x[keep]
@@ -138,30 +138,31 @@ def _nonlinear_restoring(names, strokes=150):
     for name in names:
         r, t, v = pose(name)
         _, tb, vb = pose("hover", len(r.commands))
-        n = min(len(t), len(tb))
-        d = {k: v[k][:n] - vb[k][:n] for k in v}
-        m = dof_metrics(PoseSeries(t[:n], d), t_perturbation_s=60 * r.period_s, stroke_period_s=r.period_s)
+        m = dof_metrics(PoseSeries(t, v), t_perturbation_s=60 * r.period_s, stroke_period_s=r.period_s,
+                        baseline=PoseSeries(tb, vb))
         out[name] = {k: m[k]["t_restore_strokes"] for k in m}
     return out
 
 
-def test_prediction_matches_the_nonlinear_loop_for_small_kicks(model):
-    """The linear sampled loop is the small-perturbation limit of the nodes' loop: with the shipped
-    gains its restoring times of the kicked DoF agree with the nonlinear simulation (measured 42.1 vs
-    44.0 strokes for z after kick_vz, 34.6 vs 37.0 for pitch after kick_wy)."""
-    from flap_ros.core.controller import load_controller_gains
+def test_prediction_matches_the_nonlinear_loop_for_small_kicks(model, averager):
+    """The linear sampled loop is the small-perturbation limit of the nodes' loop: for the gains of the
+    continuous-time design its restoring times of the kicked DoF agree with the nonlinear simulation
+    (measured: z after kick_vz 42.1 predicted vs 43.7, pitch after kick_wy 34.6 vs 36.6 strokes), and it
+    sees what that design's own model misses: in the loop the nodes run it is far slower than the 8-10
+    strokes the design promised."""
+    from flap_ros.analysis.design_pd import design_pd
+    from flap_ros.core.config import from_mapping
+    from flap_ros.core.controller import ControllerGains
 
-    g = load_controller_gains()
+    g = from_mapping(ControllerGains, design_pd(averager)["gains"], source="design_pd")
     Kp, Kd = g.matrices()
     pred = sl.predict(model, Kp, Kd, g.indirect_gains())
-    nl = _nonlinear_restoring(["kick_vz", "kick_wy"])
+    nl = _nonlinear_restoring(["kick_vz", "kick_wy"], g)
     for kick, dof in (("kick_vz", "z"), ("kick_wy", "pitch")):
         p, n = pred["restoring_strokes"][kick][dof], nl[kick][dof]
         assert p is not None and n is not None
-        assert p == pytest.approx(n, rel=0.2), (kick, dof, p, n)
-    # and it sees what the continuous-time design misses: the sampled loop is far slower than the
-    # 8-10 strokes that design promised
-    assert pred["worst_fast_strokes"] > 20
+        assert p == pytest.approx(n, rel=0.15), (kick, dof, p, n)
+    assert pred["worst_fast_strokes"] > 30
 
 
 def test_design_sampled_improves_its_objective(model):
@@ -182,7 +183,12 @@ def test_design_sampled_improves_its_objective(model):
     Gp, Ga = sl.loop_gains_matrices(des.K_position, des.K_rate, ind)
     start = sl.evaluate_gains([loop], Gp, Ga, kicks, 150)[0]
     res = sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, maxfevals=120, seed=3)
-    assert res.objective < start
-    assert res.spectral_radius < 1
+    assert res.objective < start and res.start_objective == pytest.approx(start)
+    assert res.prediction["spectral_radius"] < 1
     Kp, Kd = res.K_position, res.K_rate
     assert np.allclose(np.linalg.solve(W, np.linalg.inv(P)) @ np.diag(res.k) @ P, Kp)
+    # seeded: the same arguments give the same gains
+    again = sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, maxfevals=120, seed=3)
+    assert np.array_equal(again.K_position, res.K_position)
+    with pytest.raises(ValueError, match="objective must be one of"):
+        sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, objective="best")
