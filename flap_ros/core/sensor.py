@@ -32,7 +32,7 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
      (shipped gains, ``run_closed_loop``, deviation from the unperturbed hover): after ``kick_vy``
      the per-axis estimate leaves x displaced by 100 % of its peak for good, the quaternion one lets it
      return to 0.7 %; after ``kick_vy_large`` and ``kick_wx_large`` yaw returns only with the
-     quaternion estimate, and ``kick_wz_large`` recovers only with it.
+     quaternion estimate, and after ``kick_wz_large`` every DoF returns only with it.
 
    Both are always computed and reported; :attr:`SensorReading.attitude_B_rad` is the one the
    configuration selects, and ``heading_W_rad`` (yaw of the estimate, for the indirect loop's heading

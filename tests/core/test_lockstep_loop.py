@@ -240,3 +240,40 @@ def test_closed_loop_is_deterministic_and_holds_hover():
     c = run_closed_loop(sc, seed=6)                 # another sensor-noise stream
     assert not np.array_equal(a.commands, c.commands)
     assert np.all(np.abs(a.x[:, 0:3]) < 0.01)
+
+
+def _estimate_errors(t_kick_s=None, strokes=4):
+    """Attitude-estimate error vectors (log(q_true^-1 q_est), rad) at every sample, zero sensor delay."""
+    from flap_ros.core.params import load_insect
+    from flap_ros.core.physics_stepper import PhysicsStepper
+    from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
+
+    stepper = PhysicsStepper.from_insect(load_insect(), samples_per_stroke=10)
+    T = stepper.period_s
+    sensor = LoopSensor(SensorConfig(rate_delay_strokes=0.0, position_delay_strokes=0.0), T,
+                        publish_every_sample=True)
+    x = stepper.x
+    sensor.on_state(0, x[0:3], x[3:7], x[7:10], x[10:13])
+    if t_kick_s is not None:
+        assert stepper.add_kick(t_kick_s, [0.0, 0.0, 0.0], [5.0, 0.0, 0.0], "body")[0] is None
+    out = {}
+    for n in range(strokes):
+        res = stepper.integrate_stroke(np.zeros(5))
+        for t_ns, xs in zip(sample_stamps_ns(res.t_s, n, T), res.x):
+            w = sensor.on_state(int(t_ns), xs[0:3], xs[3:7], xs[7:10], xs[10:13])
+            out[int(t_ns)] = quat_log(quat_mul(quat_conj(xs[3:7]), w.q_WB))
+    return T, stepper.step_s, out
+
+
+@pytest.mark.parametrize("at_step", [0, 37])          # at a stroke boundary, and between two samples
+def test_attitude_estimate_sees_a_kick_where_it_happens(at_step):
+    """The pre/post-kick samples let the haltere's attitude integral follow an instantaneous rate jump:
+    the kick adds much less to the estimate's error (the flapping ripple's own trapezoid error is
+    there with or without it) than the dw dt / 2 = 1.8e-3 rad a ramp over one sample interval would
+    (5 rad/s, 10 samples per stroke). Measured: 3e-5 / 2.0e-4 rad (kick on a sample / between two),
+    1.8e-3 / 7.2e-4 without the two samples."""
+    T, h, base = _estimate_errors()
+    _, _, kicked = _estimate_errors(2 * T + at_step * h)
+    common = [t for t in kicked if t in base and t > round((2 * T + at_step * h) * 1e9) + 1]
+    added = max(float(np.linalg.norm(kicked[t] - base[t])) for t in common[:10])   # the stroke after it
+    assert added < 3e-4, added
