@@ -1,17 +1,17 @@
 # Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design pd`; loaded by the
 # controller node (flap_ros/core/controller.py). Regenerate, do not edit.
-# `flap-ros design pd --loop sampled --objective all --evaluations 3000 --seed 1`: modal gains for the loop the
+# `flap-ros design pd --loop sampled --plant averaged --objective all --evaluations 3000 --seed 1`: modal gains for the loop the
 # nodes run (analysis/sampled_loop.py). Predicted there for the six small kicks: worst restoring time
 # of z/roll/pitch/yaw 22.7 strokes, of x/y 46.9 strokes (the continuous-time design: 52.7 strokes, 38.2 strokes).
 layout: six_dof
 state_convention: body_flu
 units: thesis_nondimensional
-source: 'flap-ros design pd --loop sampled (2026-12-14T21:40:10+00:00): modal structure (P, W) of the continuous-time
+source: 'flap-ros design pd --loop sampled (2026-12-14T21:56:24+00:00): modal structure (P, W) of the continuous-time
   design [hover trim residual |F|/W 6.7e-15, |M|/(W R) 7.3e-15; six-DoF linearization of the cycle-averaged CDAM
   (thesis) at the trimmed hover, 256 samples/wingbeat, step study converged; modal design by the restoring criterion,
   direct delay 1 stroke(s), indirect latency 3 strokes]; modal (k, tau) and indirect gains re-designed for the sampled
-  loop (per-stroke command, readings 1/1 stroke(s) old) by CMA-ES (seed 1, 3003 evaluations, objective ''all'');
-  predicted worst restoring time z/roll/pitch/yaw 22.7 strokes, x/y 46.9 strokes'
+  loop (per-stroke command, readings 1/1 stroke(s) old; plant ''averaged'') by CMA-ES (seed 1, 3003 evaluations,
+  objective ''all''); predicted worst restoring time z/roll/pitch/yaw 22.7 strokes, x/y 46.9 strokes'
 direct:
   K_position:
   - [1.1446999888516374, -7.9037319363653e-18, -0.02842951140099958, 2.938979839404335e-17]

@@ -76,6 +76,9 @@ def register(subparsers) -> None:
     d.add_argument("--objective", choices=("all", "kicked"), default="all",
                    help="--loop sampled: minimise the worst restoring time of z/roll/pitch/yaw over every DoF of "
                         "the six small kicks (all) or of the DoF each kick perturbs (kicked); x/y <= 100 strokes")
+    d.add_argument("--plant", choices=("identified", "averaged", "both"), default="averaged",
+                   help="--loop sampled: linear plant: the cycle-averaged model with a zero-order hold (default), the "
+                        "per-stroke map identified from the nodes' own physics, or both (worst of the two)")
     d.add_argument("--evaluations", type=int, default=3000, help="--loop sampled: CMA-ES evaluations (default 3000)")
     d.add_argument("--seed", type=int, default=1, help="--loop sampled: CMA-ES seed (default 1)")
     d.add_argument("--desired-attitude-max-deg", type=float, default=15.0,
@@ -319,7 +322,8 @@ def _pd(args) -> int:
                 return fail(f"--evaluations must be >= 1, got {args.evaluations}")
             res = design_pd_sampled(av, int(args.delay_strokes), int(args.vision_delay_strokes),
                                     objective=args.objective, evaluations=args.evaluations, seed=args.seed,
-                                    desired_attitude_max_deg=args.desired_attitude_max_deg or None)
+                                    desired_attitude_max_deg=args.desired_attitude_max_deg or None,
+                                    plant=args.plant)
         else:
             res = design_pd(av, delay_strokes=args.delay_strokes, vision_delay_strokes=args.vision_delay_strokes,
                             criterion=args.criterion,
@@ -336,8 +340,9 @@ def _pd(args) -> int:
                   "# controller node (flap_ros/core/controller.py). Regenerate, do not edit."]
         if "sampled" in rep:
             sm = rep["sampled"]
-            header += [f"# `flap-ros design pd --loop sampled --objective {sm['settings']['objective']} --evaluations "
-                       f"{sm['settings']['maxfevals']} --seed {sm['settings']['seed']}`: modal gains for the loop the",
+            header += [f"# `flap-ros design pd --loop sampled --plant {sm['settings']['plant']} --objective "
+                       f"{sm['settings']['objective']} --evaluations {sm['settings']['maxfevals']} --seed "
+                       f"{sm['settings']['seed']}`: modal gains for the loop the",
                        "# nodes run (analysis/sampled_loop.py). Predicted there for the six small kicks: worst restoring time",
                        f"# of z/roll/pitch/yaw {_fmt_strokes(sm['worst_fast_strokes'])}, of x/y "
                        f"{_fmt_strokes(sm['worst_slow_strokes'])} (the continuous-time design: "

@@ -124,16 +124,48 @@ def _strokes(v) -> str:
     return "not restored" if v is None else f"{v:.1f} strokes"
 
 
+PLANTS = ("identified", "averaged", "both")
+
+
+def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
+    """The linear plant of the sampled-loop design: ``averaged`` (default): the cycle-averaged
+    model, zero-order hold (:func:`~flap_ros.analysis.sampled_loop.linear_hover_model`);
+    ``identified``: the per-stroke map of the nodes' own physics at the hover controlled by
+    ``start_gains`` (:func:`flap_ros.analysis.sampled_loop.identified_stroke_map`).
+    The identified one also has the wing inertia and the command blending: it predicts the lateral
+    restoring times of the nonlinear loop within a few strokes where the averaged one is 5-10 short.
+    Measured in the nonlinear loop (deviation from the unperturbed hover), gains designed on it
+    restore the fast DoFs of the small kicks sooner (worst 29.0 strokes against 39.5) but leave x
+    and y after ``kick_wx`` unrestored within 150 strokes (x after ``kick_wx_large`` too), second-order
+    couplings neither linear plant has; ``both`` leaves x after ``kick_wz``. The shipped gains use
+    ``averaged``, whose design returns every DoF of every kick.
+    ``both``: the identified one, and the gains must also do on the averaged one (robust design).
+    Returns ``(model, also_models)``."""
+    from flap_ros.analysis import sampled_loop as sl
+    from flap_ros.core.config import from_mapping
+    from flap_ros.core.controller import ControllerGains
+
+    if plant == "averaged":
+        return sl.linear_hover_model(averager), ()
+    if plant in ("identified", "both"):
+        g = from_mapping(ControllerGains, start_gains, source="start gains")
+        ident = sl.identified_stroke_map(averager.insect, gains=g)
+        return ident, ((sl.linear_hover_model(averager),) if plant == "both" else ())
+    raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
+
+
 def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
                       objective: str = "all", evaluations: int = 3000, seed: int = 1,
-                      desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG) -> dict:
+                      desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG,
+                      plant: str = "averaged") -> dict:
     """The pipeline of :func:`design_pd`, then the gains re-designed for the sampled loop.
 
     The continuous-time design (sensor delay ``rate_delay_strokes``) is the starting point; its modal
     structure (``P``, ``W``) is kept and the four modal ``(k, tau)`` pairs and the indirect gains are
     chosen by :func:`flap_ros.analysis.sampled_loop.design_sampled` (CMA-ES, seeded) for the loop as
-    the nodes run it. Returns ``{"gains", "report"}`` like :func:`design_pd`, the report with
-    ``continuous`` (the starting design's sampled-loop prediction) and ``sampled`` (the result's).
+    the nodes run it, on the linear plant :func:`sampled_plant`. Returns ``{"gains", "report"}`` like
+    :func:`design_pd`, the report with ``continuous`` (the starting design's sampled-loop prediction)
+    and ``sampled`` (the result's).
     """
     from flap_ros.analysis import sampled_loop as sl
 
@@ -144,11 +176,11 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
     D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
     _, P = md.diagonalise(D)
     ind0 = (g["indirect"]["x"]["k"], g["indirect"]["x"]["tau"], g["indirect"]["y"]["k"], g["indirect"]["y"]["tau"])
-    model = sl.linear_hover_model(averager)
+    model, also = sampled_plant(averager, plant, g)
     res = sl.design_sampled(model, W, P, k0=[m["k"] for m in rep["modes"]], tau0=[m["tau"] for m in rep["modes"]],
                             indirect0=ind0, rate_delay_strokes=rate_delay_strokes,
                             position_delay_strokes=position_delay_strokes, objective=objective,
-                            seed=seed, maxfevals=evaluations)
+                            seed=seed, maxfevals=evaluations, also_models=also)
     start = sl.predict(model, np.asarray(g["direct"]["K_position"]), np.asarray(g["direct"]["K_rate"]), ind0,
                        rate_delay_strokes, position_delay_strokes)
     kx, tx, ky, ty = res.indirect
@@ -158,7 +190,8 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
     gains["source"] = (
         f"flap-ros design pd --loop sampled ({stamp}): modal structure (P, W) of the continuous-time design "
         f"[{g['source'].split(': ', 1)[1]}]; modal (k, tau) and indirect gains re-designed for the sampled loop "
-        f"(per-stroke command, readings {rate_delay_strokes}/{position_delay_strokes} stroke(s) old) by CMA-ES "
+        f"(per-stroke command, readings {rate_delay_strokes}/{position_delay_strokes} stroke(s) old; plant "
+        f"'{plant}') by CMA-ES "
         f"(seed {seed}, {res.evaluations} evaluations, objective '{objective}'); predicted worst restoring time "
         f"z/roll/pitch/yaw {_strokes(pr['worst_fast_strokes'])}, x/y {_strokes(pr['worst_slow_strokes'])}")
     gains["direct"] = {"K_position": res.K_position.tolist(), "K_rate": res.K_rate.tolist(),
@@ -170,5 +203,5 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
     report["continuous"] = start
     report["sampled"] = dict(pr, k=res.k.tolist(), tau=res.tau.tolist(), indirect=list(res.indirect),
                              objective=res.objective, start_objective=res.start_objective,
-                             evaluations=res.evaluations, settings=res.settings)
+                             evaluations=res.evaluations, settings=dict(res.settings, plant=plant))
     return {"gains": gains, "report": report}

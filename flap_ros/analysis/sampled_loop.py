@@ -36,7 +36,15 @@ the attitude and rate channels and ``d_pos`` strokes before for the vision-like 
 
     u_n = -(G_pos s_{n - d_pos} + G_att s_{n - d_rate})
 
-Closed loop on ``(s_n, s_{n-1}, ..., s_{n-d})``: its spectral radius ``rho`` (< 1 stable; the
+The plant can also be identified from the nonlinear simulation itself (:func:`identified_stroke_map`,
+:class:`StrokeMap`): the per-stroke map ``s_{n+1} = Ad s_n + B0 u_n + B1 u_{n-1}`` of the nodes'
+integrator at the controlled hover by central differences, with the wing inertia, the forces within
+the stroke and the blending of each command from the previous one over 0.1 T, which the
+cycle-averaged model leaves out. For the shipped gains it predicts the lateral restoring times of the
+recorded runs within about two strokes where the averaged model is 5-10 strokes short (roll after
+``kick_wx`` 27.5 predicted, 28.5 flown; averaged 19.6); the longitudinal ones agree for both.
+
+Closed loop on ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``: its spectral radius ``rho`` (< 1 stable; the
 equivalent closed-loop time constant is ``-1 / ln rho`` strokes) and the responses to the scenario
 kicks (velocity kick in W, angular-velocity kick in B, applied at ``n = 0`` after a steady hover),
 sampled within strokes (exact ZOH propagation) and mapped to the six DoF the bag analysis uses
@@ -67,7 +75,7 @@ from flap_ros.core import frames as F
 
 __all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
            "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
-           "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES"]
+           "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES", "StrokeMap", "identified_stroke_map"]
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -200,6 +208,136 @@ def _kin(lin, u):
     return commanded_kinematics(lin.hover, u)
 
 
+@dataclasses.dataclass(frozen=True)
+class StrokeMap:
+    """Per-stroke linear map of the *nonlinear* simulation at the controlled hover (identified).
+
+    ``s_{n+1} = Ad s_n + B0 u_n + B1 u_{n-1}`` (the physics blends each stroke's command in from the
+    previous one over the first 0.1 T) and, at the samples within the stroke,
+    ``s(n T + j T / m) = Phi_j s_n + G0_j u_n + G1_j u_{n-1}``: ``sub[j] = (Phi_j, G0_j, G1_j)``,
+    ``j = 0..m``. States and units as :class:`LinearHover` (nondimensional), inputs in rad.
+
+    Attributes
+    ----------
+    sub : list of (Phi, G0, G1)
+    t_stroke, length_m, velocity_m_s : float
+    R_WB0 : (3, 3)
+        Attitude at the linearisation point.
+    reference_stroke : int
+        Stroke of the controlled hover run the map is taken at.
+    rel_change : float
+        Relative change of the map when the finite-difference steps are halved.
+    """
+
+    sub: list
+    t_stroke: float
+    length_m: float
+    velocity_m_s: float
+    R_WB0: np.ndarray
+    reference_stroke: int
+    rel_change: float
+
+    time_s = LinearHover.time_s
+    kick_state = LinearHover.kick_state
+    euler_jacobian = LinearHover.euler_jacobian
+
+
+def identified_stroke_map(insect=None, reference_stroke: int = 60, samples_per_stroke: int = 10,
+                          h_state: float = 1e-4, h_input: float = 1e-3, gains=None) -> StrokeMap:
+    """Central-difference per-stroke map of the nodes' physics (:class:`StrokeMap`).
+
+    The linearisation point is the state at the start of stroke ``reference_stroke`` of the
+    controlled ``hover`` scenario (:func:`flap_ros.core.closed_loop.run_closed_loop` with ``gains``,
+    default the shipped ones) and its last command; each of the 12 states (nondimensional step
+    ``h_state``) and each command of this and of the previous stroke (``h_input`` rad) is perturbed
+    both ways and one stroke integrated by :class:`flap_ros.core.physics_stepper.PhysicsStepper`,
+    the same integrator the physics node runs (wing inertia, the within-stroke forces, the command
+    blending: everything the cycle-averaged :func:`linear_hover_model` leaves out). The steps are
+    halved once to report the finite-difference change.
+    """
+    from flap_ros.core import frames as Fr
+    from flap_ros.core.closed_loop import run_closed_loop
+    from flap_ros.core.params import load_insect
+    from flap_ros.core.physics_stepper import PhysicsStepper
+    from flap_ros.core.sensor import quat_conj, quat_exp, quat_log, quat_mul
+
+    if insect is None or not hasattr(insect, "morphology"):
+        insect = load_insect(insect)
+    if int(reference_stroke) < 1:
+        raise ValueError(f"reference_stroke must be >= 1, got {reference_stroke!r}")
+    ref = run_closed_loop("hover", strokes=int(reference_stroke), insect=insect, gains=gains,
+                          samples_per_stroke=samples_per_stroke)
+    if ref.divergence is not None:
+        raise ValueError(f"the controlled hover diverged before stroke {reference_stroke}: {ref.divergence}")
+    x_ref = ref.x[-1].copy()
+    u_ref = ref.commands[-1].copy()
+    u_prev_ref = ref.commands[-2].copy() if len(ref.commands) > 1 else np.zeros(5)
+    m = insect.morphology
+    L, U = float(m.mean_chord_m), float(m.reference_velocity_m_s)
+    Tu = L / U
+    q0 = x_ref[3:7]
+    R0 = Fr.quat_to_R(q0)
+
+    def full(ds):
+        x = x_ref.copy()
+        x[0:3] += ds[0:3] * L
+        q = quat_mul(q0, quat_exp(ds[3:6]))
+        x[3:7] = q
+        vW = R0 @ x_ref[7:10] + ds[6:9] * U
+        x[7:10] = Fr.quat_to_R(q).T @ vW
+        x[10:13] = x_ref[10:13] + ds[9:12] / Tu
+        return x
+
+    def reduced(xs, xb):
+        out = np.zeros(12)
+        out[0:3] = (xs[0:3] - xb[0:3]) / L
+        out[3:6] = quat_log(quat_mul(quat_conj(xb[3:7]), xs[3:7]))
+        out[6:9] = (Fr.quat_to_R(xs[3:7]) @ xs[7:10] - Fr.quat_to_R(xb[3:7]) @ xb[7:10]) / U
+        out[9:12] = (xs[10:13] - xb[10:13]) * Tu
+        return out
+
+    def one_stroke(x0, u, u_prev):
+        st = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
+                                        max_attitude_deviation_rad=3.0)
+        st.x = np.array(x0, float)
+        st.stroke = int(reference_stroke)
+        st.u_prev = np.array(u_prev, float)
+        res = st.integrate_stroke(u)
+        return np.vstack([x0[None, :], res.x])          # samples j = 0..m
+
+    base = one_stroke(x_ref, u_ref, u_prev_ref)
+
+    def columns(hs, hi):
+        msub = base.shape[0]
+        Phi = np.zeros((msub, 12, 12))
+        G0 = np.zeros((msub, 12, 5))
+        G1 = np.zeros((msub, 12, 5))
+        for j in range(12):
+            e = np.zeros(12)
+            e[j] = hs
+            p, mm = one_stroke(full(e), u_ref, u_prev_ref), one_stroke(full(-e), u_ref, u_prev_ref)
+            for k in range(msub):
+                Phi[k, :, j] = (reduced(p[k], base[k]) - reduced(mm[k], base[k])) / (2 * hs)
+        for j in range(5):
+            e = np.zeros(5)
+            e[j] = hi
+            for G, args in ((G0, lambda d: (u_ref + d, u_prev_ref)), (G1, lambda d: (u_ref, u_prev_ref + d))):
+                p, mm = one_stroke(x_ref, *args(e)), one_stroke(x_ref, *args(-e))
+                for k in range(msub):
+                    G[k, :, j] = (reduced(p[k], base[k]) - reduced(mm[k], base[k])) / (2 * hi)
+        return Phi, G0, G1
+
+    Phi, G0, G1 = columns(h_state, h_input)
+    Phi2, G02, G12 = columns(h_state / 2, h_input / 2)
+    rel = max(float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+              for a, b in ((Phi[-1], Phi2[-1]), (G0[-1], G02[-1])))
+    sub = [(Phi2[k], G02[k], G12[k]) for k in range(Phi.shape[0])]
+    hover = insect.hover()
+    T = 1.0 / hover.frequency_hz / Tu
+    return StrokeMap(sub=sub, t_stroke=T, length_m=L, velocity_m_s=U, R_WB0=R0,
+                     reference_stroke=int(reference_stroke), rel_change=rel)
+
+
 # ------------------------------------------------------------------------------------------------
 # controller as matrices
 
@@ -258,16 +396,20 @@ class SampledLoop:
 
     Parameters
     ----------
-    model : LinearHover
+    model : LinearHover or StrokeMap
+        The continuous linear model (discretised here with a zero-order hold; the command of a stroke
+        acts from its start) or a per-stroke map identified from the nonlinear simulation
+        (:func:`identified_stroke_map`: its command blends in from the previous one, so it has an
+        input matrix for the previous command too).
     rate_delay_strokes, position_delay_strokes : int
         Sensor delays (whole strokes, >= 0).
     effect_scale : float
-        Factor on ``B`` (robustness studies: the nonlinear plant's effect differs from the Jacobian).
+        Factor on the input matrices (robustness studies).
     substeps : int
-        Samples per stroke of the responses.
+        Samples per stroke of the responses (a StrokeMap fixes its own).
     """
 
-    def __init__(self, model: LinearHover, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
+    def __init__(self, model, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
                  effect_scale: float = 1.0, substeps: int = 10):
         for name, d in (("rate_delay_strokes", rate_delay_strokes), ("position_delay_strokes", position_delay_strokes)):
             if int(d) != d or d < 0:
@@ -276,11 +418,16 @@ class SampledLoop:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.model = model
         self.d_rate, self.d_pos = int(rate_delay_strokes), int(position_delay_strokes)
-        self.substeps = int(substeps)
-        n, m = model.B.shape
-        B = model.B * float(effect_scale)
-        self._sub = [self._zoh(model.A, B, model.t_stroke * j / self.substeps) for j in range(self.substeps + 1)]
-        self.Ad, self.Bd = self._sub[-1]
+        e = float(effect_scale)
+        if isinstance(model, StrokeMap):
+            self.substeps = len(model.sub) - 1
+            self._sub = [(P, e * G0, e * G1) for P, G0, G1 in model.sub]
+        else:
+            self.substeps = int(substeps)
+            z = np.zeros_like(model.B)
+            self._sub = [self._zoh(model.A, model.B * e, model.t_stroke * j / self.substeps) + (z,)
+                         for j in range(self.substeps + 1)]
+        self.Ad, self.Bd, self.Bd_prev = self._sub[-1]
         self.J_euler = model.euler_jacobian()
 
     @staticmethod
@@ -292,15 +439,21 @@ class SampledLoop:
         return E[:n, :n], E[:n, n:]
 
     def closed_loop_matrix(self, G_pos, G_att) -> np.ndarray:
-        """One-stroke transition of ``(s_n, s_{n-1}, ..., s_{n-d})``, ``d = max(delays)``."""
+        """One-stroke transition of ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``, ``d = max(delays)``."""
         d = max(self.d_rate, self.d_pos)
         n = self.Ad.shape[0]
-        M = np.zeros((n * (d + 1), n * (d + 1)))
-        M[:n, :n] = self.Ad
-        M[:n, self.d_pos * n:(self.d_pos + 1) * n] -= self.Bd @ G_pos
-        M[:n, self.d_rate * n:(self.d_rate + 1) * n] -= self.Bd @ G_att
+        m = self.Bd.shape[1]
+        N = n * (d + 1)
+        M = np.zeros((N + m, N + m))
+        K = np.zeros((m, N))                       # u_n = K z
+        K[:, self.d_pos * n:(self.d_pos + 1) * n] -= G_pos
+        K[:, self.d_rate * n:(self.d_rate + 1) * n] -= G_att
+        M[:n, :N] = self.Bd @ K
+        M[:n, :n] += self.Ad
+        M[:n, N:] = self.Bd_prev
         for k in range(d):
             M[(k + 1) * n:(k + 2) * n, k * n:(k + 1) * n] = np.eye(n)
+        M[N:, :N] = K
         return M
 
     def spectral_radius(self, G_pos, G_att) -> float:
@@ -314,21 +467,24 @@ class SampledLoop:
         s = np.asarray(s0, float).copy()
         states = [s]
         us = []
+        u_prev = np.zeros(self.Bd.shape[1])
         for _ in range(int(strokes)):
             past = [s] + hist
             u = -(G_pos @ past[self.d_pos] + G_att @ past[self.d_rate])
             us.append(u)
             hist = past[:d]
-            s = self.Ad @ s + self.Bd @ u
+            s = self.Ad @ s + self.Bd @ u + self.Bd_prev @ u_prev
+            u_prev = u
             states.append(s)
         S = np.array(states)
-        U = np.array(us).reshape(-1, 5)
-        # within strokes: s(nT + jT/m) = Phi_j s_n + Gam_j u_n
+        U = np.array(us).reshape(-1, self.Bd.shape[1])
+        U_prev = np.vstack([np.zeros((1, U.shape[1])), U[:-1]])
+        # within strokes: s(nT + jT/m) = Phi_j s_n + Gam_j u_n + Gam'_j u_{n-1}
         m = self.substeps
         out = np.zeros((int(strokes) * m + 1, 12))
         for j in range(m):
-            Phi, Gam = self._sub[j]
-            out[j:-1:m] = S[:-1] @ Phi.T + U @ Gam.T
+            Phi, Gam, Gam1 = self._sub[j]
+            out[j:-1:m] = S[:-1] @ Phi.T + U @ Gam.T + U_prev @ Gam1.T
         out[-1] = S[-1]
         return out, U
 
@@ -479,14 +635,16 @@ def modal_matrices(W, P, k, tau) -> tuple[np.ndarray, np.ndarray]:
 def design_sampled(model: LinearHover, W, P, *, k0, tau0, indirect0, rate_delay_strokes: int = 1,
                    position_delay_strokes: int = 1, objective: str = "all",
                    effect_scales: Sequence[float] = (1.0,), strokes: int = 150, seed: int = 1,
-                   maxfevals: int = 3000, sigma0: float = 0.3) -> SampledDesign:
+                   maxfevals: int = 3000, sigma0: float = 0.3, also_models: Sequence = ()) -> SampledDesign:
     """Gains of the modal direct loop and the indirect loop for the sampled loop (module docstring).
 
     CMA-ES (``cma``, seeded: the same arguments give the same gains) over ``log k_i, log tau_i``
     (the four modes of eq. 5.28) and ``log |k_x|, log tau_x, log |k_y|, log tau_y`` (eq. 5.32, the
     signs of ``indirect0`` kept), started from ``(k0, tau0, indirect0)`` (e.g. the continuous-time
     design), minimising :func:`evaluate_gains` over the six small kicks of :data:`KICKS` on the
-    loops with the given scalings of the effect matrix.
+    loops with the given scalings of the effect matrix, of ``model`` and of every model in
+    ``also_models`` (the worst over all: gains robust to the difference between, e.g., the identified
+    and the cycle-averaged plant). The prediction reported is on ``model``.
     """
     import cma
 
@@ -498,8 +656,8 @@ def design_sampled(model: LinearHover, W, P, *, k0, tau0, indirect0, rate_delay_
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     sx, sy = math.copysign(1.0, ind0[0]), math.copysign(1.0, ind0[2])
-    loops = [SampledLoop(model, rate_delay_strokes, position_delay_strokes, effect_scale=e, substeps=5)
-             for e in effect_scales]
+    loops = [SampledLoop(mod, rate_delay_strokes, position_delay_strokes, effect_scale=e, substeps=5)
+             for mod in [model, *also_models] for e in effect_scales]
     kicks = {name: model.kick_state(name) for name in KICKS}
 
     def unpack(z):

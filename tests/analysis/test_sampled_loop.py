@@ -67,7 +67,8 @@ def test_zero_order_hold_of_a_double_integrator_is_exact():
     assert loop.Ad[2, 8] == pytest.approx(T, abs=1e-12)
     assert loop.Bd[2, 0] == pytest.approx(T * T / 2, abs=1e-12)
     assert loop.Bd[8, 0] == pytest.approx(T, abs=1e-12)
-    Phi, Gam = loop._sub[1]                       # a quarter stroke
+    Phi, Gam, Gam_prev = loop._sub[1]             # a quarter stroke
+    assert not Gam_prev.any()                     # the continuous model: a command acts from its stroke's start
     assert Gam[2, 0] == pytest.approx((T / 4) ** 2 / 2, abs=1e-12)
 
 
@@ -99,7 +100,7 @@ def test_one_channel_equals_the_scalar_recursion_and_the_matrix_power():
     ref = _scalar_recursion(lam, T, k, tau, 40)
     assert np.allclose(X[:, 2], ref, atol=1e-12)
     M = loop.closed_loop_matrix(Gp, Ga)
-    aug = np.concatenate([s0, np.zeros(12)])
+    aug = np.concatenate([s0, np.zeros(12), np.zeros(5)])     # (s_n, s_{n-1}, u_{n-1})
     assert np.allclose((np.linalg.matrix_power(M, 25) @ aug)[:12], X[25], atol=1e-12)
     # the channel's own four-state recursion (z, z', and their delayed copies) has its eigenvalues
     # among those of the full closed-loop matrix
@@ -192,3 +193,24 @@ def test_design_sampled_improves_its_objective(model):
     assert np.array_equal(again.K_position, res.K_position)
     with pytest.raises(ValueError, match="objective must be one of"):
         sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, objective="best")
+
+
+def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_loop(model):
+    """The per-stroke map identified from the nodes' integrator (wing inertia, within-stroke forces,
+    command blending) is linear at this step size and predicts the lateral restoring times of the
+    nonlinear loop with the shipped gains better than the cycle-averaged model (measured: roll after
+    kick_wx 27.5 identified, 19.6 averaged, 28.5 flown; yaw after kick_wz 12.0 / 13.9 / 12.6)."""
+    from flap_ros.core.controller import load_controller_gains
+
+    smap = sl.identified_stroke_map()
+    assert smap.rel_change < 1e-4 and len(smap.sub) == 11
+    assert np.allclose(smap.sub[0][0], np.eye(12)) and not smap.sub[0][1].any()
+    g = load_controller_gains()
+    Kp, Kd = g.matrices()
+    ident = sl.predict(smap, Kp, Kd, g.indirect_gains())["restoring_strokes"]
+    avg = sl.predict(model, Kp, Kd, g.indirect_gains())["restoring_strokes"]
+    flown = _nonlinear_restoring(["kick_wx"], g)["kick_wx"]
+    assert ident["kick_wx"]["roll"] == pytest.approx(flown["roll"], rel=0.1)
+    assert abs(ident["kick_wx"]["roll"] - flown["roll"]) < abs(avg["kick_wx"]["roll"] - flown["roll"])
+    with pytest.raises(ValueError, match="reference_stroke"):
+        sl.identified_stroke_map(reference_stroke=0)
