@@ -39,8 +39,10 @@ Longitudinal layout (eq. 5.15): ``q = (x, z, theta_y)``, rates ``(x', z', w_y)``
 
 Conventions
 -----------
-- Attitude coordinates are the body-axis components theta_B of the integrated body rate
-  (:mod:`flap_ros.core.sensor`), our body frame B (x head, y left, z dorsal; :mod:`flap_ros.core.frames`).
+- Attitude coordinates are the body-axis components theta_B of the attitude estimate integrated from
+  the sensed body rate, as a rotation vector from the start attitude (:mod:`flap_ros.core.sensor`:
+  the quaternion integral by default, equal to the per-axis integral to first order), our body frame
+  B (x head, y left, z dorsal; :mod:`flap_ros.core.frames`).
   In the thesis' body axes (x tail, y right, z dorsal: ours turned by pi about z, the reading used by
   ``config/bumblebee.yaml`` and :mod:`flap_ros.core.cdam`) eq. 5.16 gives
   ``(rho' - psi'/sqrt2, chi', psi'/sqrt2) = (-w_x, -w_y, w_z)``; the thesis' ground frame is ours turned
