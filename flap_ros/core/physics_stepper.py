@@ -417,12 +417,7 @@ class PhysicsStepper:
                 rows[int(a)] = (float(pre[0]), pre[1], pre[2], pre[3])
             extra.append((float(T_all[a]) + _JUMP_S, X_all[a], tau[a], aero[a]))
         out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
-        if not out:
-            z = np.zeros((0,))
-            return StrokeResult(n, z, np.zeros((0, X_all.shape[1])), np.zeros((0, 6)), np.zeros((0, 6)),
-                                pa if pa is not None else np.full(2, np.nan),
-                                pp if pp is not None else float("nan"), u.copy(), applied, [], [])
-        return StrokeResult(n, np.array([r[0] for r in out]), np.array([r[1] for r in out]),
-                            np.array([r[2] for r in out]), np.array([r[3] for r in out]),
+        col = lambda k, width: np.array([r[k] for r in out], float).reshape(-1, width)     # noqa: E731
+        return StrokeResult(n, col(0, 1)[:, 0], col(1, X_all.shape[1]), col(2, 6), col(3, 6),
                             pa if pa is not None else np.full(2, np.nan),
                             pp if pp is not None else float("nan"), u.copy(), applied, [], [])
