@@ -949,15 +949,12 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         report["perturbation"]["stroke"] = pert["t_s"] / T
     series["t_perturbation_s"] = pert["t_s"]
     if pose is not None:
+        measured = pose
         if baseline is not None:
-            base = _baseline_pose(baseline, tp["state"])
-            pose_d = subtract_baseline(pose, base)
+            measured = subtract_baseline(pose, _baseline_pose(baseline, tp["state"]))
             report["baseline"] = {"bag": str(getattr(baseline, "path", baseline)),
-                                  "overlap_s": [float(pose_d.t_s[0]), float(pose_d.t_s[-1])]}
-            series["baseline_values"] = {k: np.interp(pose.t_s, base.t_s, base.values[k]) for k in pose.values}
-            report["dofs"] = _dof_metrics_pose(pose_d, pert["t_s"], T, cycle_average, restore_fraction)
-        else:
-            report["dofs"] = _dof_metrics_pose(pose, pert["t_s"], T, cycle_average, restore_fraction)
+                                  "overlap_s": [float(measured.t_s[0]), float(measured.t_s[-1])]}
+        report["dofs"] = _dof_metrics_pose(measured, pert["t_s"], T, cycle_average, restore_fraction)
     else:
         omitted["dofs"] = why(tp["state"]) + " (nav_msgs/Odometry)"
     # per stroke
