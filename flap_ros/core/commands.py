@@ -171,20 +171,18 @@ def apply_limits(u, hover_amplitude_rad: float, limits: CommandLimits = CommandL
     if sat_l or sat_r:
         out[0] = 0.5 * (cl + cr) - Ph
         out[2] = cr - cl
-    m = limits.mean_positional_max_rad
-    out[1] = min(max(u[1], -m), m)
-    sat_m = out[1] != u[1]
-    sat_f = False
-    if limits.mean_feathering_max_rad is not None:
-        mf = limits.mean_feathering_max_rad
-        out[4] = min(max(u[4], -mf), mf)
-        sat_f = out[4] != u[4]
-    sat_rl = False
-    if limits.feathering_rl_max_rad is not None:
-        mr = limits.feathering_rl_max_rad
-        out[3] = min(max(u[3], -mr), mr)
-        sat_rl = out[3] != u[3]
-    return out, Saturation(bool(sat_l), bool(sat_r), bool(sat_m), bool(sat_f), bool(sat_rl))
+
+    def clip(i: int, bound: float | None) -> bool:
+        """Clip component ``i`` to ``+-bound`` (None: unbounded); True if that changed it."""
+        if bound is None:
+            return False
+        out[i] = min(max(u[i], -bound), bound)
+        return bool(out[i] != u[i])
+
+    sat_m = clip(1, limits.mean_positional_max_rad)
+    sat_f = clip(4, limits.mean_feathering_max_rad)
+    sat_rl = clip(3, limits.feathering_rl_max_rad)
+    return out, Saturation(bool(sat_l), bool(sat_r), sat_m, sat_f, sat_rl)
 
 
 class HoverReference(NamedTuple):

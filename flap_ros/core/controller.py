@@ -203,13 +203,12 @@ class ControllerLimits:
     feathering_rl_max_deg: float | None = field_spec(None, nonnegative=True, maximum=180.0)
 
     def command_limits(self) -> CommandLimits:
+        rad = lambda deg: None if deg is None else math.radians(deg)      # noqa: E731
         return CommandLimits(
             amplitude_min_ratio=self.amplitude_min_ratio, amplitude_max_ratio=self.amplitude_max_ratio,
-            mean_positional_max_rad=math.radians(self.mean_positional_max_deg),
-            mean_feathering_max_rad=(None if self.mean_feathering_max_deg is None
-                                     else math.radians(self.mean_feathering_max_deg)),
-            feathering_rl_max_rad=(None if self.feathering_rl_max_deg is None
-                                   else math.radians(self.feathering_rl_max_deg)))
+            mean_positional_max_rad=rad(self.mean_positional_max_deg),
+            mean_feathering_max_rad=rad(self.mean_feathering_max_deg),
+            feathering_rl_max_rad=rad(self.feathering_rl_max_deg))
 
 
 def _optional(cls, value, key: str):
