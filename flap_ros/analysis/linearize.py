@@ -66,14 +66,19 @@ class HoverLinearizer:
         self.I_B = np.diag(m.body_inertia_B_kg_m2[:3]) if len(m.body_inertia_B_kg_m2) >= 3 else None
         self.g = m.gravity_m_s2
 
-    def accelerations(self, v_W=(0.0, 0.0, 0.0), w_B=(0.0, 0.0, 0.0), u=None, d_pitch=0.0, d_roll=0.0):
+    def accelerations(self, v_W=(0.0, 0.0, 0.0), w_B=(0.0, 0.0, 0.0), u=None, d_pitch=0.0, d_roll=0.0,
+                      theta_B=None):
         """(a_W (3,), alpha_B (3,)) nondimensional, gravity included, for dimensional inputs.
 
         ``d_pitch`` is a nose-up change of the body pitch chi and ``d_roll`` a rotation about the
-        body x axis (rad); v_W in m/s, w_B in rad/s, u the wing command (rad).
+        body x axis (rad); ``theta_B`` (3,) a further rotation vector in body axes (rad,
+        ``R_WB (x) exp([theta_B]x)``); v_W in m/s, w_B in rad/s, u the wing command (rad).
         """
         kl, kr = commanded_kinematics(self.hover, u)
         R_WB = F.R_WB_pitch(self.chi0 + d_pitch) @ F.rot_x(d_roll)
+        if theta_B is not None and np.any(theta_B):
+            import scipy.linalg
+            R_WB = R_WB @ scipy.linalg.expm(F.skew(np.asarray(theta_B, float)))
         loads = self.averager.loads(kl, kr, R_WB, self.R_BS, v_W=v_W, w_B=w_B)
         a_W = loads.F_W / self.mass + np.array([0.0, 0.0, -self.g])
         alpha_B = np.linalg.solve(self.I_B, loads.M_B)

@@ -157,7 +157,7 @@ def linear_hover_model(averager=None, h_state: float = 2e-3, h_input: float = 4e
         also computed with half the steps and their relative change is reported.
     """
     from flap_ros.analysis.cycle import CycleAverager
-    from flap_ros.analysis.linearize import HoverLinearizer
+    from flap_ros.analysis.linearize import HoverLinearizer, step_study
     from flap_ros.analysis.modal_design import stroke_time
 
     averager = averager or CycleAverager.from_insect(n_samples=256)
@@ -165,32 +165,13 @@ def linear_hover_model(averager=None, h_state: float = 2e-3, h_input: float = 4e
     U, c = lin.U, lin.c_m
     R0 = F.R_WB_pitch(lin.chi0)
 
-    def acc(theta, v, w, u):
-        kl, kr = _kin(lin, u)
-        R = R0 @ scipy.linalg.expm(F.skew(theta))
-        loads = lin.averager.loads(kl, kr, R, lin.R_BS, v_W=np.asarray(v) * U, w_B=np.asarray(w) * U / c)
-        a = loads.F_W / lin.mass + np.array([0.0, 0.0, -lin.g])
-        al = np.linalg.solve(lin.I_B, loads.M_B)
-        return np.concatenate([a * c / U ** 2, al * c ** 2 / U ** 2])
+    def acc(d, u=None):
+        """Nondimensional (a_W, alpha_B) for d = (theta_B, v_W+, w_B+) and the command u."""
+        return np.concatenate(lin.accelerations(v_W=d[3:6] * U, w_B=d[6:9] * U / c, u=u, theta_B=d[0:3]))
 
-    def jac(hs, hi):
-        z3, z5 = np.zeros(3), np.zeros(5)
-        Js = np.zeros((6, 9))
-        for j in range(9):
-            e = np.zeros(9)
-            e[j] = hs
-            args = lambda d: (d[0:3], d[3:6], d[6:9], z5)
-            Js[:, j] = (acc(*args(e)) - acc(*args(-e))) / (2 * hs)
-        Ju = np.zeros((6, 5))
-        for j in range(5):
-            e = np.zeros(5)
-            e[j] = hi
-            Ju[:, j] = (acc(z3, z3, z3, e) - acc(z3, z3, z3, -e)) / (2 * hi)
-        return Js, Ju
-
-    Js, Ju = jac(h_state, h_input)
-    Js2, Ju2 = jac(h_state / 2, h_input / 2)
-    rel = max(float(np.abs(Js - Js2).max() / np.abs(Js2).max()), float(np.abs(Ju - Ju2).max() / np.abs(Ju2).max()))
+    _, (_, Js2), (rs,) = step_study(acc, 9, h_state, halvings=1)
+    _, (_, Ju2), (ru,) = step_study(lambda e: acc(np.zeros(9), e), 5, h_input, halvings=1)
+    rel = max(rs, ru)
     A = np.zeros((12, 12))
     A[0:3, 6:9] = np.eye(3)          # x' = v_W
     A[3:6, 9:12] = np.eye(3)         # theta_B' = w_B (first order)
@@ -201,11 +182,6 @@ def linear_hover_model(averager=None, h_state: float = 2e-3, h_input: float = 4e
     m = averager.insect.morphology
     T = stroke_time(hover.frequency_hz, m.mean_chord_m, m.reference_velocity_m_s)
     return LinearHover(A=A, B=B, t_stroke=T, length_m=c, velocity_m_s=U, R_WB0=R0, rel_change=rel)
-
-
-def _kin(lin, u):
-    from flap_ros.analysis.cycle import commanded_kinematics
-    return commanded_kinematics(lin.hover, u)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -488,31 +464,14 @@ class SampledLoop:
         out[-1] = S[-1]
         return out, U
 
-    def response(self, G_pos, G_att, s0, strokes: int = 150, pre_strokes: int = 2,
-                 attitude_reference=None) -> KickResponse:
-        """Kick response as the bag analysis would measure it (module docstring).
-
-        ``attitude_reference = (k_x, tau_x, k_y, tau_y)``: measure roll, pitch and yaw as the
-        direct loop's tracking error, the attitude minus the reference the indirect loop set for
-        that stroke (``theta_B - (roll_des, -chi_des, 0)`` from the reading of the stroke, mapped to
-        REP-103 angles), instead of the deviation from the hover attitude.
-        """
+    def response(self, G_pos, G_att, s0, strokes: int = 150, pre_strokes: int = 2) -> KickResponse:
+        """Kick response as the bag analysis would measure it (module docstring)."""
         from flap_ros.analysis.bag_metrics import dof_metrics
 
         X, U = self.simulate(G_pos, G_att, s0, strokes)
         m = self.substeps
         t = np.arange(X.shape[0]) / m
-        theta = X[:, 3:6].copy()
-        if attitude_reference is not None:
-            kx, tx, ky, ty = (float(v) for v in attitude_reference)
-            S = X[::m]                                     # states at the stroke starts
-            past = np.vstack([np.zeros((self.d_pos, 12)), S])[:S.shape[0]]   # s_{n - d_pos}
-            ref = np.zeros((S.shape[0], 3))
-            ref[:, 0] = -ky * (past[:, 1] + ty * past[:, 7])      # roll_des
-            ref[:, 1] = kx * (past[:, 0] + tx * past[:, 6])       # theta_y reference = -chi_des
-            idx = np.minimum(np.arange(X.shape[0]) // m, S.shape[0] - 1)
-            theta -= ref[idx]
-        att = theta @ self.J_euler.T
+        att = X[:, 3:6] @ self.J_euler.T
         dofs = {"x": X[:, 0], "y": X[:, 1], "z": X[:, 2], "roll": att[:, 0], "pitch": att[:, 1], "yaw": att[:, 2]}
         pre = pre_strokes * m
         t_all = np.concatenate([np.arange(-pre, 0) / m, t])
@@ -567,8 +526,7 @@ OBJECTIVES = ("all", "kicked")
 
 
 def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
-                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all",
-                   attitude_reference=None) -> tuple[float, dict]:
+                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all") -> tuple[float, dict]:
     """Objective of :func:`design_sampled` and the restoring times on the first loop.
 
     The objective is the largest ``t / fast_target`` over the kicks and the fast DoFs (z, roll,
@@ -590,8 +548,7 @@ def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[st
         if not rho < 1.0:
             return 1000.0 + rho, table
         for name, s0 in kicks.items():
-            r = restoring_times(loop.response(G_pos, G_att, s0, strokes,
-                                              attitude_reference=attitude_reference).metrics)
+            r = restoring_times(loop.response(G_pos, G_att, s0, strokes).metrics)
             if i == 0:
                 table[name] = r
             for dof, t in r.items():
