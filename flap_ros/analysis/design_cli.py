@@ -254,11 +254,9 @@ def _modal(args) -> int:
     return 0
 
 
-def _fmt_strokes(v) -> str:
-    return "not restored" if v is None else f"{v:.1f} strokes"
-
-
 def _human_pd(r: dict) -> str:
+    from flap_ros.analysis.design_pd import format_strokes
+
     rep = r["report"]
     lines = [f"stroke period T+ = {rep['t_stroke']:.4g} c_m/U_ref; eigenvalues of D: "
              + ", ".join(f"{v:.4g}" for v in rep["eigenvalues"])]
@@ -272,20 +270,20 @@ def _human_pd(r: dict) -> str:
     if sm:
         c = rep["continuous"]
         lines.append(f"  continuous-time design in the sampled loop: worst z/roll/pitch/yaw "
-                     f"{_fmt_strokes(c['worst_fast_strokes'])}, x/y {_fmt_strokes(c['worst_slow_strokes'])}")
+                     f"{format_strokes(c['worst_fast_strokes'])}, x/y {format_strokes(c['worst_slow_strokes'])}")
         lines.append(f"  re-designed for the sampled loop ({sm['evaluations']} CMA-ES evaluations, objective "
                      f"'{sm['settings']['objective']}'): k {', '.join(f'{v:.4g}' for v in sm['k'])}; "
                      f"tau {', '.join(f'{v:.4g}' for v in sm['tau'])}; indirect "
                      f"{', '.join(f'{v:.4g}' for v in sm['indirect'])}")
         lines.append(f"  predicted: spectral radius {sm['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
-                     f"{_fmt_strokes(sm['worst_fast_strokes'])}, x/y {_fmt_strokes(sm['worst_slow_strokes'])}")
+                     f"{format_strokes(sm['worst_fast_strokes'])}, x/y {format_strokes(sm['worst_slow_strokes'])}")
         for kick, r in sm["restoring_strokes"].items():
-            lines.append(f"    {kick}: " + "  ".join(f"{k} {_fmt_strokes(v) if v else '-'}" for k, v in r.items()))
+            lines.append(f"    {kick}: " + "  ".join(f"{k} {format_strokes(v) if v else '-'}" for k, v in r.items()))
     sp = rep.get("sampled_loop")
     if sp:
         lines.append(f"  in the sampled loop (per-stroke command, readings {sp['rate_delay_strokes']} stroke(s) old): "
                      f"spectral radius {sp['spectral_radius']:.4f}; worst restoring time of z/roll/pitch/yaw "
-                     f"{_fmt_strokes(sp['worst_fast_strokes'])}, of x/y {_fmt_strokes(sp['worst_slow_strokes'])}")
+                     f"{format_strokes(sp['worst_fast_strokes'])}, of x/y {format_strokes(sp['worst_slow_strokes'])}")
     if r.get("out"):
         lines.append(f"wrote {r['out']}")
     return "\n".join(lines)
@@ -299,7 +297,7 @@ def _pd(args) -> int:
     import yaml
 
     from flap_ros.analysis.cycle import CycleAverager
-    from flap_ros.analysis.design_pd import design_pd
+    from flap_ros.analysis.design_pd import design_pd, format_strokes
     from flap_ros.cli import emit, fail
     from flap_ros.core.config import ConfigError
     from flap_ros.core.params import load_insect
@@ -344,10 +342,10 @@ def _pd(args) -> int:
                        f"{sm['settings']['objective']} --evaluations {sm['settings']['maxfevals']} --seed "
                        f"{sm['settings']['seed']}`: modal gains for the loop the",
                        "# nodes run (analysis/sampled_loop.py). Predicted there for the six small kicks: worst restoring time",
-                       f"# of z/roll/pitch/yaw {_fmt_strokes(sm['worst_fast_strokes'])}, of x/y "
-                       f"{_fmt_strokes(sm['worst_slow_strokes'])} (the continuous-time design: "
-                       f"{_fmt_strokes(rep['continuous']['worst_fast_strokes'])}, "
-                       f"{_fmt_strokes(rep['continuous']['worst_slow_strokes'])})."]
+                       f"# of z/roll/pitch/yaw {format_strokes(sm['worst_fast_strokes'])}, of x/y "
+                       f"{format_strokes(sm['worst_slow_strokes'])} (the continuous-time design: "
+                       f"{format_strokes(rep['continuous']['worst_fast_strokes'])}, "
+                       f"{format_strokes(rep['continuous']['worst_slow_strokes'])})."]
         else:
             header += ["# Modal closed-loop time constants (strokes): "
                        + ", ".join(f"{m['t_cl_strokes']:.2f}" for m in rep["modes"])

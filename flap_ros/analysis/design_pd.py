@@ -35,9 +35,21 @@ from flap_ros.analysis.cycle import CycleAverager
 DESIRED_ATTITUDE_MAX_DEG = 15.0
 
 
+def format_strokes(v) -> str:
+    """A restoring time in strokes for reports (None: not restored)."""
+    return "not restored" if v is None else f"{v:.1f} strokes"
+
+
+def indirect_tuple(gains: dict) -> tuple[float, float, float, float]:
+    """``(k_x, tau_x, k_y, tau_y)`` of a gains document (our axes)."""
+    i = gains["indirect"]
+    return i["x"]["k"], i["x"]["tau"], i["y"]["k"], i["y"]["tau"]
+
+
 def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_strokes: float = 1.0,
               attitude_latency_strokes: float = 2.0, criterion: str = "restoring",
-              desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG) -> dict:
+              desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG,
+              sampled_report: bool = True) -> dict:
     """Run the pipeline; returns ``{"gains": <controller_gains.yaml document>, "report": {...}}``.
 
     ``desired_attitude_max_deg`` bounds the indirect loop's desired pitch and roll change (not in the
@@ -47,9 +59,10 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
     ``kick_vx_large``, ``kick_vy_large``, ``kick_wx_large``, ``kick_wy_large`` recover with 15 deg and
     diverge without (``kick_vz_large`` recovers either way, ``kick_wz_large`` diverges either way).
 
-    The report's ``sampled_loop`` block predicts the gains in the loop as the nodes run it (per-stroke
-    command held over the stroke, readings one sensor delay old; :mod:`flap_ros.analysis.sampled_loop`):
-    spectral radius and restoring times of the six small kicks.
+    The report's ``sampled_loop`` block (``sampled_report``, whole-stroke delays) predicts the gains
+    in the loop as the nodes run it (per-stroke command held over the stroke, readings one sensor
+    delay old; :mod:`flap_ros.analysis.sampled_loop`): spectral radius and restoring times of the
+    six small kicks.
     """
     ins = averager.insect
     if ins.hover_trim is None:
@@ -109,19 +122,13 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
         "D": L["six_dof"]["D"], "W": L["six_dof"]["W"], "xy": xy,
         "hover_trim": fresh.as_dict(),
     }
-    if float(delay_strokes).is_integer() and float(vision_delay_strokes).is_integer():
+    if sampled_report and float(delay_strokes).is_integer() and float(vision_delay_strokes).is_integer():
         from flap_ros.analysis import sampled_loop as sl
         model = sl.linear_hover_model(averager)
-        report["sampled_loop"] = sl.predict(model, design.K_position, design.K_rate,
-                                            (gains["indirect"]["x"]["k"], gains["indirect"]["x"]["tau"],
-                                             gains["indirect"]["y"]["k"], gains["indirect"]["y"]["tau"]),
+        report["sampled_loop"] = sl.predict(model, design.K_position, design.K_rate, indirect_tuple(gains),
                                             rate_delay_strokes=int(delay_strokes),
                                             position_delay_strokes=int(vision_delay_strokes))
     return {"gains": gains, "report": report}
-
-
-def _strokes(v) -> str:
-    return "not restored" if v is None else f"{v:.1f} strokes"
 
 
 PLANTS = ("identified", "averaged", "both")
@@ -132,15 +139,16 @@ def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
     model, zero-order hold (:func:`~flap_ros.analysis.sampled_loop.linear_hover_model`);
     ``identified``: the per-stroke map of the nodes' own physics at the hover controlled by
     ``start_gains`` (:func:`flap_ros.analysis.sampled_loop.identified_stroke_map`).
+    ``both``: the identified one, and the gains must also do on the averaged one (robust design).
+    Returns ``(model, also_models)``.
+
     The identified one also has the wing inertia and the command blending: it predicts the lateral
     restoring times of the nonlinear loop within a few strokes where the averaged one is 5-10 short.
     Measured in the nonlinear loop (deviation from the unperturbed hover), gains designed on it
     restore the fast DoFs of the small kicks sooner (worst 29.0 strokes against 39.5) but leave x
     and y after ``kick_wx`` unrestored within 150 strokes (x after ``kick_wx_large`` too), second-order
     couplings neither linear plant has; ``both`` leaves x after ``kick_wz``. The shipped gains use
-    ``averaged``, whose design returns every DoF of every kick.
-    ``both``: the identified one, and the gains must also do on the averaged one (robust design).
-    Returns ``(model, also_models)``."""
+    ``averaged``, whose design returns every DoF of every kick."""
     from flap_ros.analysis import sampled_loop as sl
     from flap_ros.core.config import from_mapping
     from flap_ros.core.controller import ControllerGains
@@ -171,11 +179,11 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
 
     base = design_pd(averager, delay_strokes=float(rate_delay_strokes) or 1.0,
                      vision_delay_strokes=float(position_delay_strokes),
-                     desired_attitude_max_deg=desired_attitude_max_deg)
+                     desired_attitude_max_deg=desired_attitude_max_deg, sampled_report=False)
     rep, g = base["report"], base["gains"]
     D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
     _, P = md.diagonalise(D)
-    ind0 = (g["indirect"]["x"]["k"], g["indirect"]["x"]["tau"], g["indirect"]["y"]["k"], g["indirect"]["y"]["tau"])
+    ind0 = indirect_tuple(g)
     model, also = sampled_plant(averager, plant, g)
     res = sl.design_sampled(model, W, P, k0=[m["k"] for m in rep["modes"]], tau0=[m["tau"] for m in rep["modes"]],
                             indirect0=ind0, rate_delay_strokes=rate_delay_strokes,
@@ -193,13 +201,12 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
         f"(per-stroke command, readings {rate_delay_strokes}/{position_delay_strokes} stroke(s) old; plant "
         f"'{plant}') by CMA-ES "
         f"(seed {seed}, {res.evaluations} evaluations, objective '{objective}'); predicted worst restoring time "
-        f"z/roll/pitch/yaw {_strokes(pr['worst_fast_strokes'])}, x/y {_strokes(pr['worst_slow_strokes'])}")
+        f"z/roll/pitch/yaw {format_strokes(pr['worst_fast_strokes'])}, x/y {format_strokes(pr['worst_slow_strokes'])}")
     gains["direct"] = {"K_position": res.K_position.tolist(), "K_rate": res.K_rate.tolist(),
                        "delay_strokes": float(rate_delay_strokes)}
     gains["indirect"] = {"x": {"k": kx, "tau": tx}, "y": {"k": ky, "tau": ty},
                          "latency_strokes": g["indirect"]["latency_strokes"]}
     report = dict(rep)
-    report.pop("sampled_loop", None)
     report["continuous"] = start
     report["sampled"] = dict(pr, k=res.k.tolist(), tau=res.tau.tolist(), indirect=list(res.indirect),
                              objective=res.objective, start_objective=res.start_objective,
