@@ -464,9 +464,11 @@ class SampledLoop:
         out[-1] = S[-1]
         return out, U
 
-    def response(self, G_pos, G_att, s0, strokes: int = 150, pre_strokes: int = 2) -> KickResponse:
-        """Kick response as the bag analysis would measure it (module docstring)."""
-        from flap_ros.analysis.bag_metrics import dof_metrics
+    def response(self, G_pos, G_att, s0, strokes: int = 150, pre_strokes: int = 2,
+                 restore_fraction: float | None = None) -> KickResponse:
+        """Kick response as the bag analysis would measure it (module docstring); ``restore_fraction``
+        replaces the 5 % band of the restoring times (a design margin)."""
+        from flap_ros.analysis.bag_metrics import RESTORE_FRACTION, dof_metrics
 
         X, U = self.simulate(G_pos, G_att, s0, strokes)
         m = self.substeps
@@ -481,7 +483,8 @@ class SampledLoop:
         scale = float(np.max(np.abs(X))) or 1.0
         # the metrics treat peaks below 1e-9 as "not deviated": scale so resolution is relative
         arrays = {k: (v if k == "t_s" else v * (1.0 / scale)) for k, v in arrays.items()}
-        met = dof_metrics(arrays, t_perturbation_s=0.0, stroke_period_s=1.0)
+        met = dof_metrics(arrays, t_perturbation_s=0.0, stroke_period_s=1.0,
+                          restore_fraction=RESTORE_FRACTION if restore_fraction is None else float(restore_fraction))
         return KickResponse(t, dofs, U, met)
 
 
@@ -526,7 +529,8 @@ OBJECTIVES = ("all", "kicked")
 
 
 def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
-                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all") -> tuple[float, dict]:
+                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all",
+                   restore_fraction: float | None = None) -> tuple[float, dict]:
     """Objective of :func:`design_sampled` and the restoring times on the first loop.
 
     The objective is the largest ``t / fast_target`` over the kicks and the fast DoFs (z, roll,
@@ -548,7 +552,7 @@ def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[st
         if not rho < 1.0:
             return 1000.0 + rho, table
         for name, s0 in kicks.items():
-            r = restoring_times(loop.response(G_pos, G_att, s0, strokes).metrics)
+            r = restoring_times(loop.response(G_pos, G_att, s0, strokes, restore_fraction=restore_fraction).metrics)
             if i == 0:
                 table[name] = r
             for dof, t in r.items():

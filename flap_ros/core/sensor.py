@@ -84,11 +84,16 @@ from flap_ros.core.config import field_spec, load_config
 
 __all__ = [
     "SensorConfig", "SensorReading", "DelayLine", "HaltereSensor", "load_sensor_config",
-    "quat_mul", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL",
+    "quat_mul", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL", "JUMP_S",
 ]
 
 #: Relative tolerance (of the stroke period) under which a delayed query time snaps to a stored sample.
 SNAP_RTOL = 1e-9
+
+#: Samples at most this far apart are the two sides of a jump (the physics' pre/post-kick pair is one
+#: stamp tick, 1 ns, apart; stamps are rounded to the nanosecond, so a delayed query lands up to 1 ns
+#: off): :class:`DelayLine` reads such a jump right-continuously.
+JUMP_S = 1.5e-9
 
 
 # ------------------------------------------------------------------------------------------------
@@ -262,6 +267,15 @@ class DelayLine:
         Number of components of a sample.
     snap_s : float
         Absolute time tolerance under which a query snaps to a stored sample (s).
+    jump_s : float
+        Two consecutive samples at most this far apart are the two sides of an instantaneous jump
+        (the physics' pre- and post-kick samples, one stamp tick apart; ``msg_docs/state.md``). A
+        query at the jump (from ``jump_s`` before its first sample to its second) reads the value
+        after it with ``side="right"`` (the signal is right-continuous: the state *at* the kick time
+        is the kicked one, as the perturbed initial condition of the thesis' delayed feedback
+        ``xi(t - T)``) and the value before it with ``side="left"`` (for integrals up to the jump).
+        Without this a query would interpolate across the jump by the nanosecond rounding of the
+        stamps (a reading one stroke after a kick carried 40 % of a rate kick). 0 disables it.
 
     Notes
     -----
@@ -270,12 +284,15 @@ class DelayLine:
     samples within one delay.
     """
 
-    def __init__(self, delay_s: float, dim: int, snap_s: float = 0.0):
+    def __init__(self, delay_s: float, dim: int, snap_s: float = 0.0, jump_s: float = 0.0):
         if not (isinstance(delay_s, (int, float)) and math.isfinite(delay_s) and delay_s >= 0):
             raise ValueError(f"delay must be a finite number >= 0 s, got {delay_s!r}")
+        if not (isinstance(jump_s, (int, float)) and math.isfinite(jump_s) and jump_s >= 0):
+            raise ValueError(f"jump_s must be a finite number >= 0 s, got {jump_s!r}")
         self.delay_s = float(delay_s)
         self.dim = int(dim)
         self.snap_s = float(snap_s)
+        self.jump_s = float(jump_s)
         self._t: deque[float] = deque()
         self._x: deque[np.ndarray] = deque()
 
@@ -296,18 +313,28 @@ class DelayLine:
             raise ValueError(f"sample at t={t} is not finite: {x.tolist()}")
         self._t.append(t)
         self._x.append(x)
-        # drop what no future query (t' >= t) can need: keep the newest sample <= t - delay
-        horizon = t - self.delay_s - self.snap_s
+        # drop what no future query (t' >= t) can need: keep the newest sample <= t - delay (and the
+        # first side of a jump that a query can still reach)
+        horizon = t - self.delay_s - self.snap_s - 2.0 * self.jump_s
         while len(self._t) >= 2 and self._t[1] <= horizon:
             self._t.popleft()
             self._x.popleft()
 
-    def at(self, t_query_s: float) -> np.ndarray:
-        """Linearly interpolated value at ``t_query_s`` (s); the first sample is held before it."""
+    def at(self, t_query_s: float, side: str = "right") -> np.ndarray:
+        """Linearly interpolated value at ``t_query_s`` (s); the first sample is held before it. At a
+        jump (class docstring) the value after it (``side="right"``) or before it (``"left"``)."""
         if not self._t:
             raise ValueError("no sample stored yet")
+        if side not in ("right", "left"):
+            raise ValueError(f"side must be 'right' or 'left', got {side!r}")
         tq = float(t_query_s)
         ts = self._t
+        if self.jump_s > 0:
+            i = bisect.bisect_right(ts, tq)          # ts[i-1] <= tq < ts[i]
+            for a in (i - 1, i):                     # a jump containing tq, or starting just after it
+                if 0 <= a < len(ts) - 1 and ts[a + 1] - ts[a] <= self.jump_s + self.snap_s \
+                        and ts[a] - self.jump_s <= tq < ts[a + 1]:
+                    return self._x[a + 1 if side == "right" else a].copy()
         if tq <= ts[0] + self.snap_s:
             return self._x[0].copy()
         if tq >= ts[-1] - self.snap_s:
@@ -323,9 +350,9 @@ class DelayLine:
         a = (tq - t0) / (t1 - t0)
         return (1.0 - a) * self._x[i - 1] + a * self._x[i]
 
-    def delayed(self, t_now_s: float) -> np.ndarray:
-        """Value at ``t_now_s - delay_s``."""
-        return self.at(float(t_now_s) - self.delay_s)
+    def delayed(self, t_now_s: float, side: str = "right") -> np.ndarray:
+        """Value at ``t_now_s - delay_s`` (``side`` as :meth:`at`)."""
+        return self.at(float(t_now_s) - self.delay_s, side)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -409,8 +436,8 @@ class HaltereSensor:
         snap = SNAP_RTOL * self.period_s
         self.rate_delay_s = config.rate_delay(self.period_s)
         self.position_delay_s = config.position_delay(self.period_s)
-        self._rate = DelayLine(self.rate_delay_s, 3, snap)
-        self._pv = DelayLine(self.position_delay_s, 6, snap)
+        self._rate = DelayLine(self.rate_delay_s, 3, snap, JUMP_S)
+        self._pv = DelayLine(self.position_delay_s, 6, snap, JUMP_S)
         ss = np.random.SeedSequence(self.seed)
         r_noise, r_bias, r_pos, r_vel = ss.spawn(4)
         self._rng_noise = np.random.Generator(np.random.PCG64(r_noise))
@@ -460,14 +487,16 @@ class HaltereSensor:
         # bias random walk, then the sensed rate
         if self._t_prev is not None and np.any(self._walk > 0):
             self.bias = self.bias + self._walk * math.sqrt(t - self._t_prev) * self._rng_bias.standard_normal(3)
-        w_s = self._rate.delayed(t) + self.bias
+        noise = self.bias.copy()
         if np.any(self._sigma > 0):
-            w_s = w_s + self._sigma * self._rng_noise.standard_normal(3)
+            noise = noise + self._sigma * self._rng_noise.standard_normal(3)
+        w_s = self._rate.delayed(t) + noise                 # after a jump at t - d (a kick): its new value
         # integrate the sensed rate (trapezoid / exponential map with the mean rate)
         if self._t_prev is not None:
-            # integrate over the delayed time axis from the first sample on: [t_prev - d, t - d] cut at t0
+            # integrate over the delayed time axis from the first sample on: [t_prev - d, t - d] cut at t0;
+            # the piece ends with the value before a jump at t - d, the next one starts after it
             dt = max(0.0, (t - self.rate_delay_s) - max(self._t_prev - self.rate_delay_s, self._t0))
-            w_mid = 0.5 * (w_s + self._w_prev)
+            w_mid = 0.5 * (self._rate.delayed(t, "left") + noise + self._w_prev)
             self.theta_B = self.theta_B + w_mid * dt
             q = quat_mul(self.q_WB, quat_exp(w_mid * dt))
             self.q_WB = q / np.linalg.norm(q)

@@ -242,27 +242,33 @@ def test_closed_loop_is_deterministic_and_holds_hover():
     assert np.all(np.abs(a.x[:, 0:3]) < 0.01)
 
 
-def _estimate_errors(t_kick_s=None, strokes=4):
-    """Attitude-estimate error vectors (log(q_true^-1 q_est), rad) at every sample, zero sensor delay."""
+def _estimate_errors(t_kick_s=None, strokes=4, delay_strokes=0.0):
+    """Attitude-estimate error vectors (log(q_true(t - d)^-1 q_est(t)), rad) at every sample, for the
+    sensor delay ``d``; and the sensed rates."""
     from flap_ros.core.params import load_insect
     from flap_ros.core.physics_stepper import PhysicsStepper
     from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
     stepper = PhysicsStepper.from_insect(load_insect(), samples_per_stroke=10)
     T = stepper.period_s
-    sensor = LoopSensor(SensorConfig(rate_delay_strokes=0.0, position_delay_strokes=0.0), T,
+    sensor = LoopSensor(SensorConfig(rate_delay_strokes=delay_strokes, position_delay_strokes=delay_strokes), T,
                         publish_every_sample=True)
     x = stepper.x
     sensor.on_state(0, x[0:3], x[3:7], x[7:10], x[10:13])
     if t_kick_s is not None:
         assert stepper.add_kick(t_kick_s, [0.0, 0.0, 0.0], [5.0, 0.0, 0.0], "body")[0] is None
-    out = {}
+    out, rates, truth = {}, {}, [(0, x[3:7].copy())]
     for n in range(strokes):
         res = stepper.integrate_stroke(np.zeros(5))
         for t_ns, xs in zip(sample_stamps_ns(res.t_s, n, T), res.x):
             w = sensor.on_state(int(t_ns), xs[0:3], xs[3:7], xs[7:10], xs[10:13])
-            out[int(t_ns)] = quat_log(quat_mul(quat_conj(xs[3:7]), w.q_WB))
-    return T, stepper.step_s, out
+            truth.append((int(t_ns), xs[3:7].copy()))
+            d_ns = round(delay_strokes * T * 1e9)
+            q_then = [q for t, q in truth if abs(t - (int(t_ns) - d_ns)) <= 1]
+            if q_then:
+                out[int(t_ns)] = quat_log(quat_mul(quat_conj(q_then[0]), w.q_WB))
+                rates[int(t_ns)] = w.w_B_rad_s
+    return T, stepper.step_s, out, rates
 
 
 @pytest.mark.parametrize("at_step", [0, 37])          # at a stroke boundary, and between two samples
@@ -272,8 +278,25 @@ def test_attitude_estimate_sees_a_kick_where_it_happens(at_step):
     there with or without it) than the dw dt / 2 = 1.8e-3 rad a ramp over one sample interval would
     (5 rad/s, 10 samples per stroke). Measured: 3e-5 / 2.0e-4 rad (kick on a sample / between two),
     1.8e-3 / 7.2e-4 without the two samples."""
-    T, h, base = _estimate_errors()
-    _, _, kicked = _estimate_errors(2 * T + at_step * h)
+    T, h, base, _ = _estimate_errors()
+    _, _, kicked, _ = _estimate_errors(2 * T + at_step * h)
     common = [t for t in kicked if t in base and t > round((2 * T + at_step * h) * 1e9) + 1]
     added = max(float(np.linalg.norm(kicked[t] - base[t])) for t in common[:10])   # the stroke after it
+    assert added < 3e-4, added
+
+
+def test_delayed_reading_carries_the_whole_kick_one_stroke_later():
+    """With the default one-stroke delay the reading at the stroke boundary one stroke after a kick at
+    a boundary carries the kicked rate (the state at the kick time is the post-kick one), not an
+    interpolation across the 1 ns pre/post pair by the nanosecond rounding of the stamps (it carried
+    2.0 of the 5 rad/s before), and the attitude estimate has no ramp across the jump: the same
+    small added error as with zero delay (previous test)."""
+    T, h, base, base_w = _estimate_errors(strokes=5, delay_strokes=1.0)
+    _, _, kicked, kicked_w = _estimate_errors(2 * T, strokes=5, delay_strokes=1.0)
+    t3 = round(3 * T * 1e9)
+    (t_read,) = [t for t in kicked_w if abs(t - t3) <= 1]
+    assert kicked_w[t_read][0] - base_w[t_read][0] == pytest.approx(5.0, abs=1e-9)
+    assert np.allclose(kicked_w[t_read][1:], base_w[t_read][1:], atol=1e-9)
+    common = [t for t in kicked if t in base and t > t_read]
+    added = max(float(np.linalg.norm(kicked[t] - base[t])) for t in common[:10])
     assert added < 3e-4, added

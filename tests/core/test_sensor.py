@@ -65,6 +65,34 @@ def test_fractional_delay_interpolates_linearly():
     assert np.all(np.abs(out2[k:] - exact) <= DT ** 2 * wpp / 8 + 1e-12)
 
 
+@pytest.mark.parametrize("offset_ns", [-1.0, -0.4, 0.0, 0.4, 0.99])
+def test_delay_line_reads_a_jump_right_continuously(offset_ns):
+    """A pre/post pair one stamp tick apart is an instantaneous jump: a query at it (stamps rounded to
+    the nanosecond land up to 1 ns off) reads the value after it, or before it with side="left";
+    away from the jump the line interpolates as before."""
+    t_k = 3.0 * T
+
+    def line(t_now):
+        d = DelayLine(T, 1, snap_s=1e-9 * T, jump_s=1.5e-9)
+        for t, v in [(2.9 * T, 0.0), (t_k, 0.0), (t_k + 1e-9, 5.0), (3.1 * T, 4.0), (3.5 * T, 4.0), (t_now, 3.0)]:
+            d.push(t, [v])
+        return d
+
+    t_now = t_k + T + offset_ns * 1e-9
+    d = line(t_now)
+    assert d.delayed(t_now)[0] == 5.0 and d.delayed(t_now, "left")[0] == 0.0
+    d = line(4.05 * T)                             # away from the jump: interpolation, both sides alike
+    assert d.delayed(4.05 * T)[0] == pytest.approx(4.5) and d.delayed(4.05 * T, "left")[0] == pytest.approx(4.5)
+    plain = DelayLine(T, 1)                        # jump_s = 0: plain interpolation, 40 % of the jump
+    for t, v in [(t_k, 0.0), (t_k + 1e-9, 5.0)]:
+        plain.push(t, [v])
+    assert plain.at(t_k + 0.4e-9)[0] == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="side"):
+        d.at(3.05 * T, "middle")
+    with pytest.raises(ValueError, match="jump_s"):
+        DelayLine(T, 1, jump_s=-1.0)
+
+
 def test_delay_line_memory_is_bounded():
     dl = DelayLine(T, 1, snap_s=1e-9 * T)
     for k in range(5000):
