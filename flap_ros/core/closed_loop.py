@@ -122,7 +122,7 @@ class LoopSensor:
         q = np.asarray(q_WB, float)
         if self.sensor is None:
             self.sensor = HaltereSensor(self.config, self.period_s, self.seed, q_WB0=q / np.linalg.norm(q))
-        r = self.sensor.update(ns_to_s(t_ns), w_B, p_W, sensor_inputs(v_B, q))
+        r = self.sensor.update(ns_to_s(t_ns), w_B, p_W, sensor_inputs(v_B, q), q_WB=q)
         self.last_ns = t_ns
         if not (self.publish_every_sample or stroke_of_stamp(t_ns, self.period_s) is not None):
             return None

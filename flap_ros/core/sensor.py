@@ -22,7 +22,7 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
      ``theta_B(t) = int w_s dt``. This is what the thesis writes: by eq. 5.16 at hover
      (chi = pi/4) the body-rate components are ``(rho' - psi'/sqrt2, chi', psi'/sqrt2)`` (thesis body
      axes), and the direct loop's generalised positions (eq. 5.29) are exactly their integrals.
-   - ``q_WB`` (``'quaternion'``, the default): the attitude quaternion integrated from the initial
+   - ``q_WB`` (``'quaternion'``): the attitude quaternion integrated from the initial
      attitude ``q_WB0`` with ``q_k = q_{k-1} (x) exp(w_mid dt / 2)`` (body-frame rate, eq. 2.40; exact
      for a rate constant over the sample), and ``attitude_B = log(q_WB0^-1 (x) q_WB)`` its rotation
      vector. It agrees with ``theta_B`` to second order in the angle (the gains, designed on the
@@ -33,6 +33,17 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
      the per-axis estimate leaves x displaced by 100 % of its peak for good, the quaternion one lets it
      return to 0.7 %; after ``kick_vy_large`` and ``kick_wx_large`` yaw returns only with the
      quaternion estimate, and after ``kick_wz_large`` every DoF returns only with it.
+   - ``q_WB`` (``'increment'``, the default): the same quaternion integral, but over each sample
+     interval the rotation of the true rate is taken exactly, as the relative rotation
+     ``q(t_{k-1} - d)^-1 q(t_k - d)`` of the delayed true attitudes (:meth:`HaltereSensor.update`
+     gets ``q_WB``), and only the rate *error* (bias + noise, trapezoidal) is integrated from the
+     samples: ``q_k = q_{k-1} (x) dq_true (x) exp(e_mid dt / 2)``. The insect integrates a continuous
+     signal; the trapezoid over the 10 samples per stroke the physics publishes aliases the flapping
+     harmonics of the body rate into a drift. Measured at the controlled hover: a pitch-estimate
+     drift of 1.25e-5 rad per stroke with ``quaternion`` at 10 samples per stroke (5.1e-7 at 20),
+     which moves x by about 0.6 um per stroke and, after the lateral kicks, leaves x a few per cent
+     of its (few-micrometre) peak away for good; none with ``increment`` and no noise or bias. With
+     noise and bias the estimate errs by exactly their integral, the error of section 5.3.3.
 
    Both are always computed and reported; :attr:`SensorReading.attitude_B_rad` is the one the
    configuration selects, and ``heading_W_rad`` (yaw of the estimate, for the indirect loop's heading
@@ -84,7 +95,7 @@ from flap_ros.core.config import field_spec, load_config
 
 __all__ = [
     "SensorConfig", "SensorReading", "DelayLine", "HaltereSensor", "load_sensor_config",
-    "quat_mul", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL", "JUMP_S",
+    "quat_mul", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL", "JUMP_S", "ATTITUDE_INTEGRATIONS",
 ]
 
 #: Relative tolerance (of the stroke period) under which a delayed query time snaps to a stored sample.
@@ -94,6 +105,9 @@ SNAP_RTOL = 1e-9
 #: stamp tick, 1 ns, apart; stamps are rounded to the nanosecond, so a delayed query lands up to 1 ns
 #: off): :class:`DelayLine` reads such a jump right-continuously.
 JUMP_S = 1.5e-9
+
+#: the attitude estimates :class:`HaltereSensor` can feed back (module docstring)
+ATTITUDE_INTEGRATIONS = ("increment", "quaternion", "per_axis")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -183,7 +197,7 @@ class SensorConfig:
         Constant rate bias b_0, body axes, rad/s (default 0).
     rate_bias_walk_rad_s_per_sqrt_s : tuple (3,)
         Random-walk intensity of the bias, rad/s per sqrt(s) (default 0).
-    attitude_integration : {'per_axis', 'quaternion'}
+    attitude_integration : {'increment', 'quaternion', 'per_axis'}
         Which integral of the sensed rate feeds the proportional term (module docstring).
     position_delay_strokes, position_delay_s : float or None
         Delay of the vision-like position and velocity (>= 0). Default: 1 stroke (module docstring).
@@ -199,7 +213,7 @@ class SensorConfig:
     rate_bias_rad_s: tuple[float, float, float] = field_spec((0.0, 0.0, 0.0))
     rate_bias_walk_rad_s_per_sqrt_s: tuple[float, float, float] = field_spec((0.0, 0.0, 0.0),
                                                                              nonnegative=True)
-    attitude_integration: Literal["per_axis", "quaternion"] = "quaternion"
+    attitude_integration: Literal["increment", "quaternion", "per_axis"] = "increment"
     position_delay_strokes: float | None = field_spec(None, nonnegative=True)
     position_delay_s: float | None = field_spec(None, nonnegative=True)
     position_noise_sigma_m: tuple[float, float, float] = field_spec((0.0, 0.0, 0.0), nonnegative=True)
@@ -221,8 +235,8 @@ class SensorConfig:
         _vec3("rate_bias_walk_rad_s_per_sqrt_s", self.rate_bias_walk_rad_s_per_sqrt_s, nonnegative=True)
         _vec3("position_noise_sigma_m", self.position_noise_sigma_m, nonnegative=True)
         _vec3("velocity_noise_sigma_m_s", self.velocity_noise_sigma_m_s, nonnegative=True)
-        if self.attitude_integration not in ("per_axis", "quaternion"):
-            raise ValueError(f"attitude_integration must be 'per_axis' or 'quaternion', "
+        if self.attitude_integration not in ATTITUDE_INTEGRATIONS:
+            raise ValueError(f"attitude_integration must be one of {ATTITUDE_INTEGRATIONS}, "
                              f"got {self.attitude_integration!r}")
 
     def rate_delay(self, period_s: float) -> float:
@@ -438,6 +452,7 @@ class HaltereSensor:
         self.position_delay_s = config.position_delay(self.period_s)
         self._rate = DelayLine(self.rate_delay_s, 3, snap, JUMP_S)
         self._pv = DelayLine(self.position_delay_s, 6, snap, JUMP_S)
+        self._q = DelayLine(self.rate_delay_s, 4, snap)
         ss = np.random.SeedSequence(self.seed)
         r_noise, r_bias, r_pos, r_vel = ss.spawn(4)
         self._rng_noise = np.random.Generator(np.random.PCG64(r_noise))
@@ -454,9 +469,11 @@ class HaltereSensor:
         self._t0 = 0.0
         self._t_prev: float | None = None
         self._w_prev: np.ndarray | None = None
+        self._e_prev: np.ndarray | None = None
+        self._q_then_prev: np.ndarray | None = None
         self.n_samples = 0
 
-    def update(self, t_s: float, w_WB_B, p_WB_W=None, v_WB_W=None) -> SensorReading:
+    def update(self, t_s: float, w_WB_B, p_WB_W=None, v_WB_W=None, q_WB=None) -> SensorReading:
         """Take the true sample at sim time ``t_s`` and return the reading at ``t_s``.
 
         Parameters
@@ -468,6 +485,9 @@ class HaltereSensor:
         p_WB_W, v_WB_W : array_like (3,), optional
             True position (m) and velocity (m/s) of the body centre of mass, world frame. Either both
             or neither, at every call (the vision channel is then absent from the readings).
+        q_WB : array_like (4,), optional
+            True attitude (w, x, y, z); required (at every call) for ``attitude_integration:
+            increment``, unused otherwise.
 
         Raises
         ------
@@ -475,6 +495,14 @@ class HaltereSensor:
             Non-increasing or non-finite time, non-finite or mis-shaped sample.
         """
         t = float(t_s)
+        increment = self.config.attitude_integration == "increment"
+        if increment:
+            if q_WB is None:
+                raise ValueError("attitude_integration 'increment' needs the true attitude q_WB at every sample")
+            q_true = np.asarray(q_WB, float).reshape(-1)
+            if q_true.shape != (4,) or not np.all(np.isfinite(q_true)) or not np.linalg.norm(q_true) > 0:
+                raise ValueError(f"q_WB must be a finite nonzero quaternion (w, x, y, z), got {q_true.tolist()}")
+            self._q.push(t, q_true / np.linalg.norm(q_true))
         self._rate.push(t, w_WB_B)
         have_pv = p_WB_W is not None or v_WB_W is not None
         if have_pv:
@@ -491,6 +519,10 @@ class HaltereSensor:
         if np.any(self._sigma > 0):
             noise = noise + self._sigma * self._rng_noise.standard_normal(3)
         w_s = self._rate.delayed(t) + noise                 # after a jump at t - d (a kick): its new value
+        q_then = None
+        if increment:
+            q_then = self._q.delayed(t)
+            q_then = q_then / np.linalg.norm(q_then)
         # integrate the sensed rate (trapezoid / exponential map with the mean rate)
         if self._t_prev is not None:
             # integrate over the delayed time axis from the first sample on: [t_prev - d, t - d] cut at t0;
@@ -498,11 +530,17 @@ class HaltereSensor:
             dt = max(0.0, (t - self.rate_delay_s) - max(self._t_prev - self.rate_delay_s, self._t0))
             w_mid = 0.5 * (self._rate.delayed(t, "left") + noise + self._w_prev)
             self.theta_B = self.theta_B + w_mid * dt
-            q = quat_mul(self.q_WB, quat_exp(w_mid * dt))
+            if increment:
+                # the true rotation over the interval (before t0 the held first sample: none), then the
+                # integrated rate error (bias + noise)
+                dq = quat_mul(quat_conj(self._q_then_prev), q_then)
+                q = quat_mul(quat_mul(self.q_WB, dq), quat_exp(0.5 * (noise + self._e_prev) * dt))
+            else:
+                q = quat_mul(self.q_WB, quat_exp(w_mid * dt))
             self.q_WB = q / np.linalg.norm(q)
         if self._t_prev is None:
             self._t0 = t
-        self._t_prev, self._w_prev = t, w_s
+        self._t_prev, self._w_prev, self._e_prev, self._q_then_prev = t, w_s, noise, q_then
         self.n_samples += 1
         if self.config.attitude_integration == "per_axis":
             att = self.theta_B.copy()

@@ -8,12 +8,17 @@ import pytest
 
 from flap_ros.core import frames
 from flap_ros.core.config import ConfigError
-from flap_ros.core.sensor import (DelayLine, HaltereSensor, SensorConfig, load_sensor_config, quat_exp,
-                                  quat_log, quat_mul)
+from flap_ros.core.sensor import (DelayLine, HaltereSensor, SensorConfig, load_sensor_config, quat_conj,
+                                  quat_exp, quat_log, quat_mul)
 
 T = 1.0 / 139.0          # bumblebee stroke period, s
 N_PER_STROKE = 20
 DT = T / N_PER_STROKE
+
+
+def _gyro(**kw):
+    """A sensor fed rates only (no true attitude): the quaternion integral of the sampled rate."""
+    return SensorConfig(**{"attitude_integration": "quaternion", **kw})
 
 
 def _times(n):
@@ -25,7 +30,7 @@ def _signal(t):
 
 
 def test_pure_delay_one_stroke_reproduces_input_shifted_exactly():
-    s = HaltereSensor(SensorConfig(), T)
+    s = HaltereSensor(_gyro(), T)
     t = _times(10 * N_PER_STROKE)
     w = _signal(t)
     out = np.array([s.update(tk, wk).w_WB_B_rad_s for tk, wk in zip(t, w)])
@@ -35,9 +40,9 @@ def test_pure_delay_one_stroke_reproduces_input_shifted_exactly():
     assert s.rate_delay_s == pytest.approx(T)
 
 
-@pytest.mark.parametrize("cfg, n", [(SensorConfig(rate_delay_strokes=2.5), 50),
-                                    (SensorConfig(rate_delay_s=3 * DT), 3),
-                                    (SensorConfig(rate_delay_strokes=0.0), 0)])
+@pytest.mark.parametrize("cfg, n", [(_gyro(rate_delay_strokes=2.5), 50),
+                                    (_gyro(rate_delay_s=3 * DT), 3),
+                                    (_gyro(rate_delay_strokes=0.0), 0)])
 def test_delay_in_strokes_or_seconds_multiple_of_sample(cfg, n):
     s = HaltereSensor(cfg, T)
     t = _times(200)
@@ -49,7 +54,7 @@ def test_delay_in_strokes_or_seconds_multiple_of_sample(cfg, n):
 def test_fractional_delay_interpolates_linearly():
     """A delay of 2.3 samples: exact for a linear input, and the documented interpolation otherwise."""
     d = 2.3 * DT
-    s = HaltereSensor(SensorConfig(rate_delay_s=d), T)
+    s = HaltereSensor(_gyro(rate_delay_s=d), T)
     t = _times(100)
     lin = np.stack([3.0 * t - 1.0, -2.0 * t, 0 * t + 4.0], -1)
     out = np.array([s.update(tk, wk).w_WB_B_rad_s for tk, wk in zip(t, lin)])
@@ -57,7 +62,7 @@ def test_fractional_delay_interpolates_linearly():
     np.testing.assert_allclose(out[k:], np.stack([3.0 * (t[k:] - d) - 1.0, -2.0 * (t[k:] - d),
                                                   0 * t[k:] + 4.0], -1), rtol=0, atol=1e-12)
     # smooth input: error bounded by dt^2 max|w''| / 8
-    s2 = HaltereSensor(SensorConfig(rate_delay_s=d), T)
+    s2 = HaltereSensor(_gyro(rate_delay_s=d), T)
     w = _signal(t)
     out2 = np.array([s2.update(tk, wk).w_WB_B_rad_s for tk, wk in zip(t, w)])
     exact = _signal(t[k:] - d)
@@ -118,7 +123,7 @@ def test_integrated_attitude_of_constant_rate_is_linear_in_time():
 
 def test_attitude_is_integral_of_delayed_rate_and_per_axis_matches_quaternion_for_small_angles():
     """Integral of a ramp (trapezoid is exact), and the two integrations agree to second order."""
-    s = HaltereSensor(SensorConfig(), T)
+    s = HaltereSensor(_gyro(attitude_integration="per_axis"), T)
     s_q = HaltereSensor(SensorConfig(attitude_integration="quaternion"), T)
     t = _times(400)
     a = np.array([20.0, -10.0, 5.0])       # rad/s^2
@@ -130,6 +135,63 @@ def test_attitude_is_integral_of_delayed_rate_and_per_axis_matches_quaternion_fo
     ang = np.linalg.norm(r.theta_B_rad)
     assert 0.01 < ang < 0.3
     assert np.max(np.abs(rq.attitude_B_rad - r.theta_B_rad)) < ang ** 2
+
+
+def _tumble(n_strokes=6, fine=200):
+    """A rate w(t) with a flapping-like harmonic on top of a slow 3-axis tumble and its attitude
+    integrated finely (RK4 on q' = q (x) (0, w) / 2 with 200 steps per sample): the truth."""
+    def w(t):
+        f = 1.0 / T
+        return np.array([3.0 + 40.0 * math.sin(2 * math.pi * 10 * f * t), -2.0 * t / T + 60.0 * math.cos(2 * math.pi * 2 * f * t),
+                         1.5 + 25.0 * math.sin(2 * math.pi * 4 * f * t + 0.3)])
+
+    def qdot(q, t):
+        return 0.5 * quat_mul(q, np.concatenate([[0.0], w(t)]))
+
+    t = _times(n_strokes * N_PER_STROKE)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    qs = [q]
+    h = DT / fine
+    for k in range(1, len(t)):
+        tk = t[k - 1]
+        for j in range(fine):
+            tj = tk + j * h
+            k1 = qdot(q, tj)
+            k2 = qdot(q + 0.5 * h * k1, tj + 0.5 * h)
+            k3 = qdot(q + 0.5 * h * k2, tj + 0.5 * h)
+            k4 = qdot(q + h * k3, tj + h)
+            q = q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            q = q / np.linalg.norm(q)
+        qs.append(q)
+    return t, np.array([w(tk) for tk in t]), np.array(qs)
+
+
+def test_increment_integration_follows_the_true_attitude_and_integrates_only_the_rate_error():
+    """``increment`` (default): the estimate is the delayed true attitude exactly when the rate is
+    noise-free (the flapping harmonic the samples alias does not drift it, where the trapezoid of the
+    sampled rate does), and a constant bias tilts it by exactly the integral of the bias."""
+    t, w, q = _tumble()
+    n = N_PER_STROKE
+    inc = HaltereSensor(SensorConfig(), T, q_WB0=q[0])
+    trap = HaltereSensor(_gyro(), T, q_WB0=q[0])
+    for tk, wk, qk in zip(t, w, q):
+        r = inc.update(tk, wk, q_WB=qk)
+        rt = trap.update(tk, wk)
+    err_inc = quat_log(quat_mul(quat_conj(q[-1 - n]), r.q_WB))
+    err_trap = quat_log(quat_mul(quat_conj(q[-1 - n]), rt.q_WB))
+    assert np.linalg.norm(err_inc) < 1e-12
+    assert np.linalg.norm(err_trap) > 1e-3                 # aliasing of the 10th harmonic at 20 samples/stroke
+    np.testing.assert_allclose(r.attitude_B_rad, quat_log(quat_mul(quat_conj(q[0]), q[-1 - n])), atol=1e-12)
+    # bias on a body at rest: exp(b (t - d)) exactly, as the rate integral
+    b = np.array([0.2, -0.1, 0.05])
+    s = HaltereSensor(SensorConfig(rate_bias_rad_s=tuple(b)), T)
+    for tk in t:
+        r = s.update(tk, np.zeros(3), q_WB=[1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(r.q_WB, quat_exp(b * (t[-1] - T)), atol=1e-12)
+    with pytest.raises(ValueError, match="needs the true attitude"):
+        HaltereSensor(SensorConfig(), T).update(0.0, np.zeros(3))
+    with pytest.raises(ValueError, match="quaternion"):
+        HaltereSensor(SensorConfig(), T).update(0.0, np.zeros(3), q_WB=[0.0, 0.0, float("nan"), 0.0])
 
 
 def test_heading_and_reference_attitude():
@@ -152,7 +214,7 @@ def test_heading_and_reference_attitude():
 
 def test_noise_statistics_and_seed_reproducibility():
     sigma = (0.5, 1.0, 2.0)
-    cfg = SensorConfig(rate_noise_sigma_rad_s=sigma, rate_delay_strokes=0.0)
+    cfg = _gyro(rate_noise_sigma_rad_s=sigma, rate_delay_strokes=0.0)
     n = 8000
     t = _times(n)
 
@@ -176,7 +238,7 @@ def test_noise_statistics_and_seed_reproducibility():
 
 def test_bias_constant_and_random_walk():
     b0 = (0.1, -0.2, 0.3)
-    s = HaltereSensor(SensorConfig(rate_bias_rad_s=b0), T)
+    s = HaltereSensor(_gyro(rate_bias_rad_s=b0), T)
     t = _times(100)
     for tk in t:
         r = s.update(tk, np.zeros(3))
@@ -184,7 +246,7 @@ def test_bias_constant_and_random_walk():
     np.testing.assert_allclose(r.theta_B_rad, np.array(b0) * (t[-1] - T), rtol=1e-12)   # drift
     # random walk: variance of the bias after time t is q^2 t (many seeds)
     q = 0.5
-    cfg = SensorConfig(rate_bias_walk_rad_s_per_sqrt_s=(q, q, q))
+    cfg = _gyro(rate_bias_walk_rad_s_per_sqrt_s=(q, q, q))
     finals = []
     for seed in range(200):
         s = HaltereSensor(cfg, T, seed=seed)
@@ -200,8 +262,8 @@ def test_bias_constant_and_random_walk():
 def test_noise_streams_are_independent():
     """Adding position noise does not change the rate noise of the same seed."""
     t = _times(50)
-    base = SensorConfig(rate_noise_sigma_rad_s=(1.0, 1.0, 1.0))
-    more = SensorConfig(rate_noise_sigma_rad_s=(1.0, 1.0, 1.0), position_noise_sigma_m=(0.01, 0.01, 0.01))
+    base = _gyro(rate_noise_sigma_rad_s=(1.0, 1.0, 1.0))
+    more = _gyro(rate_noise_sigma_rad_s=(1.0, 1.0, 1.0), position_noise_sigma_m=(0.01, 0.01, 0.01))
     s1, s2 = HaltereSensor(base, T, seed=3), HaltereSensor(more, T, seed=3)
     for tk in t:
         r1 = s1.update(tk, np.zeros(3), np.zeros(3), np.zeros(3))
@@ -214,7 +276,7 @@ def test_vision_channel_delay_default_one_stroke_and_configurable():
     t = _times(120)
     p = np.stack([t, 2 * t, -t], -1)
     v = np.stack([0 * t + 1, 0 * t + 2, 0 * t - 1], -1)
-    for cfg, n in ((SensorConfig(), N_PER_STROKE), (SensorConfig(position_delay_strokes=2.0), 2 * N_PER_STROKE)):
+    for cfg, n in ((_gyro(), N_PER_STROKE), (_gyro(position_delay_strokes=2.0), 2 * N_PER_STROKE)):
         s = HaltereSensor(cfg, T)
         out = [s.update(tk, np.zeros(3), pk, vk) for tk, pk, vk in zip(t, p, v)]
         P = np.array([r.p_WB_W_m for r in out])
@@ -259,19 +321,20 @@ def test_yaml_roundtrip(tmp_path):
     cfg = load_sensor_config(f)
     assert cfg.rate_delay(T) == 7.0e-3 and cfg.position_delay(T) == pytest.approx(T)
     assert cfg.attitude_integration == "quaternion"
+    assert SensorConfig().attitude_integration == "increment"
 
 
 def test_bad_samples_rejected():
-    s = HaltereSensor(SensorConfig(), T)
+    s = HaltereSensor(_gyro(), T)
     s.update(0.0, np.zeros(3))
     with pytest.raises(ValueError, match="increase"):
         s.update(0.0, np.zeros(3))
     with pytest.raises(ValueError, match="finite"):
         s.update(DT, [0.0, float("nan"), 0.0])
     with pytest.raises(ValueError):
-        HaltereSensor(SensorConfig(), -1.0)
+        HaltereSensor(_gyro(), -1.0)
     with pytest.raises(ValueError, match="unit quaternion"):
-        HaltereSensor(SensorConfig(), T, q_WB0=[2.0, 0, 0, 0])
+        HaltereSensor(_gyro(), T, q_WB0=[2.0, 0, 0, 0])
 
 
 def test_quaternion_helpers_roundtrip():
