@@ -79,6 +79,12 @@ def register(subparsers) -> None:
     d.add_argument("--plant", choices=("identified", "averaged", "both"), default="averaged",
                    help="--loop sampled: linear plant: the cycle-averaged model with a zero-order hold (default), the "
                         "per-stroke map identified from the nodes' own physics, or both (worst of the two)")
+    d.add_argument("--structure", choices=("modal", "block"), default="modal",
+                   help="--loop sampled: search the four modal (k, tau) of the thesis' structure (default) or every "
+                        "entry of the longitudinal and lateral 2 x 2 blocks of K_position and K_rate")
+    d.add_argument("--design-band", type=float, default=None,
+                   help="--loop sampled: restoring band the search minimises (fraction; default 0.05, the "
+                        "criterion; tighter = a margin against tails that sit on the band)")
     d.add_argument("--evaluations", type=int, default=3000, help="--loop sampled: CMA-ES evaluations (default 3000)")
     d.add_argument("--seed", type=int, default=1, help="--loop sampled: CMA-ES seed (default 1)")
     d.add_argument("--desired-attitude-max-deg", type=float, default=15.0,
@@ -271,9 +277,10 @@ def _human_pd(r: dict) -> str:
         c = rep["continuous"]
         lines.append(f"  continuous-time design in the sampled loop: worst z/roll/pitch/yaw "
                      f"{format_strokes(c['worst_fast_strokes'])}, x/y {format_strokes(c['worst_slow_strokes'])}")
+        modal = (f"k {', '.join(f'{v:.4g}' for v in sm['k'])}; tau {', '.join(f'{v:.4g}' for v in sm['tau'])}; "
+                 if sm["k"] is not None else "block matrices; ")
         lines.append(f"  re-designed for the sampled loop ({sm['evaluations']} CMA-ES evaluations, objective "
-                     f"'{sm['settings']['objective']}'): k {', '.join(f'{v:.4g}' for v in sm['k'])}; "
-                     f"tau {', '.join(f'{v:.4g}' for v in sm['tau'])}; indirect "
+                     f"'{sm['settings']['objective']}', structure '{sm['settings']['structure']}'): {modal}indirect "
                      f"{', '.join(f'{v:.4g}' for v in sm['indirect'])}")
         lines.append(f"  predicted: spectral radius {sm['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
                      f"{format_strokes(sm['worst_fast_strokes'])}, x/y {format_strokes(sm['worst_slow_strokes'])}")
@@ -318,10 +325,12 @@ def _pd(args) -> int:
                 return fail("--loop sampled needs whole-stroke --delay-strokes and --vision-delay-strokes")
             if args.evaluations < 1:
                 return fail(f"--evaluations must be >= 1, got {args.evaluations}")
+            if args.design_band is not None and not 0 < args.design_band < 1:
+                return fail(f"--design-band must be a fraction in (0, 1), got {args.design_band}")
             res = design_pd_sampled(av, int(args.delay_strokes), int(args.vision_delay_strokes),
                                     objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                     desired_attitude_max_deg=args.desired_attitude_max_deg or None,
-                                    plant=args.plant)
+                                    plant=args.plant, structure=args.structure, design_band=args.design_band)
         else:
             res = design_pd(av, delay_strokes=args.delay_strokes, vision_delay_strokes=args.vision_delay_strokes,
                             criterion=args.criterion,
@@ -338,9 +347,12 @@ def _pd(args) -> int:
                   "# controller node (flap_ros/core/controller.py). Regenerate, do not edit."]
         if "sampled" in rep:
             sm = rep["sampled"]
+            band = sm["settings"]["restore_fraction"]
             header += [f"# `flap-ros design pd --loop sampled --plant {sm['settings']['plant']} --objective "
-                       f"{sm['settings']['objective']} --evaluations {sm['settings']['maxfevals']} --seed "
-                       f"{sm['settings']['seed']}`: modal gains for the loop the",
+                       f"{sm['settings']['objective']} --structure {sm['settings']['structure']}"
+                       + ("" if band is None else f" --design-band {band:g}")
+                       + f" --evaluations {sm['settings']['maxfevals']} --seed "
+                       f"{sm['settings']['seed']}`: gains for the loop the",
                        "# nodes run (analysis/sampled_loop.py). Predicted there for the six small kicks: worst restoring time",
                        f"# of z/roll/pitch/yaw {format_strokes(sm['worst_fast_strokes'])}, of x/y "
                        f"{format_strokes(sm['worst_slow_strokes'])} (the continuous-time design: "

@@ -142,13 +142,11 @@ def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
     ``both``: the identified one, and the gains must also do on the averaged one (robust design).
     Returns ``(model, also_models)``.
 
-    The identified one also has the wing inertia and the command blending: it predicts the lateral
-    restoring times of the nonlinear loop within a few strokes where the averaged one is 5-10 short.
-    Measured in the nonlinear loop (deviation from the unperturbed hover), gains designed on it
-    restore the fast DoFs of the small kicks sooner (worst 29.0 strokes against 39.5) but leave x
-    and y after ``kick_wx`` unrestored within 150 strokes (x after ``kick_wx_large`` too), second-order
-    couplings neither linear plant has; ``both`` leaves x after ``kick_wz``. The shipped gains use
-    ``averaged``, whose design returns every DoF of every kick."""
+    The identified one also has the wing inertia, the forces within the stroke and the command
+    blending: it predicts the kick responses of the nonlinear loop stroke by stroke within 5-8 % of
+    their peaks (tests/analysis/test_sampled_loop.py), the averaged one is 5-10 strokes short on the
+    lateral restoring times. Neither has the second-order couplings of the nonlinear loop (z and pitch
+    after a lateral kick). The shipped gains use ``identified`` (docs/validation.md)."""
     from flap_ros.analysis import sampled_loop as sl
     from flap_ros.core.config import from_mapping
     from flap_ros.core.controller import ControllerGains
@@ -165,13 +163,16 @@ def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
 def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
                       objective: str = "all", evaluations: int = 3000, seed: int = 1,
                       desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG,
-                      plant: str = "averaged") -> dict:
+                      plant: str = "averaged", structure: str = "modal",
+                      design_band: float | None = None) -> dict:
     """The pipeline of :func:`design_pd`, then the gains re-designed for the sampled loop.
 
     The continuous-time design (sensor delay ``rate_delay_strokes``) is the starting point; its modal
     structure (``P``, ``W``) is kept and the four modal ``(k, tau)`` pairs and the indirect gains are
     chosen by :func:`flap_ros.analysis.sampled_loop.design_sampled` (CMA-ES, seeded) for the loop as
-    the nodes run it, on the linear plant :func:`sampled_plant`. Returns ``{"gains", "report"}`` like
+    the nodes run it, on the linear plant :func:`sampled_plant` (``structure``, ``design_band``: the
+    gain structure and the restoring band of the search, as ``structure`` and ``restore_fraction`` of
+    :func:`~flap_ros.analysis.sampled_loop.design_sampled`). Returns ``{"gains", "report"}`` like
     :func:`design_pd`, the report with ``continuous`` (the starting design's sampled-loop prediction)
     and ``sampled`` (the result's).
     """
@@ -188,7 +189,8 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
     res = sl.design_sampled(model, W, P, k0=[m["k"] for m in rep["modes"]], tau0=[m["tau"] for m in rep["modes"]],
                             indirect0=ind0, rate_delay_strokes=rate_delay_strokes,
                             position_delay_strokes=position_delay_strokes, objective=objective,
-                            seed=seed, maxfevals=evaluations, also_models=also)
+                            seed=seed, maxfevals=evaluations, also_models=also, structure=structure,
+                            restore_fraction=design_band)
     start = sl.predict(model, np.asarray(g["direct"]["K_position"]), np.asarray(g["direct"]["K_rate"]), ind0,
                        rate_delay_strokes, position_delay_strokes)
     kx, tx, ky, ty = res.indirect
@@ -196,11 +198,16 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
     pr = res.prediction
     gains = dict(g)
     gains["source"] = (
-        f"flap-ros design pd --loop sampled ({stamp}): modal structure (P, W) of the continuous-time design "
-        f"[{g['source'].split(': ', 1)[1]}]; modal (k, tau) and indirect gains re-designed for the sampled loop "
+        f"flap-ros design pd --loop sampled ({stamp}): started from the continuous-time design "
+        f"[{g['source'].split(': ', 1)[1]}]; "
+        + ("modal (k, tau) in its modal structure (P, W)" if structure == "modal" else
+           "every entry of the longitudinal and lateral blocks of K_position and K_rate")
+        + f" and the indirect gains re-designed for the sampled loop "
         f"(per-stroke command, readings {rate_delay_strokes}/{position_delay_strokes} stroke(s) old; plant "
         f"'{plant}') by CMA-ES "
-        f"(seed {seed}, {res.evaluations} evaluations, objective '{objective}'); predicted worst restoring time "
+        f"(seed {seed}, {res.evaluations} evaluations, objective '{objective}'"
+        + ("" if design_band is None else f", design band {100 * float(design_band):g} %")
+        + "); predicted worst restoring time "
         f"z/roll/pitch/yaw {format_strokes(pr['worst_fast_strokes'])}, x/y {format_strokes(pr['worst_slow_strokes'])}")
     gains["direct"] = {"K_position": res.K_position.tolist(), "K_rate": res.K_rate.tolist(),
                        "delay_strokes": float(rate_delay_strokes)}
@@ -208,7 +215,8 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
                          "latency_strokes": g["indirect"]["latency_strokes"]}
     report = dict(rep)
     report["continuous"] = start
-    report["sampled"] = dict(pr, k=res.k.tolist(), tau=res.tau.tolist(), indirect=list(res.indirect),
+    report["sampled"] = dict(pr, k=None if res.k is None else res.k.tolist(),
+                             tau=None if res.tau is None else res.tau.tolist(), indirect=list(res.indirect),
                              objective=res.objective, start_objective=res.start_objective,
                              evaluations=res.evaluations, settings=dict(res.settings, plant=plant))
     return {"gains": gains, "report": report}

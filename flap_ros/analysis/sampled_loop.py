@@ -40,9 +40,10 @@ The plant can also be identified from the nonlinear simulation itself (:func:`id
 :class:`StrokeMap`): the per-stroke map ``s_{n+1} = Ad s_n + B0 u_n + B1 u_{n-1}`` of the nodes'
 integrator at the controlled hover by central differences, with the wing inertia, the forces within
 the stroke and the blending of each command from the previous one over 0.1 T, which the
-cycle-averaged model leaves out. For the shipped gains it predicts the lateral restoring times of the
-recorded runs within about two strokes where the averaged model is 5-10 strokes short (roll after
-``kick_wx`` 27.5 predicted, 28.5 flown; averaged 19.6); the longitudinal ones agree for both.
+cycle-averaged model leaves out. It predicts the kick responses of the recorded runs stroke by stroke
+within 5-8 % of their peaks (the haltere reads the state at a kick's time as the kicked one, as
+:class:`SampledLoop` does), where the averaged model is 5-10 strokes short on the lateral restoring
+times; neither has the second-order couplings of the nonlinear loop (z and pitch after a lateral kick).
 
 Closed loop on ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``: its spectral radius ``rho`` (< 1 stable; the
 equivalent closed-loop time constant is ``-1 / ln rho`` strokes) and the responses to the scenario
@@ -75,7 +76,8 @@ from flap_ros.core import frames as F
 
 __all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
            "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
-           "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES", "StrokeMap", "identified_stroke_map"]
+           "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES", "STRUCTURES", "BLOCKS", "StrokeMap",
+           "identified_stroke_map"]
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -570,13 +572,14 @@ def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[st
 class SampledDesign:
     """Result of :func:`design_sampled`.
 
-    k, tau : (4,) modal gains (1/time^2, time); indirect : (k_x, tau_x, k_y, tau_y) in our axes;
+    k, tau : (4,) modal gains (1/time^2, time), None for ``structure="block"``; indirect :
+    (k_x, tau_x, k_y, tau_y) in our axes;
     K_position, K_rate : (4, 4) of eq. 5.29; prediction : :func:`predict` on the nominal loop;
     objective, start_objective : of :func:`evaluate_gains`; evaluations; settings.
     """
 
-    k: np.ndarray
-    tau: np.ndarray
+    k: np.ndarray | None
+    tau: np.ndarray | None
     indirect: tuple
     K_position: np.ndarray
     K_rate: np.ndarray
@@ -593,19 +596,35 @@ def modal_matrices(W, P, k, tau) -> tuple[np.ndarray, np.ndarray]:
     return WiPi @ np.diag(k) @ P, WiPi @ np.diag(np.asarray(k) * np.asarray(tau)) @ P
 
 
+#: gain structures of :func:`design_sampled`
+STRUCTURES = ("modal", "block")
+#: (wing inputs, error channels) of the longitudinal and the lateral block of eq. 5.29's matrices:
+#: (dPhi, dphi_mean) x (z, pitch) and (dPhi_RL, deta_RL) x (roll, yaw)
+BLOCKS = (((0, 1), (0, 2)), ((2, 3), (1, 3)))
+
+
 def design_sampled(model: LinearHover, W, P, *, k0, tau0, indirect0, rate_delay_strokes: int = 1,
                    position_delay_strokes: int = 1, objective: str = "all",
                    effect_scales: Sequence[float] = (1.0,), strokes: int = 150, seed: int = 1,
-                   maxfevals: int = 3000, sigma0: float = 0.3, also_models: Sequence = ()) -> SampledDesign:
-    """Gains of the modal direct loop and the indirect loop for the sampled loop (module docstring).
+                   maxfevals: int = 3000, sigma0: float = 0.3, also_models: Sequence = (),
+                   structure: str = "modal", restore_fraction: float | None = None) -> SampledDesign:
+    """Gains of the direct loop and the indirect loop for the sampled loop (module docstring).
 
-    CMA-ES (``cma``, seeded: the same arguments give the same gains) over ``log k_i, log tau_i``
-    (the four modes of eq. 5.28) and ``log |k_x|, log tau_x, log |k_y|, log tau_y`` (eq. 5.32, the
-    signs of ``indirect0`` kept), started from ``(k0, tau0, indirect0)`` (e.g. the continuous-time
-    design), minimising :func:`evaluate_gains` over the six small kicks of :data:`KICKS` on the
-    loops with the given scalings of the effect matrix, of ``model`` and of every model in
-    ``also_models`` (the worst over all: gains robust to the difference between, e.g., the identified
-    and the cycle-averaged plant). The prediction reported is on ``model``.
+    CMA-ES (``cma``, seeded: the same arguments give the same gains), started from ``(k0, tau0,
+    indirect0)`` (e.g. the continuous-time design), minimising :func:`evaluate_gains` over the six
+    small kicks of :data:`KICKS` on the loops with the given scalings of the effect matrix, of
+    ``model`` and of every model in ``also_models`` (the worst over all: gains robust to the
+    difference between, e.g., the identified and the cycle-averaged plant). The prediction reported
+    is on ``model`` (with the 5 % band).
+
+    ``structure``: ``"modal"`` searches ``log k_i, log tau_i`` (the four modes of eq. 5.28, the
+    thesis' structure ``K = W^-1 P^-1 diag(.) P``); ``"block"`` searches every entry of the
+    longitudinal and lateral 2 x 2 blocks of ``K_position`` and ``K_rate`` (:data:`BLOCKS`; still the
+    PD law of eq. 5.29, no longer diagonal in the modes; steps relative to the largest start entry of
+    each column). Both search ``log |k_x|, log tau_x, log |k_y|, log tau_y`` (eq. 5.32, the signs of
+    ``indirect0`` kept). ``restore_fraction`` (default 5 %) is the band of the restoring times the
+    search minimises: a tighter one is a design margin, since the minimax puts slow tails right on
+    the band, where a small model error moves the restoring time a lot.
     """
     import cma
 
@@ -616,33 +635,47 @@ def design_sampled(model: LinearHover, W, P, *, k0, tau0, indirect0, rate_delay_
         raise ValueError("starting gains must have k_i > 0, tau_i > 0, k_x, k_y != 0 and tau_x, tau_y > 0")
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure must be one of {STRUCTURES}, got {structure!r}")
+    if restore_fraction is not None and not 0.0 < float(restore_fraction) < 1.0:
+        raise ValueError(f"restore_fraction must be in (0, 1), got {restore_fraction!r}")
     sx, sy = math.copysign(1.0, ind0[0]), math.copysign(1.0, ind0[2])
     loops = [SampledLoop(mod, rate_delay_strokes, position_delay_strokes, effect_scale=e, substeps=5)
              for mod in [model, *also_models] for e in effect_scales]
     kicks = {name: model.kick_state(name) for name in KICKS}
+    Kp0, Kd0 = modal_matrices(W, P, k0, tau0)
+    cells = [(r, c) for rows, cols in BLOCKS for r in rows for c in cols]
+    scale_p = {(r, c): np.abs(Kp0[list(rows), c]).max() for rows, cols in BLOCKS for r in rows for c in cols}
+    scale_d = {(r, c): np.abs(Kd0[list(rows), c]).max() for rows, cols in BLOCKS for r in rows for c in cols}
+    n_dir = 8 if structure == "modal" else 2 * len(cells)
 
     def unpack(z):
-        return (np.exp(z[0:4]), np.exp(z[4:8]),
-                (sx * math.exp(z[8]), math.exp(z[9]), sy * math.exp(z[10]), math.exp(z[11])))
+        ind = (sx * math.exp(z[n_dir]), math.exp(z[n_dir + 1]), sy * math.exp(z[n_dir + 2]), math.exp(z[n_dir + 3]))
+        if structure == "modal":
+            k, tau = np.exp(z[0:4]), np.exp(z[4:8])
+            return (k, tau) + modal_matrices(W, P, k, tau) + (ind,)
+        Kp, Kd = np.zeros_like(Kp0), np.zeros_like(Kd0)
+        for i, rc in enumerate(cells):
+            Kp[rc] = Kp0[rc] + z[i] * scale_p[rc]
+            Kd[rc] = Kd0[rc] + z[len(cells) + i] * scale_d[rc]
+        return None, None, Kp, Kd, ind
 
     def f(z):
-        k, tau, ind = unpack(z)
-        Kp, Kd = modal_matrices(W, P, k, tau)
-        Gp, Ga = loop_gains_matrices(Kp, Kd, ind)
-        return evaluate_gains(loops, Gp, Ga, kicks, strokes, objective=objective)[0]
+        Gp, Ga = loop_gains_matrices(*unpack(z)[2:])
+        return evaluate_gains(loops, Gp, Ga, kicks, strokes, objective=objective, restore_fraction=restore_fraction)[0]
 
-    z0 = np.concatenate([np.log(k0), np.log(tau0), [math.log(abs(ind0[0])), math.log(ind0[1]),
-                                                     math.log(abs(ind0[2])), math.log(ind0[3])]])
+    z_ind = [math.log(abs(ind0[0])), math.log(ind0[1]), math.log(abs(ind0[2])), math.log(ind0[3])]
+    z0 = np.concatenate([np.log(k0), np.log(tau0), z_ind] if structure == "modal" else [np.zeros(n_dir), z_ind])
     start = f(z0)
     es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": int(seed), "maxfevals": int(maxfevals), "verbose": -9})
     es.optimize(f)
     z, best = (es.result.xbest, float(es.result.fbest)) if es.result.fbest < start else (z0, start)
-    k, tau, ind = unpack(z)
-    Kp, Kd = modal_matrices(W, P, k, tau)
+    k, tau, Kp, Kd, ind = unpack(z)
     pred = predict(model, Kp, Kd, ind, rate_delay_strokes, position_delay_strokes, strokes)
     settings = {"rate_delay_strokes": int(rate_delay_strokes), "position_delay_strokes": int(position_delay_strokes),
                 "objective": objective, "effect_scales": [float(e) for e in effect_scales], "strokes": int(strokes),
-                "seed": int(seed), "maxfevals": int(maxfevals), "sigma0": float(sigma0)}
+                "seed": int(seed), "maxfevals": int(maxfevals), "sigma0": float(sigma0), "structure": structure,
+                "restore_fraction": None if restore_fraction is None else float(restore_fraction)}
     return SampledDesign(k=k, tau=tau, indirect=tuple(float(v) for v in ind), K_position=Kp, K_rate=Kd,
                          prediction=pred, objective=best, start_objective=float(start),
                          evaluations=int(es.result.evaluations), settings=settings)

@@ -102,7 +102,17 @@ def test_shipped_gains_are_what_the_pipeline_computes(result):
     header = " ".join(path.read_text().splitlines()[:6])
     fast, slow = (float(v) for v in re.search(r"z/roll/pitch/yaw ([\d.]+) strokes, of x/y ([\d.]+) strokes",
                                                 header).groups())
-    model = sl.linear_hover_model(CycleAverager.from_insect(n_samples=256))
+    plant = re.search(r"--plant (\w+)", header).group(1)
+    av = CycleAverager.from_insect(n_samples=256)
+    if plant == "identified":
+        # the per-stroke map of the nodes' physics at the hover the continuous-time design controls
+        from flap_ros.core.config import from_mapping
+        from flap_ros.core.controller import ControllerGains
+
+        start = from_mapping(ControllerGains, design_pd(av, sampled_report=False)["gains"], source="start")
+        model = sl.identified_stroke_map(gains=start)
+    else:
+        model = sl.linear_hover_model(av)
     pred = sl.predict(model, Kp, Kd, shipped.indirect_gains())
     assert pred["worst_fast_strokes"] == pytest.approx(fast, abs=0.1)
     assert pred["worst_slow_strokes"] == pytest.approx(slow, abs=0.1)

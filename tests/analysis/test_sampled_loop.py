@@ -120,9 +120,9 @@ def test_bad_delays_are_rejected_with_the_name(model):
         model.kick_state("kick_q")
 
 
-def _nonlinear_restoring(names, gains, strokes=150):
-    """Restoring times of the nodes' closed loop (run_closed_loop), perturbed run minus hover."""
-    from flap_ros.analysis.bag_metrics import PoseSeries, dof_metrics
+def _nonlinear_runs(names, gains):
+    """``{kick: (t_s, deviation from the unperturbed hover per DoF, period_s)}`` of the nodes' closed
+    loop (run_closed_loop)."""
     from flap_ros.core.closed_loop import run_closed_loop
     from flap_ros.core.frames import quat_to_euler_rpy
 
@@ -139,8 +139,19 @@ def _nonlinear_restoring(names, gains, strokes=150):
     for name in names:
         r, t, v = pose(name)
         _, tb, vb = pose("hover", len(r.commands))
-        m = dof_metrics(PoseSeries(t, v), t_perturbation_s=60 * r.period_s, stroke_period_s=r.period_s,
-                        baseline=PoseSeries(tb, vb))
+        n = min(len(t), len(tb))
+        assert np.allclose(t[:n], tb[:n], atol=2e-9) or np.count_nonzero(np.diff(t) < 2e-9)
+        out[name] = (t, v, tb, vb, r.period_s)
+    return out
+
+
+def _nonlinear_restoring(names, gains):
+    """Restoring times of the nodes' closed loop (run_closed_loop), perturbed run minus hover."""
+    from flap_ros.analysis.bag_metrics import PoseSeries, dof_metrics
+
+    out = {}
+    for name, (t, v, tb, vb, T) in _nonlinear_runs(names, gains).items():
+        m = dof_metrics(PoseSeries(t, v), t_perturbation_s=60 * T, stroke_period_s=T, baseline=PoseSeries(tb, vb))
         out[name] = {k: m[k]["t_restore_strokes"] for k in m}
     return out
 
@@ -193,13 +204,31 @@ def test_design_sampled_improves_its_objective(model):
     assert np.array_equal(again.K_position, res.K_position)
     with pytest.raises(ValueError, match="objective must be one of"):
         sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, objective="best")
+    # every entry of the two 2 x 2 blocks: a larger search space than the modal one (same start), the
+    # longitudinal and lateral blocks stay decoupled, and the margin band is what it minimises
+    blk = sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, maxfevals=120, seed=3, structure="block")
+    assert blk.k is None and blk.objective < start and blk.settings["structure"] == "block"
+    for K in (blk.K_position, blk.K_rate):
+        assert not K[np.ix_([0, 1], [1, 3])].any() and not K[np.ix_([2, 3], [0, 2])].any()
+        assert not np.allclose(K, (Kp if K is blk.K_position else Kd))
+    tight = sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, maxfevals=1, seed=3, structure="block",
+                              restore_fraction=0.02)
+    Gp0, Ga0 = sl.loop_gains_matrices(*sl.modal_matrices(W, P, k0, tau0), ind)
+    assert tight.start_objective == pytest.approx(sl.evaluate_gains([loop], Gp0, Ga0, kicks, 150,
+                                                                    restore_fraction=0.02)[0])
+    assert tight.start_objective > start
+    for bad, word in (({"structure": "full"}, "structure must be one of"),
+                      ({"restore_fraction": 1.5}, "restore_fraction")):
+        with pytest.raises(ValueError, match=word):
+            sl.design_sampled(model, W, P, k0=k0, tau0=tau0, indirect0=ind, **bad)
 
 
 def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_loop(model):
     """The per-stroke map identified from the nodes' integrator (wing inertia, within-stroke forces,
     command blending) is linear at this step size and predicts the lateral restoring times of the
-    nonlinear loop with the shipped gains better than the cycle-averaged model (measured: roll after
-    kick_wx 27.5 identified, 19.6 averaged, 28.5 flown; yaw after kick_wz 12.0 / 13.9 / 12.6)."""
+    nonlinear loop with the shipped gains better than the cycle-averaged model (measured, identified /
+    averaged / flown: roll after kick_wx 19.6 / 22.3 / 18.6, yaw after kick_wz 20.2 / 9.8 / 20.3, z
+    after kick_vz 19.3 / 19.0 / 19.8, pitch after kick_wy 17.9 / 25.2 / 18.0)."""
     from flap_ros.core.controller import load_controller_gains
 
     smap = sl.identified_stroke_map()
@@ -209,8 +238,33 @@ def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_lo
     Kp, Kd = g.matrices()
     ident = sl.predict(smap, Kp, Kd, g.indirect_gains())["restoring_strokes"]
     avg = sl.predict(model, Kp, Kd, g.indirect_gains())["restoring_strokes"]
-    flown = _nonlinear_restoring(["kick_wx"], g)["kick_wx"]
-    assert ident["kick_wx"]["roll"] == pytest.approx(flown["roll"], rel=0.1)
-    assert abs(ident["kick_wx"]["roll"] - flown["roll"]) < abs(avg["kick_wx"]["roll"] - flown["roll"])
+    kicked = (("kick_wx", "roll"), ("kick_wz", "yaw"), ("kick_vz", "z"), ("kick_wy", "pitch"))
+    flown = _nonlinear_restoring([k for k, _ in kicked], g)
+    for k, d in kicked:
+        assert ident[k][d] == pytest.approx(flown[k][d], rel=0.1), (k, d, ident[k][d], flown[k][d])
+    assert (sum(abs(ident[k][d] - flown[k][d]) for k, d in kicked)
+            < 0.3 * sum(abs(avg[k][d] - flown[k][d]) for k, d in kicked))
     with pytest.raises(ValueError, match="reference_stroke"):
         sl.identified_stroke_map(reference_stroke=0)
+    # the whole response, stroke by stroke (one-stroke means), not only the restoring time: the
+    # haltere reads the kick as the linear loop assumes (the state at the kick time is the kicked one;
+    # before, the reading one stroke later carried 40 % of it and the flown peaks were 26-43 % higher).
+    # Measured (shipped gains): peaks flown / predicted 1.027 (roll), 1.001 (yaw), 0.984 (pitch);
+    # largest difference 6.0 %, 4.2 %, 6.4 % of the peak (with the previous gains and the old
+    # reading: 20 %, 16 %, 30 %).
+    from flap_ros.analysis.bag_metrics import cycle_average
+
+    Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
+    loop = sl.SampledLoop(smap)
+    runs = _nonlinear_runs(["kick_wx", "kick_wy"], g)         # (a second run of the two: cheap enough)
+    for kick, dof in (("kick_wx", "roll"), ("kick_wx", "yaw"), ("kick_wy", "pitch")):
+        t, v, tb, vb, T = runs[kick]
+        n = min(len(t), len(tb))
+        flown = cycle_average(t[:n], v[dof][:n] - vb[dof][:n], T)
+        ks = np.arange(1, 40)
+        f = flown[np.searchsorted(t[:n], (60 + ks) * T - 1e-12)]
+        resp = loop.response(Gp, Ga, smap.kick_state(kick), 60)
+        lin = cycle_average(resp.t_strokes, resp.dofs[dof], 1.0)[np.searchsorted(resp.t_strokes, ks - 1e-9)]
+        peak_f, peak_l = np.abs(f).max(), np.abs(lin).max()
+        assert peak_f == pytest.approx(peak_l, rel=0.1), (kick, dof, peak_f, peak_l)
+        assert np.abs(f - lin).max() < 0.1 * peak_l, (kick, dof, np.abs(f - lin).max() / peak_l)
