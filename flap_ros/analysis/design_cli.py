@@ -3,6 +3,9 @@
 ``flap-ros design siso``  single-axis delayed PD (eq. 4.4): closed-loop-time optimum, restoring-time
                           optima (constrained, unconstrained), P-only, and optionally given gains.
 ``flap-ros design modal`` modal design of chapter 5 from a damping matrix D and an effect matrix W.
+``flap-ros design pd``    the whole pipeline to the controller gains file.
+``flap-ros design bound`` the best restoring times found for any static feedback of the readings in
+                          the loop the nodes run (what the loop timing allows, whatever the gains).
 
 This module is imported at every ``flap-ros`` start: keep it light (numpy, scipy and matplotlib are
 imported inside the handlers only).
@@ -92,6 +95,26 @@ def register(subparsers) -> None:
                         "default 15; 0 = unbounded)")
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.set_defaults(func=_pd)
+
+    b = sub.add_parser(
+        "bound", help="best restoring times of any static feedback in the sampled loop (search)",
+        description="CMA-ES over every entry of the feedback of the delayed readings to the wing inputs, "
+                    "per longitudinal/lateral block, on the sampled loop the nodes run "
+                    "(analysis/sampled_loop.py static_feedback_bound): what this loop timing allows, whatever "
+                    "the structure of the gains. A search: an upper bound on the best restoring time.")
+    b.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
+    b.add_argument("--gains", metavar="FILE", help="start (and reference-hover) gains (default: the shipped ones)")
+    b.add_argument("--plant", choices=("identified", "averaged"), default="identified",
+                   help="per-stroke map of the nodes' physics (default) or the cycle-averaged model")
+    b.add_argument("--objective", choices=("all", "kicked"), default="all",
+                   help="worst z/roll/pitch/yaw over every DoF of the six small kicks, or over the DoF each kick hits")
+    b.add_argument("--delay-strokes", type=int, default=1, help="haltere delay, whole strokes (default 1)")
+    b.add_argument("--vision-delay-strokes", type=int, default=1, help="vision delay, whole strokes (default 1)")
+    b.add_argument("--evaluations", type=int, default=3000, help="CMA-ES evaluations per run (default 3000)")
+    b.add_argument("--restarts", type=int, default=3, help="CMA-ES runs per block (default 3)")
+    b.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(func=_bound)
 
 
 def _finite_args(args, names) -> str | None:
@@ -374,6 +397,58 @@ def _pd(args) -> int:
         os.replace(tmp, out)
         res["out"] = str(out)
     emit(res, args.json, _human_pd)
+    return 0
+
+
+def _human_bound(r: dict) -> str:
+    from flap_ros.analysis.design_pd import format_strokes
+
+    st = r["settings"]
+    lines = [f"static feedback of the readings ({st['rate_delay_strokes']}/{st['position_delay_strokes']} stroke(s) "
+             f"old, per-stroke command), plant '{r['plant']}', objective '{st['objective']}', "
+             f"{st['restarts']} x {st['maxfevals']} CMA-ES evaluations per block (seed {st['seed']})",
+             f"  best found: spectral radius {r['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
+             f"{format_strokes(r['worst_fast_strokes'])} (the DoF each kick hits: "
+             f"{format_strokes(r['worst_kicked_strokes'])}), x/y {format_strokes(r['worst_slow_strokes'])}"]
+    for kick, t in r["restoring_strokes"].items():
+        lines.append(f"    {kick}: " + "  ".join(f"{k} {format_strokes(v) if v else '-'}" for k, v in t.items()))
+    return "\n".join(lines)
+
+
+def _bound(args) -> int:
+    from flap_ros.analysis import sampled_loop as sl
+    from flap_ros.cli import emit, fail
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.controller import load_controller_gains
+    from flap_ros.core.params import load_insect
+
+    for name in ("delay_strokes", "vision_delay_strokes"):
+        if getattr(args, name) < 0:
+            return fail(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    for name in ("evaluations", "restarts"):
+        if getattr(args, name) < 1:
+            return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    try:
+        insect = load_insect(args.config)
+        g = load_controller_gains(args.gains)
+        if g.layout != "six_dof":
+            return fail(f"--gains must be a six_dof gains file, got layout {g.layout!r}")
+        if args.plant == "identified":
+            model = sl.identified_stroke_map(insect, gains=g)
+        else:
+            from flap_ros.analysis.cycle import CycleAverager
+
+            model = sl.linear_hover_model(CycleAverager.from_insect(insect, n_samples=256))
+        Kp, Kd = g.matrices()
+        Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
+        res = sl.static_feedback_bound(model, Gp, Ga, objective=args.objective,
+                                       rate_delay_strokes=args.delay_strokes,
+                                       position_delay_strokes=args.vision_delay_strokes, seed=args.seed,
+                                       maxfevals=args.evaluations, restarts=args.restarts)
+    except (ConfigError, ValueError, OSError) as exc:
+        return fail(str(exc))
+    res["plant"] = args.plant
+    emit(res, args.json, _human_bound)
     return 0
 
 

@@ -127,3 +127,26 @@ def test_entry_point_prints_exactly_one_json_object():
     assert res.returncode == 0, res.stderr
     assert len(res.stdout.splitlines()) == 1
     assert set(json.loads(res.stdout)) == {"closed_loop", "restoring", "restoring_unconstrained", "p_only"}
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
+    (["--evaluations", "0"], "--evaluations must be >= 1"),
+    (["--restarts", "0"], "--restarts must be >= 1"),
+    (["--gains", "/nonexistent/gains.yaml"], "gains.yaml"),
+], ids=["negative-delay", "no-evaluations", "no-restarts", "missing-gains"])
+def test_bound_bad_input(capsys, argv, msg):
+    code, out, err = _run(capsys, ["design", "bound", "--plant", "averaged", *argv, "--json"])
+    assert code == 2 and out == "" and msg in err
+
+
+def test_bound_json_contract(capsys):
+    """A tiny search on the averaged plant: the keys, six kicks of six DoFs, and the start included."""
+    code, out, err = _run(capsys, ["design", "bound", "--plant", "averaged", "--evaluations", "12",
+                                   "--restarts", "1", "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert set(r) >= {"restoring_strokes", "worst_fast_strokes", "worst_slow_strokes", "worst_kicked_strokes",
+                      "spectral_radius", "start_objective", "objective", "G_pos", "G_att", "settings", "plant"}
+    assert len(r["restoring_strokes"]) == 6 and all(len(v) == 6 for v in r["restoring_strokes"].values())
+    assert r["objective"] <= r["start_objective"] + 1e-12 and r["spectral_radius"] < 1

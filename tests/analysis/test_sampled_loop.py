@@ -268,3 +268,32 @@ def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_lo
         peak_f, peak_l = np.abs(f).max(), np.abs(lin).max()
         assert peak_f == pytest.approx(peak_l, rel=0.1), (kick, dof, peak_f, peak_l)
         assert np.abs(f - lin).max() < 0.1 * peak_l, (kick, dof, np.abs(f - lin).max() / peak_l)
+
+
+def test_static_feedback_bound_searches_every_entry_of_the_two_blocks(model):
+    """The bound's feedback is what it reports: its restoring times come back from the loop, position
+    states stay in G_pos and attitude/rate states in G_att, only the two blocks are searched, and it
+    is no worse than the PD law it starts from (which is one such feedback)."""
+    from flap_ros.core.controller import load_controller_gains
+
+    g = load_controller_gains()
+    Kp, Kd = g.matrices()
+    Gp0, Ga0 = (0.5 * G for G in sl.loop_gains_matrices(Kp, Kd, g.indirect_gains()))   # a slack start
+    r = sl.static_feedback_bound(model, Gp0, Ga0, maxfevals=40, restarts=2, seed=2)
+    Gp, Ga = np.array(r["G_pos"]), np.array(r["G_att"])
+    pos = [0, 1, 2, 6, 7, 8]
+    att = [3, 4, 5, 9, 10, 11]
+    assert not Gp[:, att].any() and not Ga[:, pos].any()
+    G, G0 = Gp + Ga, Gp0 + Ga0
+    cross = (np.ix_([0, 1], [1, 3, 5, 7, 9, 11]), np.ix_([2, 3], [0, 2, 4, 6, 8, 10]), (4,))
+    for ix in cross:                                  # searched only within the blocks
+        assert np.array_equal(G[ix], G0[ix])
+    assert not np.allclose(G, G0)
+    loop = sl.SampledLoop(model)
+    for name, table in r["restoring_strokes"].items():
+        assert sl.restoring_times(loop.response(Gp, Ga, model.kick_state(name), 150).metrics) == table
+    assert r["objective"] < r["start_objective"]
+    with pytest.raises(ValueError, match="5 x 12"):
+        sl.static_feedback_bound(model, Gp0[:4], Ga0)
+    with pytest.raises(ValueError, match="restarts"):
+        sl.static_feedback_bound(model, Gp0, Ga0, restarts=0)
