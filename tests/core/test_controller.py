@@ -274,7 +274,7 @@ def test_closed_loop_with_sensor_on_linear_model_restores(tmp_path):
     decays (signs, units and delays consistent). Gains: a low-gain stable choice, not the optimum."""
     g = load_controller_gains(_write(tmp_path, _gains_dict(kx=0.0, ky=0.0)))
     c = HierarchicalPD(g, UNITS, PHI_H, period_s=T_S)
-    sensor = HaltereSensor(SensorConfig(), T_S)
+    sensor = HaltereSensor(SensorConfig(attitude_integration="per_axis"), T_S)
     n_sub = 10
     dt = T_S / n_sub
     L, U, Tu = UNITS.length_m, UNITS.velocity_m_s, UNITS.time_s
