@@ -22,13 +22,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from flap_ros.ros.node_topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
-__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "best_effort",
+__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort",
            "NODE_TOPICS", "spin", "config_file", "scenario_path", "load_node_inputs"]
 
 def reliable(depth: int) -> QoSProfile:
     """Reliable, volatile, keep-last ``depth``."""
     return QoSProfile(depth=int(depth), reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+
+
+def latched(depth: int) -> QoSProfile:
+    """Reliable, transient local, keep-last ``depth``: a subscriber that matches late (the recorder,
+    while discovery of the other nodes' writers is still going on) still gets the last ``depth``."""
+    return QoSProfile(depth=int(depth), reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
 
 
 def best_effort(depth: int) -> QoSProfile:
@@ -40,11 +47,13 @@ def best_effort(depth: int) -> QoSProfile:
 _DEPTH = {"state": 1000, "wing_joints": 1000, "aero_wrench": 1000, "stroke_power": 100, "wing_command": 100,
           "haltere": 1000, "vision": 1000, "inject_velocity_kick": 100, "inject_wind": 100, "inject_wrench": 100,
           "perturbation_velocity_kick": 1000, "perturbation_wind": 1000, "perturbation_wrench": 1000,
-          "perturbation_horizon": 100, "applied_velocity_kick": 100, "applied_wind": 1000, "applied_wrench": 100,
-          "diagnostics": 1000}
+          "perturbation_horizon": 100, "applied_velocity_kick": 100, "applied_wind": 1000, "applied_wrench": 100}
 
-#: contract topic -> QoS profile (msg_docs/README.md)
-QOS = {"clock": CLOCK_QOS, **{k: reliable(d) for k, d in _DEPTH.items()}}
+#: contract topic -> QoS profile (msg_docs/README.md). Diagnostics are transient local: an event of
+#: the start-up (a perturbation rejected before t = 0) reaches the recorder even if it matched the
+#: writer after the event (measured: the physics' rejection of an injected kick was missing from a
+#: bag now and then).
+QOS = {"clock": CLOCK_QOS, **{k: reliable(d) for k, d in _DEPTH.items()}, "diagnostics": latched(1000)}
 
 def prepare_dds() -> bool:
     """Apply the localhost-only DDS profile unless ``FASTDDS_DEFAULT_PROFILES_FILE`` is set (module

@@ -232,3 +232,45 @@ def test_divergence_stops_physics_and_sim_exits_3_with_the_reason(tmp_path):
     (d,) = [d for d in diagnostics(bag) if d["name"] == "flap_ros/physics/divergence"]
     assert d["level"] == 2 and d["values"]["quantity"] == "attitude deviation angle"
     assert s["stamp_ns"][-1] < stroke_stamp_ns(40, T)
+
+
+def test_diagnostics_reach_a_recorder_that_matches_late():
+    """/flap/diagnostics is transient local: events published before a subscriber matched the writer
+    (the recorder during start-up, while discovery still goes on) still reach it; with the volatile
+    profile of the other topics they would be lost (a physics rejection was missing from a bag)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.executors import SingleThreadedExecutor
+
+    from flap_ros.ros.node_common import QOS, reliable
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    try:
+        pub_node = rclpy.create_node("diag_latch_pub", context=ctx)
+        got = {"latched": [], "volatile": []}
+        pubs = {k: pub_node.create_publisher(DiagnosticArray, f"/flap_test/diag_{k}", q)
+                for k, q in (("latched", QOS["diagnostics"]), ("volatile", reliable(1000)))}
+        for k, p in pubs.items():
+            for i in range(3):
+                p.publish(DiagnosticArray(status=[DiagnosticStatus(name=f"event {i}")]))
+        sub_node = rclpy.create_node("diag_latch_sub", context=ctx)     # matches after the events
+        for k, q in (("latched", QOS["diagnostics"]), ("volatile", reliable(1000))):
+            sub_node.create_subscription(DiagnosticArray, f"/flap_test/diag_{k}",
+                                         lambda m, k=k: got[k].append(m.status[0].name), q)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(pub_node)
+        ex.add_node(sub_node)
+        t0 = time.monotonic()
+        while len(got["latched"]) < 3 and time.monotonic() - t0 < 10.0:
+            ex.spin_once(timeout_sec=0.05)
+        t1 = time.monotonic()
+        while time.monotonic() - t1 < 0.5:                               # give the volatile one a chance
+            ex.spin_once(timeout_sec=0.05)
+        assert got["latched"] == ["event 0", "event 1", "event 2"]
+        assert got["volatile"] == []
+        ex.shutdown()
+        pub_node.destroy_node()
+        sub_node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
