@@ -16,7 +16,8 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
    sigma_rw sqrt(t_k - t_{k-1}) N(0, 1)``) and seeded white noise ``n_k ~ N(0, sigma^2)`` per sample and
    axis (``sigma`` is a per-sample standard deviation: halving the sample period does not change it).
 3. Attitude for the proportional term: the integral of the *sensed* (delayed, noisy, biased) rate,
-   trapezoidal between successive samples (exact for piecewise-linear rates), two ways:
+   three ways (the first two trapezoidal between successive samples, exact for piecewise-linear
+   rates):
 
    - ``theta_B`` (``attitude_integration = 'per_axis'``): the per-axis integral
      ``theta_B(t) = int w_s dt``. This is what the thesis writes: by eq. 5.16 at hover
@@ -45,8 +46,9 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
      of its (few-micrometre) peak away for good; none with ``increment`` and no noise or bias. With
      noise and bias the estimate errs by exactly their integral, the error of section 5.3.3.
 
-   Both are always computed and reported; :attr:`SensorReading.attitude_B_rad` is the one the
-   configuration selects, and ``heading_W_rad`` (yaw of the estimate, for the indirect loop's heading
+   ``theta_B`` and ``q_WB`` are always reported (``q_WB`` is the ``increment`` or the ``quaternion``
+   integral, whichever is configured; with ``per_axis`` the quaternion one);
+   :attr:`SensorReading.attitude_B_rad` is the one the configuration selects, and ``heading_W_rad`` (yaw of the estimate, for the indirect loop's heading
    frame) comes from the same estimate (for ``per_axis``: yaw of ``q_WB0 (x) exp(theta_B)``).
    Because the integrated rate is delayed, the attitude estimate is the attitude at ``t - d_rate``
    relative to the reference ``q_WB0`` at the first sample ``t_0`` (the thesis' ``xi(t - T)``): the

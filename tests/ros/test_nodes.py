@@ -169,6 +169,8 @@ def _after_start(procs, delay_s: float) -> bool:
 
 
 def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_path):
+    from flap_ros.ros import conversions as cv
+
     sc = write_scenario(tmp_path / "hover.yaml", "hover_kill", 80, [])
     killed = {}
 
@@ -186,11 +188,15 @@ def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_
     assert s["complete"] and len(s["stamp_ns"]) == 801 and np.all(np.diff(s["stamp_ns"]) > 0)
     with br.open_bag(r.bag) as bag:
         cmds = [m.message for m in bag.messages("/flap/wing_command")]
-    last = cmds[-1]
     first_timeout = [d for d in diagnostics(r.bag) if "timeout" in d["message"]][0]
-    assert int(first_timeout["values"]["stroke"]) == len(cmds)        # the first stroke without a command
+    n_first = int(first_timeout["values"]["stroke"])                  # the first stroke without a command
+    # the command in flight at the SIGKILL may reach the recorder and not the physics (the dead writer
+    # cannot resend it; seen once in CI: 51 recorded, first timeout at stroke 50), never the reverse
+    assert n_first in (len(cmds), len(cmds) - 1), (n_first, len(cmds))
+    stamps = [cv.time_ns(m.header.stamp) for m in cmds]
+    assert stamps[:n_first] == [stroke_stamp_ns(k, T) for k in range(n_first)]
     kept = [float(v) for v in first_timeout["values"]["kept_command"].split(",")]
-    assert kept == list(last.position)
+    assert kept == list(cmds[n_first - 1].position)                    # the last command it got, kept
 
 
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
