@@ -345,8 +345,8 @@ class DelayLine:
             raise ValueError(f"side must be 'right' or 'left', got {side!r}")
         tq = float(t_query_s)
         ts = self._t
+        i = bisect.bisect_right(ts, tq)              # ts[i-1] <= tq < ts[i]
         if self.jump_s > 0:
-            i = bisect.bisect_right(ts, tq)          # ts[i-1] <= tq < ts[i]
             for a in (i - 1, i):                     # a jump containing tq, or starting just after it
                 if 0 <= a < len(ts) - 1 and ts[a + 1] - ts[a] <= self.jump_s + self.snap_s \
                         and ts[a] - self.jump_s <= tq < ts[a + 1]:
@@ -357,7 +357,6 @@ class DelayLine:
             if tq > ts[-1] + self.snap_s:
                 raise ValueError(f"query time {tq} is after the newest sample {ts[-1]} (no extrapolation)")
             return self._x[-1].copy()
-        i = bisect.bisect_right(ts, tq)          # ts[i-1] <= tq < ts[i]
         t0, t1 = ts[i - 1], ts[i]
         if tq - t0 <= self.snap_s:
             return self._x[i - 1].copy()
