@@ -500,6 +500,13 @@ def restoring_times(metrics: Mapping[str, dict], rel_resolution: float = 1e-6) -
     return out
 
 
+def _worst(table: Mapping[str, Mapping[str, float | None]], pick) -> float | None:
+    """Largest restoring time of ``table[kick][dof]`` over the pairs ``pick(kick, dof)`` selects
+    (None if any of them is not restored)."""
+    vals = [t for kick, r in table.items() for dof, t in r.items() if pick(kick, dof)]
+    return None if any(v is None for v in vals) else float(max(vals))
+
+
 def predict(model: LinearHover, K_position, K_rate, indirect, rate_delay_strokes: int = 1,
             position_delay_strokes: int = 1, strokes: int = 150) -> dict:
     """JSON-ready prediction of gains in the sampled loop: spectral radius, per-kick restoring times
@@ -510,15 +517,11 @@ def predict(model: LinearHover, K_position, K_rate, indirect, rate_delay_strokes
     rho = loop.spectral_radius(Gp, Ga)
     table = {name: restoring_times(loop.response(Gp, Ga, model.kick_state(name), strokes).metrics)
              for name in KICKS}
-
-    def worst(dofs):
-        vals = [t for r in table.values() for k, t in r.items() if k in dofs]
-        return None if any(v is None for v in vals) else float(max(vals))
-
     return {"rate_delay_strokes": int(rate_delay_strokes), "position_delay_strokes": int(position_delay_strokes),
             "spectral_radius": rho, "time_constant_strokes": (-1.0 / math.log(rho) if 0 < rho < 1 else None),
             "strokes": int(strokes), "restoring_strokes": table,
-            "worst_fast_strokes": worst(FAST_DOFS), "worst_slow_strokes": worst(SLOW_DOFS)}
+            "worst_fast_strokes": _worst(table, lambda n, k: k in FAST_DOFS),
+            "worst_slow_strokes": _worst(table, lambda n, k: k in SLOW_DOFS)}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -753,14 +756,10 @@ def static_feedback_bound(model, G_pos0, G_att0, *, objective: str = "all", rate
     report = SampledLoop(model, rate_delay_strokes, position_delay_strokes)     # as predict(): 10 samples/stroke
     table = {n: restoring_times(report.response(Gp, Ga, model.kick_state(n), strokes).metrics) for n in KICKS}
 
-    def worst(pick):
-        vals = [t for name, r in table.items() for k, t in r.items() if pick(name, k)]
-        return None if any(v is None for v in vals) else float(max(vals))
-
     return {"restoring_strokes": table,
-            "worst_fast_strokes": worst(lambda n, k: k in FAST_DOFS),
-            "worst_slow_strokes": worst(lambda n, k: k in SLOW_DOFS),
-            "worst_kicked_strokes": worst(lambda n, k: k in FAST_DOFS and KICKED_DOF[n] == k),
+            "worst_fast_strokes": _worst(table, lambda n, k: k in FAST_DOFS),
+            "worst_slow_strokes": _worst(table, lambda n, k: k in SLOW_DOFS),
+            "worst_kicked_strokes": _worst(table, lambda n, k: k in FAST_DOFS and KICKED_DOF[n] == k),
             "spectral_radius": loop.spectral_radius(Gp, Ga), "start_objective": float(start_all),
             "objective": float(total), "G_pos": Gp.tolist(), "G_att": Ga.tolist(),
             "settings": {"objective": objective, "rate_delay_strokes": int(rate_delay_strokes),
