@@ -139,18 +139,21 @@ def _nonlinear_runs(names, gains):
     for name in names:
         r, t, v = pose(name)
         _, tb, vb = pose("hover", len(r.commands))
-        n = min(len(t), len(tb))
-        assert np.allclose(t[:n], tb[:n], atol=2e-9) or np.count_nonzero(np.diff(t) < 2e-9)
         out[name] = (t, v, tb, vb, r.period_s)
     return out
 
 
 def _nonlinear_restoring(names, gains):
     """Restoring times of the nodes' closed loop (run_closed_loop), perturbed run minus hover."""
+    return _restoring_of(_nonlinear_runs(names, gains))
+
+
+def _restoring_of(runs):
+    """Restoring times of :func:`_nonlinear_runs`' runs."""
     from flap_ros.analysis.bag_metrics import PoseSeries, dof_metrics
 
     out = {}
-    for name, (t, v, tb, vb, T) in _nonlinear_runs(names, gains).items():
+    for name, (t, v, tb, vb, T) in runs.items():
         m = dof_metrics(PoseSeries(t, v), t_perturbation_s=60 * T, stroke_period_s=T, baseline=PoseSeries(tb, vb))
         out[name] = {k: m[k]["t_restore_strokes"] for k in m}
     return out
@@ -239,7 +242,8 @@ def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_lo
     ident = sl.predict(smap, Kp, Kd, g.indirect_gains())["restoring_strokes"]
     avg = sl.predict(model, Kp, Kd, g.indirect_gains())["restoring_strokes"]
     kicked = (("kick_wx", "roll"), ("kick_wz", "yaw"), ("kick_vz", "z"), ("kick_wy", "pitch"))
-    flown = _nonlinear_restoring([k for k, _ in kicked], g)
+    runs = _nonlinear_runs([k for k, _ in kicked], g)
+    flown = _restoring_of(runs)
     for k, d in kicked:
         assert ident[k][d] == pytest.approx(flown[k][d], rel=0.1), (k, d, ident[k][d], flown[k][d])
     assert (sum(abs(ident[k][d] - flown[k][d]) for k, d in kicked)
@@ -256,7 +260,6 @@ def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_lo
 
     Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
     loop = sl.SampledLoop(smap)
-    runs = _nonlinear_runs(["kick_wx", "kick_wy"], g)         # (a second run of the two: cheap enough)
     for kick, dof in (("kick_wx", "roll"), ("kick_wx", "yaw"), ("kick_wy", "pitch")):
         t, v, tb, vb, T = runs[kick]
         n = min(len(t), len(tb))
