@@ -108,6 +108,11 @@ def register(subparsers) -> None:
                    help="per-stroke map of the nodes' physics (default) or the cycle-averaged model")
     b.add_argument("--objective", choices=("all", "kicked"), default="all",
                    help="worst z/roll/pitch/yaw over every DoF of the six small kicks, or over the DoF each kick hits")
+    b.add_argument("--feedback", choices=("reading", "stroke_mean", "predicted"), default="reading",
+                   help="what the feedback acts on: the delayed reading (the nodes' loop, default), the mean "
+                        "state of the stroke before (the thesis' eq. 5.27 timing, a delay of exactly one stroke) "
+                        "or the predicted present state (delay compensated); the last two from the reading and "
+                        "the commands already sent, through the plant's own map; one-stroke delays only")
     b.add_argument("--delay-strokes", type=int, default=1, help="haltere delay, whole strokes (default 1)")
     b.add_argument("--vision-delay-strokes", type=int, default=1, help="vision delay, whole strokes (default 1)")
     b.add_argument("--evaluations", type=int, default=3000, help="CMA-ES evaluations per run (default 3000)")
@@ -404,7 +409,9 @@ def _human_bound(r: dict) -> str:
     from flap_ros.analysis.design_pd import format_strokes
 
     st = r["settings"]
-    lines = [f"static feedback of the readings ({st['rate_delay_strokes']}/{st['position_delay_strokes']} stroke(s) "
+    what = {"reading": "the readings", "stroke_mean": "the mean state of the stroke before (from the readings)",
+            "predicted": "the predicted present state (from the readings)"}[st["feedback"]]
+    lines = [f"static feedback of {what} ({st['rate_delay_strokes']}/{st['position_delay_strokes']} stroke(s) "
              f"old, per-stroke command), plant '{r['plant']}', objective '{st['objective']}', "
              f"{st['restarts']} x {st['maxfevals']} CMA-ES evaluations per block (seed {st['seed']})",
              f"  best found: spectral radius {r['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
@@ -428,6 +435,9 @@ def _bound(args) -> int:
     for name in ("evaluations", "restarts"):
         if getattr(args, name) < 1:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.feedback != "reading" and (args.delay_strokes, args.vision_delay_strokes) != (1, 1):
+        return fail(f"--feedback {args.feedback} predicts over one stroke: it needs --delay-strokes 1 and "
+                    f"--vision-delay-strokes 1, got {args.delay_strokes} and {args.vision_delay_strokes}")
     try:
         insect = load_insect(args.config)
         g = load_controller_gains(args.gains)
@@ -444,7 +454,8 @@ def _bound(args) -> int:
         res = sl.static_feedback_bound(model, Gp, Ga, objective=args.objective,
                                        rate_delay_strokes=args.delay_strokes,
                                        position_delay_strokes=args.vision_delay_strokes, seed=args.seed,
-                                       maxfevals=args.evaluations, restarts=args.restarts)
+                                       maxfevals=args.evaluations, restarts=args.restarts,
+                                       feedback=args.feedback)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     res["plant"] = args.plant

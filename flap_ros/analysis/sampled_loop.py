@@ -77,11 +77,14 @@ from flap_ros.core import frames as F
 __all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
            "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
            "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES", "STRUCTURES", "BLOCKS", "StrokeMap",
-           "identified_stroke_map", "static_feedback_bound", "BLOCK_STATES"]
+           "identified_stroke_map", "static_feedback_bound", "BLOCK_STATES", "FEEDBACKS"]
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
 FAST_DOFS = ("z", "roll", "pitch", "yaw")
+#: what the gains of :class:`SampledLoop` act on: the reading (the nodes' loop), the mean state of
+#: the stroke before (the thesis' eq. 5.27 timing), the predicted present state (delay compensated)
+FEEDBACKS = ("reading", "stroke_mean", "predicted")
 SLOW_DOFS = ("x", "y")
 
 #: the thesis' small perturbations (section 5.3.2): 0.03 m/s along W x, y, z; 5 rad/s about B x, y, z.
@@ -385,16 +388,33 @@ class SampledLoop:
         Factor on the input matrices (robustness studies).
     substeps : int
         Samples per stroke of the responses (a StrokeMap fixes its own).
+    feedback : {'reading', 'stroke_mean', 'predicted'}
+        What the gains act on (:data:`FEEDBACKS`). ``'reading'`` (default) is the nodes' loop: the
+        reading itself, ``u_n = -(G_pos s_{n-d_pos} + G_att s_{n-d_rate})``. The other two need both
+        delays to be one stroke and act on ``G = G_pos + G_att`` times a state the model's own
+        per-stroke map computes from the reading ``s_{n-1}`` and the two commands already sent,
+        ``u_{n-1}`` and ``u_{n-2}`` (an efference copy; exact for this linear model):
+        ``'stroke_mean'``, the mean state over the stroke before (trapezoid over the samples), which
+        is the thesis' timing: eq. 5.27 ``p(t) = -k [xi(t - T) + tau xi'(t - T)]`` averaged over
+        stroke ``n`` is the law acting on the mean of stroke ``n - 1``, a delay of exactly ``T``
+        where the nodes' sampled reading is on average 1.5 ``T`` old; ``'predicted'``, the state
+        ``s_n`` now (the delay compensated, as a Smith predictor does).
     """
 
     def __init__(self, model, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
-                 effect_scale: float = 1.0, substeps: int = 10):
+                 effect_scale: float = 1.0, substeps: int = 10, feedback: str = "reading"):
         for name, d in (("rate_delay_strokes", rate_delay_strokes), ("position_delay_strokes", position_delay_strokes)):
             if int(d) != d or d < 0:
                 raise ValueError(f"{name} must be a whole number of strokes >= 0 for the sampled model, got {d!r}")
         if not (int(substeps) == substeps and substeps >= 1):
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if feedback not in FEEDBACKS:
+            raise ValueError(f"feedback must be one of {FEEDBACKS}, got {feedback!r}")
+        if feedback != "reading" and not (rate_delay_strokes == 1 and position_delay_strokes == 1):
+            raise ValueError(f"feedback {feedback!r} predicts over one stroke: it needs rate_delay_strokes = "
+                             f"position_delay_strokes = 1, got {rate_delay_strokes!r} and {position_delay_strokes!r}")
         self.model = model
+        self.feedback = feedback
         self.d_rate, self.d_pos = int(rate_delay_strokes), int(position_delay_strokes)
         e = float(effect_scale)
         if isinstance(model, StrokeMap):
@@ -407,6 +427,16 @@ class SampledLoop:
                          for j in range(self.substeps + 1)]
         self.Ad, self.Bd, self.Bd_prev = self._sub[-1]
         self.J_euler = model.euler_jacobian()
+        # the state fed back: s_hat = Phi_f s_{n-1} + Gam_f u_{n-1} + Gam1_f u_{n-2} (not for 'reading')
+        if feedback == "predicted":
+            self._forward = self._sub[-1]
+        elif feedback == "stroke_mean":
+            m = len(self._sub) - 1
+            w = np.full(m + 1, 1.0 / m)
+            w[0] = w[-1] = 0.5 / m
+            self._forward = tuple(sum(wj * sub[i] for wj, sub in zip(w, self._sub)) for i in range(3))
+        else:
+            self._forward = None
 
     @staticmethod
     def _zoh(A, B, t):
@@ -417,21 +447,31 @@ class SampledLoop:
         return E[:n, :n], E[:n, n:]
 
     def closed_loop_matrix(self, G_pos, G_att) -> np.ndarray:
-        """One-stroke transition of ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``, ``d = max(delays)``."""
+        """One-stroke transition of ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``, ``d = max(delays)``,
+        with ``u_{n-2}`` appended for the ``feedback`` modes that use it."""
         d = max(self.d_rate, self.d_pos)
         n = self.Ad.shape[0]
         m = self.Bd.shape[1]
         N = n * (d + 1)
-        M = np.zeros((N + m, N + m))
-        K = np.zeros((m, N))                       # u_n = K z
-        K[:, self.d_pos * n:(self.d_pos + 1) * n] -= G_pos
-        K[:, self.d_rate * n:(self.d_rate + 1) * n] -= G_att
-        M[:n, :N] = self.Bd @ K
+        extra = 0 if self._forward is None else m
+        M = np.zeros((N + m + extra, N + m + extra))
+        K = np.zeros((m, N + m + extra))           # u_n = K z
+        if self._forward is None:
+            K[:, self.d_pos * n:(self.d_pos + 1) * n] -= G_pos
+            K[:, self.d_rate * n:(self.d_rate + 1) * n] -= G_att
+        else:
+            G = np.asarray(G_pos) + np.asarray(G_att)
+            Phi, Gam, Gam1 = self._forward
+            K[:, n:2 * n] = -G @ Phi
+            K[:, N:N + m] = -G @ Gam
+            K[:, N + m:] = -G @ Gam1
+            M[N + m:, N:N + m] = np.eye(m)         # u_{n-1} becomes u_{n-2}
+        M[:n] = self.Bd @ K
         M[:n, :n] += self.Ad
-        M[:n, N:] = self.Bd_prev
+        M[:n, N:N + m] += self.Bd_prev
         for k in range(d):
             M[(k + 1) * n:(k + 2) * n, k * n:(k + 1) * n] = np.eye(n)
-        M[N:, :N] = K
+        M[N:N + m] = K
         return M
 
     def spectral_radius(self, G_pos, G_att) -> float:
@@ -446,13 +486,19 @@ class SampledLoop:
         states = [s]
         us = []
         u_prev = np.zeros(self.Bd.shape[1])
+        u_prev2 = np.zeros_like(u_prev)
+        G = None if self._forward is None else np.asarray(G_pos) + np.asarray(G_att)
         for _ in range(int(strokes)):
             past = [s] + hist
-            u = -(G_pos @ past[self.d_pos] + G_att @ past[self.d_rate])
+            if G is None:
+                u = -(G_pos @ past[self.d_pos] + G_att @ past[self.d_rate])
+            else:
+                Phi, Gam, Gam1 = self._forward
+                u = -G @ (Phi @ past[1] + Gam @ u_prev + Gam1 @ u_prev2)
             us.append(u)
             hist = past[:d]
             s = self.Ad @ s + self.Bd @ u + self.Bd_prev @ u_prev
-            u_prev = u
+            u_prev2, u_prev = u_prev, u
             states.append(s)
         S = np.array(states)
         U = np.array(us).reshape(-1, self.Bd.shape[1])
@@ -696,9 +742,15 @@ _POSITION_STATES = (0, 1, 2, 6, 7, 8)
 
 def static_feedback_bound(model, G_pos0, G_att0, *, objective: str = "all", rate_delay_strokes: int = 1,
                           position_delay_strokes: int = 1, strokes: int = 150, seed: int = 1,
-                          maxfevals: int = 3000, sigma0: float = 0.3, restarts: int = 3) -> dict:
+                          maxfevals: int = 3000, sigma0: float = 0.3, restarts: int = 3,
+                          feedback: str = "reading") -> dict:
     """Best restoring times found for *any* static feedback ``u_n = -(G_pos s_{n-d_pos} + G_att
     s_{n-d_rate})`` of the readings, the loop timing fixed.
+
+    With ``feedback="stroke_mean"`` or ``"predicted"`` (:class:`SampledLoop`) the same search runs
+    over the feedback of the state the model computes from the reading and the commands already sent:
+    the best any feedback finds with the thesis' timing (a delay of exactly one stroke) or with the
+    delay compensated, for comparison with the nodes' loop (``"reading"``, the default).
 
     A PD law of any structure (the thesis' modal one, full matrices, the indirect x/y loop through
     the desired attitude) is such a feedback, so is one that feeds x and v_x straight to the wings:
@@ -720,7 +772,7 @@ def static_feedback_bound(model, G_pos0, G_att0, *, objective: str = "all", rate
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if int(restarts) != restarts or restarts < 1:
         raise ValueError(f"restarts must be an integer >= 1, got {restarts!r}")
-    loop = SampledLoop(model, rate_delay_strokes, position_delay_strokes, substeps=5)
+    loop = SampledLoop(model, rate_delay_strokes, position_delay_strokes, substeps=5, feedback=feedback)
     Gp, Ga = np.array(G_pos0, float), np.array(G_att0, float)
     if Gp.shape != (5, 12) or Ga.shape != (5, 12):
         raise ValueError(f"G_pos0 and G_att0 must be 5 x 12, got {Gp.shape} and {Ga.shape}")
@@ -753,7 +805,7 @@ def static_feedback_bound(model, G_pos0, G_att0, *, objective: str = "all", rate
         Gp, Ga = place(best_z)
         G = Gp + Ga
         total = max(total, best)
-    report = SampledLoop(model, rate_delay_strokes, position_delay_strokes)     # as predict(): 10 samples/stroke
+    report = SampledLoop(model, rate_delay_strokes, position_delay_strokes, feedback=feedback)   # 10 samples/stroke
     table = {n: restoring_times(report.response(Gp, Ga, model.kick_state(n), strokes).metrics) for n in KICKS}
 
     return {"restoring_strokes": table,
@@ -762,7 +814,7 @@ def static_feedback_bound(model, G_pos0, G_att0, *, objective: str = "all", rate
             "worst_kicked_strokes": _worst(table, lambda n, k: k in FAST_DOFS and KICKED_DOF[n] == k),
             "spectral_radius": loop.spectral_radius(Gp, Ga), "start_objective": float(start_all),
             "objective": float(total), "G_pos": Gp.tolist(), "G_att": Ga.tolist(),
-            "settings": {"objective": objective, "rate_delay_strokes": int(rate_delay_strokes),
+            "settings": {"objective": objective, "feedback": feedback, "rate_delay_strokes": int(rate_delay_strokes),
                          "position_delay_strokes": int(position_delay_strokes), "strokes": int(strokes),
                          "seed": int(seed), "maxfevals": int(maxfevals), "sigma0": float(sigma0),
                          "restarts": int(restarts)}}

@@ -134,7 +134,8 @@ def test_entry_point_prints_exactly_one_json_object():
     (["--evaluations", "0"], "--evaluations must be >= 1"),
     (["--restarts", "0"], "--restarts must be >= 1"),
     (["--gains", "/nonexistent/gains.yaml"], "gains.yaml"),
-], ids=["negative-delay", "no-evaluations", "no-restarts", "missing-gains"])
+    (["--feedback", "predicted", "--delay-strokes", "2"], "--feedback predicted predicts over one stroke"),
+], ids=["negative-delay", "no-evaluations", "no-restarts", "missing-gains", "predictor-needs-one-stroke"])
 def test_bound_bad_input(capsys, argv, msg):
     code, out, err = _run(capsys, ["design", "bound", "--plant", "averaged", *argv, "--json"])
     assert code == 2 and out == "" and msg in err

@@ -113,6 +113,57 @@ def test_one_channel_equals_the_scalar_recursion_and_the_matrix_power():
         assert np.min(np.abs(eig - mu)) < 1e-9
 
 
+def test_predicted_feedback_is_the_undelayed_loop_one_stroke_late():
+    """With the delay compensated (``feedback="predicted"``), the one-stroke-old reading and the
+    commands already sent give the present state exactly (linear model), so the loop is the
+    undelayed one started one stroke after the kick, when the first reading of the kicked state
+    arrives (the command of stroke 0 came from the pre-kick reading)."""
+    lam, T, k, tau = -0.05, 2.0, 0.08, 2.5
+    model = _toy_model(T, damping=lam)
+    Gp, Ga = sl.loop_gains_matrices(np.diag([k, 0, 0, 0]), np.diag([k * tau, 0, 0, 0]))
+    s0 = np.zeros(12)
+    s0[8] = 1.0
+    pred = sl.SampledLoop(model, feedback="predicted", substeps=4)
+    X, U = pred.simulate(Gp, Ga, s0, 30)
+    assert not U[0].any()
+    undelayed = sl.SampledLoop(model, rate_delay_strokes=0, position_delay_strokes=0, substeps=4)
+    X0, U0 = undelayed.simulate(Gp, Ga, X[4], 29)            # the state one stroke after the kick
+    assert np.allclose(X[4:], X0, atol=1e-12) and np.allclose(U[1:], U0, atol=1e-12)
+    M = pred.closed_loop_matrix(Gp, Ga)                      # (s_n, s_{n-1}, u_{n-1}, u_{n-2})
+    aug = np.concatenate([s0, np.zeros(12), np.zeros(5), np.zeros(5)])
+    assert np.allclose((np.linalg.matrix_power(M, 20) @ aug)[:12], X[80], atol=1e-12)
+    # its eigenvalues: those of the undelayed loop, plus zeros from the prediction
+    eig = np.linalg.eigvals(M)
+    for mu in np.linalg.eigvals(undelayed.closed_loop_matrix(Gp, Ga)):
+        assert np.min(np.abs(eig - mu)) < 1e-7
+
+
+def test_stroke_mean_feedback_acts_on_the_mean_of_the_stroke_before(model):
+    """``feedback="stroke_mean"`` (the thesis' eq. 5.27 timing): each command is the gains times the
+    trapezoid mean of the sampled states of the stroke before, which the response's samples (built
+    by another path, the within-stroke maps) reproduce; the matrix form agrees with the recursion."""
+    from flap_ros.core.controller import load_controller_gains
+
+    g = load_controller_gains()
+    Kp, Kd = g.matrices()
+    Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
+    loop = sl.SampledLoop(model, feedback="stroke_mean", substeps=8)
+    s0 = model.kick_state("kick_wx")
+    X, U = loop.simulate(Gp, Ga, s0, 12)
+    w = np.full(9, 1 / 8)
+    w[0] = w[-1] = 1 / 16
+    for n in range(1, 12):
+        mean = w @ X[(n - 1) * 8:n * 8 + 1]
+        assert np.allclose(U[n], -(Gp + Ga) @ mean, rtol=1e-10, atol=1e-14)
+    M = loop.closed_loop_matrix(Gp, Ga)
+    aug = np.concatenate([s0, np.zeros(12 + 10)])
+    assert np.allclose((np.linalg.matrix_power(M, 12) @ aug)[:12], X[-1], rtol=1e-9, atol=1e-14)
+    with pytest.raises(ValueError, match="feedback must be one of"):
+        sl.SampledLoop(model, feedback="smith")
+    with pytest.raises(ValueError, match="needs rate_delay_strokes = position_delay_strokes = 1"):
+        sl.SampledLoop(model, rate_delay_strokes=2, feedback="predicted")
+
+
 def test_bad_delays_are_rejected_with_the_name(model):
     with pytest.raises(ValueError, match="rate_delay_strokes must be a whole number"):
         sl.SampledLoop(model, rate_delay_strokes=1.5)
