@@ -202,10 +202,12 @@ def _nonlinear_restoring(names, gains):
 def _restoring_of(runs):
     """Restoring times of :func:`_nonlinear_runs`' runs."""
     from flap_ros.analysis.bag_metrics import PoseSeries, dof_metrics
+    from flap_ros.core.scenario import load_scenario
 
     out = {}
     for name, (t, v, tb, vb, T) in runs.items():
-        m = dof_metrics(PoseSeries(t, v), t_perturbation_s=60 * T, stroke_period_s=T, baseline=PoseSeries(tb, vb))
+        t_kick = load_scenario(name).events[0].at_stroke * T
+        m = dof_metrics(PoseSeries(t, v), t_perturbation_s=t_kick, stroke_period_s=T, baseline=PoseSeries(tb, vb))
         out[name] = {k: m[k]["t_restore_strokes"] for k in m}
     return out
 
@@ -308,6 +310,7 @@ def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_lo
     # largest difference 6.0 %, 4.2 %, 6.4 % of the peak (with the previous gains and the old
     # reading: 20 %, 16 %, 30 %).
     from flap_ros.analysis.bag_metrics import cycle_average
+    from flap_ros.core.scenario import load_scenario
 
     Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
     loop = sl.SampledLoop(smap)
@@ -316,7 +319,8 @@ def test_identified_stroke_map_predicts_the_lateral_response_of_the_nonlinear_lo
         n = min(len(t), len(tb))
         flown = cycle_average(t[:n], v[dof][:n] - vb[dof][:n], T)
         ks = np.arange(1, 40)
-        f = flown[np.searchsorted(t[:n], (60 + ks) * T - 1e-12)]
+        n_kick = load_scenario(kick).events[0].at_stroke
+        f = flown[np.searchsorted(t[:n], (n_kick + ks) * T - 1e-12)]
         resp = loop.response(Gp, Ga, smap.kick_state(kick), 60)
         lin = cycle_average(resp.t_strokes, resp.dofs[dof], 1.0)[np.searchsorted(resp.t_strokes, ks - 1e-9)]
         peak_f, peak_l = np.abs(f).max(), np.abs(lin).max()

@@ -271,6 +271,36 @@ def _estimate_errors(t_kick_s=None, strokes=4, delay_strokes=0.0):
     return T, stepper.step_s, out, rates
 
 
+def test_the_perturbation_scenarios_perturb_a_steady_hover():
+    """The runs start at rest; the start-up transient (mostly the slow indirect x loop) must be over
+    when a scenario perturbs the hover, or the bag alone (``flap-ros sim``'s summary) measures the
+    kick against a moving hover. From the stroke before the first perturbation of the shipped kick,
+    pulse and gust scenarios to the end of the longest of them, the hover's stroke means stay within
+    20 nm in position and 1e-6 rad in attitude (measured: 1.6 nm, 3.4e-8 rad): far below 5 % of the
+    smallest peak a small kick leaves (x after kick_wx ~6 um, z ~1.5 um, pitch ~1.6e-3 rad). With
+    the kicks at stroke 60 the hover still moved 13 um in x, 0.37 um in z and 2.2e-4 rad in pitch."""
+    from flap_ros.core.frames import quat_to_euler_rpy
+    from flap_ros.core.scenario import list_scenarios, load_scenario
+
+    starts, ends = [], []
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        tl = sc.timeline(1.0)                      # times in strokes
+        first = [p.breakpoints()[0] for p in (*tl.kicks, *tl.pulses, *tl.winds) if p.breakpoints()]
+        if first and min(first) > 0:               # (turbulence blows from the start, by design)
+            starts.append(min(first))
+            ends.append(sc.strokes)
+    assert len(starts) >= 14, f"perturbation scenarios: {len(starts)}"
+    n0 = int(math.floor(min(starts))) - 1
+    r = run_closed_loop("hover", strokes=max(ends))
+    stroke = np.floor(r.t_ns / 1e9 / r.period_s + 1e-6).astype(int)
+    V = np.concatenate([r.x[:, 0:3], quat_to_euler_rpy(r.x[:, 3:7])], axis=1)
+    means = np.array([V[stroke == n].mean(axis=0) for n in range(n0, max(ends))])
+    drift = np.abs(means - means[0]).max(axis=0)
+    assert drift[:3].max() < 20e-9, f"hover position moves by {drift[:3]} m after stroke {n0}"
+    assert drift[3:].max() < 1e-6, f"hover attitude moves by {drift[3:]} rad after stroke {n0}"
+
+
 @pytest.mark.parametrize("at_step", [0, 37])          # at a stroke boundary, and between two samples
 def test_attitude_estimate_sees_a_kick_where_it_happens(at_step):
     """The pre/post-kick samples let the haltere's attitude integral follow an instantaneous rate jump:

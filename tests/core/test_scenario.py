@@ -52,7 +52,7 @@ def test_kick_scenarios_match_the_thesis_magnitudes(name, kind, vec):
         np.testing.assert_allclose(got, np.array(vec, float) * scale)
         if kind is gusts.VelocityKick:
             assert k.frame == "world"
-        assert k.t_s == pytest.approx(60 * T)    # after the start-up transient (issue 5: measured)
+        assert k.t_s == pytest.approx(150 * T)   # after the start-up transient (test_lockstep_loop: measured)
 
 
 def test_torque_pulse_and_gust_scenarios():
