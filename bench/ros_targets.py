@@ -15,8 +15,8 @@ A DoF that the perturbation does not excite (peak below 1e-9 m or rad, e.g. y af
 counts as restored. Each scenario is measured twice: from the value before the perturbation
 (``dofs``, what ``flap-ros analyze BAG`` reports) and against the unperturbed ``hover`` run of the same
 length and seed (``dofs_vs_hover``, ``flap-ros analyze BAG --baseline HOVER_BAG``), which removes what
-the hover does anyway (the slow settling of the position loop, the flapping ripple) from DoFs the
-perturbation moves only a little. Prints one JSON object ``{"scenarios": {...}, "targets": {...},
+the hover does anyway (the flapping ripple; the scenarios perturb after 150 strokes, when the start-up
+from rest is over) from DoFs the perturbation moves only a little. Prints one JSON object ``{"scenarios": {...}, "targets": {...},
 "targets_vs_hover": {...}}``; the figures are measurements, not assertions (no test fails on them).
 
 Usage: ``python bench/ros_targets.py [--scenarios kick_vx kick_wx ...] [--keep DIR]``
