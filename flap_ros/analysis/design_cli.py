@@ -409,10 +409,11 @@ def _human_bound(r: dict) -> str:
     from flap_ros.analysis.design_pd import format_strokes
 
     st = r["settings"]
-    what = {"reading": "the readings", "stroke_mean": "the mean state of the stroke before (from the readings)",
-            "predicted": "the predicted present state (from the readings)"}[st["feedback"]]
-    lines = [f"static feedback of {what} ({st['rate_delay_strokes']}/{st['position_delay_strokes']} stroke(s) "
-             f"old, per-stroke command), plant '{r['plant']}', objective '{st['objective']}', "
+    what = {"reading": "the readings",
+            "stroke_mean": "the mean state of the stroke before, computed from the readings and the commands sent",
+            "predicted": "the present state, predicted from the readings and the commands sent"}[st["feedback"]]
+    lines = [f"static feedback of {what}; sensor delays {st['rate_delay_strokes']}/{st['position_delay_strokes']} "
+             f"stroke(s), per-stroke command; plant '{r['plant']}', objective '{st['objective']}', "
              f"{st['restarts']} x {st['maxfevals']} CMA-ES evaluations per block (seed {st['seed']})",
              f"  best found: spectral radius {r['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
              f"{format_strokes(r['worst_fast_strokes'])} (the DoF each kick hits: "
