@@ -96,6 +96,29 @@ def register(subparsers) -> None:
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.set_defaults(func=_pd)
 
+    t = sub.add_parser(
+        "tune", help="tune the modal and indirect gains on the nodes' nonlinear loop itself (CMA-ES)",
+        description="Keep the thesis' structure (the four modal (k, tau) of eq. 5.29 and the indirect gains of "
+                    "eq. 5.32) and choose its twelve numbers by seeded CMA-ES on the restoring times flown in "
+                    "the nodes' loop (run_closed_loop, bit-identical to the ROS runs): each small kick against "
+                    "the unperturbed hover with the same gains (analysis/flown_tuning.py). The linear plants of "
+                    "`design pd --loop sampled` miss the nonlinear couplings that set the worst flown times.")
+    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones)")
+    t.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
+    t.add_argument("--objective", choices=("all", "kicked"), default="all",
+                   help="worst z/roll/pitch/yaw over every DoF of the six small kicks (default) or over the DoF "
+                        "each kick hits; x/y <= 100 strokes")
+    t.add_argument("--evaluations", type=int, default=400,
+                   help="CMA-ES evaluations (default 400; each flies the six kicks and the hover)")
+    t.add_argument("--kicks", nargs="+", metavar="KICK", default=None,
+                   help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
+                        "kick_wz)")
+    t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    t.add_argument("--workers", type=int, default=2, help="processes flying the runs (default 2)")
+    t.add_argument("--out", metavar="FILE", help="gains file to write (default: none)")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=_tune)
+
     b = sub.add_parser(
         "bound", help="best restoring times of any static feedback in the sampled loop (search)",
         description="CMA-ES over every entry of the feedback of the delayed readings to the wing inputs, "
@@ -288,6 +311,14 @@ def _modal(args) -> int:
     return 0
 
 
+def _kick_rows(table: dict) -> list[str]:
+    """One report line per kick: each DoF's restoring time ('-' for a DoF the kick does not move)."""
+    from flap_ros.analysis.design_pd import format_strokes
+
+    return [f"    {kick}: " + "  ".join(f"{k} {'-' if v == 0 else format_strokes(v)}" for k, v in r.items())
+            for kick, r in table.items()]
+
+
 def _human_pd(r: dict) -> str:
     from flap_ros.analysis.design_pd import format_strokes
 
@@ -312,8 +343,7 @@ def _human_pd(r: dict) -> str:
                      f"{', '.join(f'{v:.4g}' for v in sm['indirect'])}")
         lines.append(f"  predicted: spectral radius {sm['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
                      f"{format_strokes(sm['worst_fast_strokes'])}, x/y {format_strokes(sm['worst_slow_strokes'])}")
-        for kick, r in sm["restoring_strokes"].items():
-            lines.append(f"    {kick}: " + "  ".join(f"{k} {format_strokes(v) if v else '-'}" for k, v in r.items()))
+        lines += _kick_rows(sm["restoring_strokes"])
     sp = rep.get("sampled_loop")
     if sp:
         lines.append(f"  in the sampled loop (per-stroke command, readings {sp['rate_delay_strokes']} stroke(s) old): "
@@ -324,12 +354,35 @@ def _human_pd(r: dict) -> str:
     return "\n".join(lines)
 
 
-def _pd(args) -> int:
+def _write_gains(out, header: list[str], gains: dict) -> str | None:
+    """Write a gains file (comment ``header``, then the YAML) atomically, after checking that the
+    controller accepts it; returns the error or None."""
     import os
     import tempfile
     from pathlib import Path
 
     import yaml
+
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.controller import load_controller_gains
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=out.name, dir=out.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write("\n".join(header) + "\n")
+        yaml.safe_dump(gains, fh, sort_keys=False, width=110, default_flow_style=None)
+    try:
+        load_controller_gains(tmp)          # the file must be one the controller accepts
+    except ConfigError as exc:
+        os.unlink(tmp)
+        return f"generated gains rejected by the controller schema: {exc}"
+    os.replace(tmp, out)
+    return None
+
+
+def _pd(args) -> int:
+    from pathlib import Path
 
     from flap_ros.analysis.cycle import CycleAverager
     from flap_ros.analysis.design_pd import design_pd, format_strokes
@@ -366,10 +419,7 @@ def _pd(args) -> int:
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     if args.out:
-        from flap_ros.core.controller import load_controller_gains
-
         out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
         rep = res["report"]
         header = ["# Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design pd`; loaded by the",
                   "# controller node (flap_ros/core/controller.py). Regenerate, do not edit."]
@@ -390,18 +440,98 @@ def _pd(args) -> int:
             header += ["# Modal closed-loop time constants (strokes): "
                        + ", ".join(f"{m['t_cl_strokes']:.2f}" for m in rep["modes"])
                        + "; indirect x, y: " + ", ".join(f"{d['t_cl_strokes']:.2f}" for d in rep["indirect"].values())]
-        fd, tmp = tempfile.mkstemp(prefix=out.name, dir=out.parent)
-        with os.fdopen(fd, "w") as fh:
-            fh.write("\n".join(header) + "\n")
-            yaml.safe_dump(res["gains"], fh, sort_keys=False, width=110, default_flow_style=None)
-        try:
-            load_controller_gains(tmp)          # the file must be one the controller accepts
-        except ConfigError as exc:
-            os.unlink(tmp)
-            return fail(f"generated gains rejected by the controller schema: {exc}")
-        os.replace(tmp, out)
+        err = _write_gains(out, header, res["gains"])
+        if err:
+            return fail(err)
         res["out"] = str(out)
     emit(res, args.json, _human_pd)
+    return 0
+
+
+def _worst_flown(table: dict, fast: bool) -> float | None:
+    """Worst restoring time of the fast (z, roll, pitch, yaw) or slow (x, y) DoFs of a table."""
+    from flap_ros.analysis import sampled_loop as sl
+
+    return sl._worst(table, lambda kick, dof: dof in (sl.FAST_DOFS if fast else sl.SLOW_DOFS))
+
+
+def _human_tune(r: dict) -> str:
+    from flap_ros.analysis.design_pd import format_strokes
+
+    st = r["settings"]
+    lines = [f"tuned on the flown loop: objective '{st['objective']}', {r['evaluations']} CMA-ES evaluations "
+             f"(seed {st['seed']}); objective {r['start_objective']:.3f} -> {r['objective']:.3f}",
+             f"  worst z/roll/pitch/yaw {format_strokes(r['worst_fast_strokes'])} (start "
+             f"{format_strokes(r['start_worst_fast_strokes'])}), x/y {format_strokes(r['worst_slow_strokes'])} "
+             f"(start {format_strokes(r['start_worst_slow_strokes'])})"]
+    lines += _kick_rows(r["restoring_strokes"])
+    if r.get("out"):
+        lines.append(f"wrote {r['out']}")
+    return "\n".join(lines)
+
+
+def _tune(args) -> int:
+    import datetime as _dt
+
+    import numpy as np
+    import yaml
+
+    from flap_ros.analysis import flown_tuning as ft
+    from flap_ros.analysis import modal_design as md
+    from flap_ros.analysis.cycle import CycleAverager
+    from flap_ros.analysis.design_pd import design_pd, format_strokes
+    from flap_ros.cli import emit, fail
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.controller import default_gains_path, load_controller_gains
+    from flap_ros.core.params import load_insect
+
+    for name in ("evaluations", "workers"):
+        if getattr(args, name) < 1:
+            return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    start_path = args.gains or str(default_gains_path())
+    try:
+        load_controller_gains(start_path)                    # strict: the file must be one the controller takes
+        with open(start_path) as fh:
+            start = yaml.safe_load(fh)
+        insect = load_insect(args.config)
+        rep = design_pd(CycleAverager.from_insect(insect, n_samples=256), sampled_report=False)["report"]
+        D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
+        _, P = md.diagonalise(D)
+        res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
+                            workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS))
+    except (ConfigError, ValueError, OSError) as exc:
+        return fail(str(exc))
+    out = {"restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
+           "worst_fast_strokes": _worst_flown(res.restoring, True),
+           "worst_slow_strokes": _worst_flown(res.restoring, False),
+           "start_worst_fast_strokes": _worst_flown(res.start_restoring, True),
+           "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
+           "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
+           "k": res.k.tolist(), "tau": res.tau.tolist(), "indirect": list(res.indirect),
+           "settings": dict(res.settings, start=start_path)}
+    gains = dict(res.gains)
+    stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    cmd = (f"flap-ros design tune --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+           + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
+    gains["source"] = (f"{cmd} ({stamp}): the modal (k, tau) and indirect gains of [{start.get('source', start_path)}] "
+                       f"tuned by CMA-ES ({res.evaluations} evaluations) on the restoring times of the nodes' loop "
+                       f"flown in one process (analysis/flown_tuning.py); flown worst restoring time z/roll/pitch/yaw "
+                       f"{format_strokes(out['worst_fast_strokes'])}, x/y {format_strokes(out['worst_slow_strokes'])}")
+    out["gains"] = gains
+    if args.out:
+        header = ["# Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design tune`; loaded by the",
+                  "# controller node (flap_ros/core/controller.py). Regenerate, do not edit.",
+                  f"# `{cmd} --gains START`: the modal structure of the start kept, tuned on the nodes' loop",
+                  f"# (analysis/flown_tuning.py). Flown for {'the six small kicks' if not args.kicks else ', '.join(args.kicks)}: "
+                  "worst restoring time of",
+                  f"# z/roll/pitch/yaw {format_strokes(out['worst_fast_strokes'])}, of x/y "
+                  f"{format_strokes(out['worst_slow_strokes'])} (the start: "
+                  f"{format_strokes(out['start_worst_fast_strokes'])}, {format_strokes(out['start_worst_slow_strokes'])})."]
+        err = _write_gains(args.out, header, gains)
+        if err:
+            return fail(err)
+        out["out"] = str(args.out)
+    emit(out, args.json, _human_tune)
     return 0
 
 
@@ -418,8 +548,7 @@ def _human_bound(r: dict) -> str:
              f"  best found: spectral radius {r['spectral_radius']:.4f}; worst z/roll/pitch/yaw "
              f"{format_strokes(r['worst_fast_strokes'])} (the DoF each kick hits: "
              f"{format_strokes(r['worst_kicked_strokes'])}), x/y {format_strokes(r['worst_slow_strokes'])}"]
-    for kick, t in r["restoring_strokes"].items():
-        lines.append(f"    {kick}: " + "  ".join(f"{k} {format_strokes(v) if v else '-'}" for k, v in t.items()))
+    lines += _kick_rows(r["restoring_strokes"])
     return "\n".join(lines)
 
 

@@ -77,7 +77,7 @@ from flap_ros.core import frames as F
 __all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
            "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
            "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES", "STRUCTURES", "BLOCKS", "StrokeMap",
-           "identified_stroke_map", "static_feedback_bound", "BLOCK_STATES", "FEEDBACKS"]
+           "identified_stroke_map", "static_feedback_bound", "BLOCK_STATES", "FEEDBACKS", "restoring_score"]
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -579,33 +579,22 @@ KICKED_DOF = {"kick_vx": "x", "kick_vy": "y", "kick_vz": "z", "kick_wx": "roll",
 OBJECTIVES = ("all", "kicked")
 
 
-def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
-                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all",
-                   restore_fraction: float | None = None) -> tuple[float, dict]:
-    """Objective of :func:`design_sampled` and the restoring times on the first loop.
+def restoring_score(tables: Sequence[Mapping[str, Mapping[str, float | None]]], strokes: int,
+                    fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all") -> float:
+    """The objective of the gain searches from restoring times ``tables[i][kick][dof]`` (strokes).
 
-    The objective is the largest ``t / fast_target`` over the kicks and the fast DoFs (z, roll,
-    pitch, yaw; with ``objective="kicked"`` only the DoF a kick perturbs directly,
-    :data:`KICKED_DOF`) and over the loops, plus ``0.1`` times the largest ``t / slow_target`` of x
-    and y (a tie-breaker: the minimax of the fast DoFs is flat, and among its solutions the one that
-    also returns x and y sooner is preferred); x and y above ``slow_target`` add ``10 + t /
-    slow_target``. A DoF not restored within the horizon counts as restored at ``strokes +
-    slow_target``; an unstable loop scores ``1000 + rho``, worse than any stable one.
+    The largest ``t / fast_target`` over the kicks and the fast DoFs (z, roll, pitch, yaw; with
+    ``objective="kicked"`` only the DoF a kick perturbs directly, :data:`KICKED_DOF`) and over the
+    tables, plus ``0.1`` times the largest ``t / slow_target`` of x and y (a tie-breaker: the minimax
+    of the fast DoFs is flat, and among its solutions the one that also returns x and y sooner is
+    preferred); x and y above ``slow_target`` add ``10 + t / slow_target``. A DoF not restored
+    (None) counts as restored at ``strokes + slow_target``.
     """
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
-    worst = 0.0
-    slow = 0.0
-    penalty = 0.0
-    table = {}
-    for i, loop in enumerate(loops):
-        rho = loop.spectral_radius(G_pos, G_att)
-        if not rho < 1.0:
-            return 1000.0 + rho, table
-        for name, s0 in kicks.items():
-            r = restoring_times(loop.response(G_pos, G_att, s0, strokes, restore_fraction=restore_fraction).metrics)
-            if i == 0:
-                table[name] = r
+    worst = slow = penalty = 0.0
+    for table in tables:
+        for name, r in table.items():
             for dof, t in r.items():
                 t = strokes + slow_target if t is None else t
                 if dof in SLOW_DOFS:
@@ -614,7 +603,28 @@ def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[st
                         penalty = max(penalty, 10.0 + t / slow_target)
                 elif objective == "all" or KICKED_DOF.get(name) == dof:
                     worst = max(worst, t / fast_target)
-    return worst + 0.1 * slow + penalty, table
+    return worst + 0.1 * slow + penalty
+
+
+def evaluate_gains(loops: Sequence[SampledLoop], G_pos, G_att, kicks: Mapping[str, np.ndarray], strokes: int,
+                   fast_target: float = 10.0, slow_target: float = 100.0, objective: str = "all",
+                   restore_fraction: float | None = None) -> tuple[float, dict]:
+    """Objective of :func:`design_sampled` and the restoring times on the first loop.
+
+    :func:`restoring_score` of the kick responses on every loop; an unstable loop scores
+    ``1000 + rho``, worse than any stable one.
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    tables = []
+    for loop in loops:
+        rho = loop.spectral_radius(G_pos, G_att)
+        if not rho < 1.0:
+            return 1000.0 + rho, (tables[0] if tables else {})
+        tables.append({name: restoring_times(loop.response(G_pos, G_att, s0, strokes,
+                                                           restore_fraction=restore_fraction).metrics)
+                       for name, s0 in kicks.items()})
+    return restoring_score(tables, strokes, fast_target, slow_target, objective), tables[0]
 
 
 @dataclasses.dataclass(frozen=True)
