@@ -470,6 +470,21 @@ def _human_tune(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
+    """The comment lines `design tune` writes above the gains (``report``: its JSON result)."""
+    from flap_ros.analysis.design_pd import format_strokes
+
+    what = "the six small kicks" if not kicks else ", ".join(kicks)
+    return ["# Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design tune`; loaded by the",
+            "# controller node (flap_ros/core/controller.py). Regenerate, do not edit.",
+            f"# `{cmd}`:",
+            "# the modal structure of the start gains kept (their provenance is in `source` below), their twelve",
+            f"# numbers tuned on the nodes' loop (analysis/flown_tuning.py). Flown for {what}: worst restoring time",
+            f"# of z/roll/pitch/yaw {format_strokes(report['worst_fast_strokes'])}, of x/y "
+            f"{format_strokes(report['worst_slow_strokes'])} (the start: "
+            f"{format_strokes(report['start_worst_fast_strokes'])}, {format_strokes(report['start_worst_slow_strokes'])})."]
+
+
 def _tune(args) -> int:
     import datetime as _dt
 
@@ -511,7 +526,8 @@ def _tune(args) -> int:
            "settings": dict(res.settings, start=start_path)}
     gains = dict(res.gains)
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
-    cmd = (f"flap-ros design tune --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+    cmd = ("flap-ros design tune" + (f" --gains {args.gains}" if args.gains else "")
+           + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
     gains["source"] = (f"{cmd} ({stamp}): the modal (k, tau) and indirect gains of [{start.get('source', start_path)}] "
                        f"tuned by CMA-ES ({res.evaluations} evaluations) on the restoring times of the nodes' loop "
@@ -519,14 +535,7 @@ def _tune(args) -> int:
                        f"{format_strokes(out['worst_fast_strokes'])}, x/y {format_strokes(out['worst_slow_strokes'])}")
     out["gains"] = gains
     if args.out:
-        header = ["# Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design tune`; loaded by the",
-                  "# controller node (flap_ros/core/controller.py). Regenerate, do not edit.",
-                  f"# `{cmd} --gains START`: the modal structure of the start kept, tuned on the nodes' loop",
-                  f"# (analysis/flown_tuning.py). Flown for {'the six small kicks' if not args.kicks else ', '.join(args.kicks)}: "
-                  "worst restoring time of",
-                  f"# z/roll/pitch/yaw {format_strokes(out['worst_fast_strokes'])}, of x/y "
-                  f"{format_strokes(out['worst_slow_strokes'])} (the start: "
-                  f"{format_strokes(out['start_worst_fast_strokes'])}, {format_strokes(out['start_worst_slow_strokes'])})."]
+        header = _tune_header(cmd, args.kicks, out)
         err = _write_gains(args.out, header, gains)
         if err:
             return fail(err)

@@ -76,20 +76,25 @@ def test_closed_loop_criterion_gives_the_triple_pole_and_restores_slower(result)
 
 
 def test_shipped_gains_are_what_the_pipeline_computes(result):
-    """The shipped file is `flap-ros design pd --loop sampled` (its header says so): the modal structure
-    of the continuous-time design (P W K_position P^-1 and P W K_rate P^-1 diagonal, eq. 5.29), and the
-    sampled-loop prediction written in its header is what the model gives for it (re-running the
-    seeded CMA-ES here would need the 256-sample averager; the structure and the prediction are what
-    matter), better than the continuous-time design in that loop."""
+    """The shipped file is `flap-ros design pd --loop sampled` tuned by `flap-ros design tune` (its
+    header and source say so): the modal structure of the continuous-time design (P W K_position
+    P^-1 and P W K_rate P^-1 diagonal, eq. 5.29), and the flown restoring times written in its
+    header are what the nodes' loop gives, for it and for its start (config/controller_gains_sampled.yaml,
+    the sampled-loop design), and better for it (re-running the seeded searches here would take an
+    hour; the structure and the figures are what matter)."""
     import re
 
+    import yaml
+
+    from flap_ros.analysis import flown_tuning as ft
     from flap_ros.analysis import modal_design as md
     from flap_ros.analysis import sampled_loop as sl
 
     path = REPO / "config" / "controller_gains.yaml"
     shipped = load_controller_gains(path)
     assert shipped.layout == "six_dof" and shipped.state_convention == "body_flu"
-    assert "--loop sampled" in shipped.source and shipped.limits.desired_attitude_max_deg == 15.0
+    assert shipped.source.startswith("flap-ros design tune") and "design pd --loop sampled" in shipped.source
+    assert shipped.limits.desired_attitude_max_deg == 15.0
     rep = result["report"]
     D, W = np.array(rep["D"]), np.array(rep["W"])
     _, P = md.diagonalise(D)
@@ -100,24 +105,20 @@ def test_shipped_gains_are_what_the_pipeline_computes(result):
         assert np.all(np.diag(M) > 0)
     assert shipped.indirect.latency_strokes == 3.0
     header = " ".join(path.read_text().splitlines()[:6])
-    fast, slow = (float(v) for v in re.search(r"z/roll/pitch/yaw ([\d.]+) strokes, of x/y ([\d.]+) strokes",
-                                                header).groups())
-    plant = re.search(r"--plant (\w+)", header).group(1)
-    av = CycleAverager.from_insect(n_samples=256)
-    if plant == "identified":
-        # the per-stroke map of the nodes' physics at the hover the continuous-time design controls
-        from flap_ros.core.config import from_mapping
-        from flap_ros.core.controller import ControllerGains
-
-        start = from_mapping(ControllerGains, design_pd(av, sampled_report=False)["gains"], source="start")
-        model = sl.identified_stroke_map(gains=start)
-    else:
-        model = sl.linear_hover_model(av)
-    pred = sl.predict(model, Kp, Kd, shipped.indirect_gains())
-    assert pred["worst_fast_strokes"] == pytest.approx(fast, abs=0.1)
-    assert pred["worst_slow_strokes"] == pytest.approx(slow, abs=0.1)
-    cont = rep["sampled_loop"]
-    assert pred["worst_fast_strokes"] < 0.6 * cont["worst_fast_strokes"]
+    fast, slow, fast0, slow0 = (float(v) for v in re.search(
+        r"z/roll/pitch/yaw ([\d.]+) strokes, of x/y ([\d.]+) strokes \(the start: ([\d.]+) strokes, ([\d.]+) strokes",
+        header).groups())
+    # the start its header names: the sampled-loop design, in the same modal structure
+    start_file = re.search(r"design tune --gains (\S+) ", header).group(1)
+    start = yaml.safe_load((REPO / start_file).read_text())
+    assert start["source"].startswith("flap-ros design pd --loop sampled")
+    assert start["source"] in shipped.source
+    ft.modal_parameters(start["direct"]["K_position"], start["direct"]["K_rate"], W, P)
+    for gains, want in ((yaml.safe_load(path.read_text()), (fast, slow)), (start, (fast0, slow0))):
+        table = ft.flown_restoring(gains)
+        assert sl._worst(table, lambda n, k: k in sl.FAST_DOFS) == pytest.approx(want[0], abs=0.1)
+        assert sl._worst(table, lambda n, k: k in sl.SLOW_DOFS) == pytest.approx(want[1], abs=0.1)
+    assert fast < fast0 and slow < slow0
 
 
 def test_cli_writes_a_file_the_controller_accepts(tmp_path):

@@ -96,7 +96,9 @@ def test_two_runs_identical_and_equal_to_the_in_process_loop(tmp_path):
         kicks = [m for m in bag.messages("/flap/applied/velocity_kick")]
         stamps = [ns(m.message.header.stamp) for m in kicks]
         assert stamps == [stroke_stamp_ns(5, T), stroke_stamp_ns(8, T)]
-        assert kicks[1].message.twist.angular.y == 5.0 and kicks[1].message.header.frame_id == "body"
+        # (w + 5) - w in floating point: 5 to the last bit or two, depending on the state kicked
+        assert kicks[1].message.twist.angular.y == pytest.approx(5.0, rel=1e-14, abs=0)
+        assert kicks[1].message.header.frame_id == "body"
         wr = [(ns(m.message.header.stamp), m.message.wrench.torque.x)
               for m in bag.messages("/flap/applied/wrench")]
         assert [w for _, w in wr] == [0.0, 2.2e-6, 0.0] and wr[1][0] == stroke_stamp_ns(15, T)
