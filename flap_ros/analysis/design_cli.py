@@ -63,8 +63,9 @@ def register(subparsers) -> None:
         description="Trim the hover (section 5.2.3), linearize the cycle-averaged CDAM there (eq. 5.21-5.23), "
                     "design the direct (eq. 5.29) and indirect (eq. 5.32) delayed-PD loops, and write the gains "
                     "file the controller node loads.")
-    d.add_argument("--out", metavar="FILE", help="gains file to write (default: none; the shipped one is "
-                                                 "config/controller_gains.yaml)")
+    d.add_argument("--out", metavar="FILE", help="gains file to write (default: none; the shipped "
+                                                 "config/controller_gains.yaml is this with --loop sampled, "
+                                                 "then `design tune`)")
     d.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
     d.add_argument("--delay-strokes", type=float, default=1.0, help="sensor delay of the direct loop (strokes)")
     d.add_argument("--vision-delay-strokes", type=float, default=1.0,

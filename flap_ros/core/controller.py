@@ -73,8 +73,9 @@ Limits (section 5.3.3) via :func:`flap_ros.core.commands.apply_limits`: each win
 ``[0.1, 1.2]`` of hover, ``|dphi_mean| <= 20 deg``; every output says what saturated.
 
 Gains come from ``config/controller_gains.yaml`` (:func:`load_controller_gains`, strict schema,
-:class:`ControllerGains`), written by the design tool. SI in, SI out; the conversion to the thesis'
-units is explicit (:class:`NondimUnits`, from :class:`flap_ros.core.params.Morphology`).
+:class:`ControllerGains`), written by the design tools (``flap-ros design pd``, ``design tune``).
+SI in, SI out; the conversion to the thesis' units is explicit (:class:`NondimUnits`, from
+:class:`flap_ros.core.params.Morphology`).
 
 Pure numpy; no ROS import.
 """
