@@ -30,7 +30,8 @@ difference (5 % band, one-stroke moving mean). A run that diverges scores 1000.
 
 To save time the tuning runs kick after ``hover_strokes`` (default 60) strokes of hover instead of
 the scenarios' 150: against the hover run of the same gains the start-up transient cancels, and the
-restoring times agree with those at stroke 150 within 0.1 stroke (measured on the shipped gains).
+restoring times agree with those at stroke 150 within 0.1 stroke (measured on the sampled-loop
+design and on the tuned gains; tests/analysis/test_flown_tuning.py checks 0.2).
 The result is then flown through the five node processes (``bench/ros_targets.py``).
 
 Pure numpy (and cma); no ROS import.
