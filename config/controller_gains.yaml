@@ -8,7 +8,7 @@ layout: six_dof
 state_convention: body_flu
 units: thesis_nondimensional
 source: 'flap-ros design tune --gains config/controller_gains_sampled.yaml --objective all --evaluations 600 --seed
-  1 (2026-12-15T01:30:24+00:00): the modal (k, tau) and indirect gains of [flap-ros design pd --loop sampled (2026-12-14T23:07:02+00:00):
+  1 (2026-12-15T02:11:04+00:00): the modal (k, tau) and indirect gains of [flap-ros design pd --loop sampled (2026-12-14T23:07:02+00:00):
   started from the continuous-time design [hover trim residual |F|/W 6.7e-15, |M|/(W R) 7.3e-15; six-DoF linearization
   of the cycle-averaged CDAM (thesis) at the trimmed hover, 256 samples/wingbeat, step study converged; modal design
   by the restoring criterion, direct delay 1 stroke(s), indirect latency 3 strokes]; modal (k, tau) in its modal
