@@ -87,7 +87,7 @@ from flap_ros.core.frames import quat_to_euler_rpy
 
 __all__ = [
     "DOFS", "DOF_UNITS", "DOF_RESOLUTION", "TOPICS", "APPLIED_PREFIX", "RESTORE_FRACTION", "PoseSeries",
-    "pose_series", "continuous_euler", "subtract_baseline",
+    "pose_series", "pose_arrays", "continuous_euler", "subtract_baseline",
     "cycle_average", "response_metrics", "dof_metrics", "stroke_period", "perturbation_time",
     "stroke_table", "stroke_power", "diagnostic_events", "Analysis", "analyze_bag", "custom_data",
 ]
@@ -177,18 +177,27 @@ def continuous_euler(rpy) -> np.ndarray:
     return out
 
 
-def pose_series(odom: br.OdometrySeries) -> PoseSeries:
-    """:class:`PoseSeries` of an Odometry topic (time-sorted, duplicate stamps dropped)."""
-    t = np.asarray(odom.t_s, float)
+def pose_arrays(t_s, p_WB_W_m, q_WB_wxyz) -> PoseSeries:
+    """:class:`PoseSeries` of sampled poses (time-sorted, duplicate stamps dropped): ``t_s`` (N,) [s],
+    ``p_WB_W_m`` (N, 3) body position in the world frame [m], ``q_WB_wxyz`` (N, 4) attitude
+    (scalar first, :mod:`flap_ros.core.frames`). The bags' state and the in-process loop's
+    (:func:`flap_ros.core.closed_loop.run_closed_loop`) go through this one conversion."""
+    t = np.asarray(t_s, float)
     order = np.argsort(t, kind="stable")
     t = t[order]
     keep = np.concatenate([[True], np.diff(t) > 0]) if t.size else np.zeros(0, bool)
     idx = order[keep]
-    p = np.asarray(odom.position_m, float)[idx]
-    q_xyzw = np.asarray(odom.quat_xyzw, float)[idx]
-    rpy = continuous_euler(quat_to_euler_rpy(q_xyzw[:, [3, 0, 1, 2]])) if idx.size else np.zeros((0, 3))
+    p = np.asarray(p_WB_W_m, float)[idx]
+    q = np.asarray(q_WB_wxyz, float)[idx]
+    rpy = continuous_euler(quat_to_euler_rpy(q)) if idx.size else np.zeros((0, 3))
     vals = {"x": p[:, 0], "y": p[:, 1], "z": p[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
     return PoseSeries(t[keep], vals)
+
+
+def pose_series(odom: br.OdometrySeries) -> PoseSeries:
+    """:class:`PoseSeries` of an Odometry topic (time-sorted, duplicate stamps dropped)."""
+    q_xyzw = np.asarray(odom.quat_xyzw, float).reshape(-1, 4)
+    return pose_arrays(odom.t_s, odom.position_m, q_xyzw[:, [3, 0, 1, 2]])
 
 
 def _integral(t: np.ndarray, y: np.ndarray, tq: np.ndarray) -> np.ndarray:

@@ -110,21 +110,17 @@ def _shifted(name: str, hover_strokes: int | None, after_strokes: int | None):
 
 
 def _fly(args):
-    """Worker: ``(t_s, {dof: values}, period_s, diverged)`` of one run (top level: picklable)."""
-    from flap_ros.analysis.bag_metrics import continuous_euler
+    """Worker: ``(PoseSeries, period_s, diverged)`` of one run (top level: picklable)."""
+    from flap_ros.analysis.bag_metrics import pose_arrays
     from flap_ros.core.closed_loop import run_closed_loop
     from flap_ros.core.config import from_mapping
     from flap_ros.core.controller import ControllerGains
-    from flap_ros.core.frames import quat_to_euler_rpy
 
     scenario, gains, strokes, insect = args
     g = from_mapping(ControllerGains, gains, source="tuned gains")
     r = run_closed_loop(scenario, gains=g, strokes=strokes, insect=insect)
-    t = r.t_ns / 1e9                          # a kick's pre/post pair is 1 ns apart, as in the bags
-    x = r.x
-    rpy = continuous_euler(quat_to_euler_rpy(x[:, 3:7]))
-    vals = {"x": x[:, 0], "y": x[:, 1], "z": x[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
-    return t, vals, r.period_s, r.divergence is not None
+    # the conversion the bags' state gets (a kick's pre/post pair is 1 ns apart there too)
+    return pose_arrays(r.t_ns / 1e9, r.x[:, 0:3], r.x[:, 3:7]), r.period_s, r.divergence is not None
 
 
 def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None = 60,
@@ -134,20 +130,19 @@ def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover
     kick scenario against the unperturbed hover of the same gains and length; None if any run
     diverges. ``hover_strokes=None`` flies the scenarios as shipped. ``executor``: a
     ``concurrent.futures`` executor to fly the runs in parallel (default: one after the other)."""
-    from flap_ros.analysis.bag_metrics import PoseSeries, dof_metrics
+    from flap_ros.analysis.bag_metrics import dof_metrics
 
     scen = {name: _shifted(name, hover_strokes, after_strokes) for name in kicks}
     n = max(s.strokes for s in scen.values())
     jobs = [("hover", dict(gains), n, insect)] + [(s, dict(gains), None, insect) for s in scen.values()]
     runs = list(executor.map(_fly, jobs)) if executor is not None else [_fly(j) for j in jobs]
-    (tb, vb, T, div_b), flights = runs[0], runs[1:]
-    if div_b or any(f[3] for f in flights):
+    (base, T, div_b), flights = runs[0], runs[1:]
+    if div_b or any(f[2] for f in flights):
         return None
     out = {}
-    base = PoseSeries(tb, vb)
-    for name, (t, v, _, _) in zip(scen, flights):
+    for name, (pose, _, _) in zip(scen, flights):
         t_kick = scen[name].events[0].at_stroke * T
-        met = dof_metrics(PoseSeries(t, v), t_perturbation_s=t_kick, stroke_period_s=T, baseline=base)
+        met = dof_metrics(pose, t_perturbation_s=t_kick, stroke_period_s=T, baseline=base)
         out[name] = {k: q["t_restore_strokes"] for k, q in met.items()}
     return out
 
