@@ -489,13 +489,11 @@ def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
 def _tune(args) -> int:
     import datetime as _dt
 
-    import numpy as np
     import yaml
 
     from flap_ros.analysis import flown_tuning as ft
-    from flap_ros.analysis import modal_design as md
     from flap_ros.analysis.cycle import CycleAverager
-    from flap_ros.analysis.design_pd import design_pd, format_strokes
+    from flap_ros.analysis.design_pd import design_pd, format_strokes, modal_structure
     from flap_ros.cli import emit, fail
     from flap_ros.core.config import ConfigError
     from flap_ros.core.controller import default_gains_path, load_controller_gains
@@ -511,8 +509,7 @@ def _tune(args) -> int:
             start = yaml.safe_load(fh)
         insect = load_insect(args.config)
         rep = design_pd(CycleAverager.from_insect(insect, n_samples=256), sampled_report=False)["report"]
-        D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
-        _, P = md.diagonalise(D)
+        W, P = modal_structure(rep)
         res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                             workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS))
     except (ConfigError, ValueError, OSError) as exc:

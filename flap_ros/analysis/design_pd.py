@@ -160,6 +160,14 @@ def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
     raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
 
 
+def modal_structure(report: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``(W, P)`` of a :func:`design_pd` report: the effect matrix of eq. 5.23 and the ``P`` that
+    diagonalises its ``D`` (eq. 5.24), the structure ``K = W^-1 P^-1 diag(.) P`` of eq. 5.29."""
+    D, W = np.asarray(report["D"], float), np.asarray(report["W"], float)
+    _, P = md.diagonalise(D)
+    return W, P
+
+
 def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, position_delay_strokes: int = 1,
                       objective: str = "all", evaluations: int = 3000, seed: int = 1,
                       desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG,
@@ -182,8 +190,7 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
                      vision_delay_strokes=float(position_delay_strokes),
                      desired_attitude_max_deg=desired_attitude_max_deg, sampled_report=False)
     rep, g = base["report"], base["gains"]
-    D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
-    _, P = md.diagonalise(D)
+    W, P = modal_structure(rep)
     ind0 = indirect_tuple(g)
     model, also = sampled_plant(averager, plant, g)
     res = sl.design_sampled(model, W, P, k0=[m["k"] for m in rep["modes"]], tau0=[m["tau"] for m in rep["modes"]],

@@ -53,14 +53,10 @@ def test_modal_parameters_round_trip_and_reject_other_structures():
 @pytest.fixture(scope="module")
 def modal_start():
     """The shipped gains' own modal structure: (W, P) of the pipeline's design."""
-    from flap_ros.analysis import modal_design as md
     from flap_ros.analysis.cycle import CycleAverager
-    from flap_ros.analysis.design_pd import design_pd
+    from flap_ros.analysis.design_pd import design_pd, modal_structure
 
-    rep = design_pd(CycleAverager.from_insect(n_samples=256), sampled_report=False)["report"]
-    D, W = np.asarray(rep["D"]), np.asarray(rep["W"])
-    _, P = md.diagonalise(D)
-    return W, P
+    return modal_structure(design_pd(CycleAverager.from_insect(n_samples=256), sampled_report=False)["report"])
 
 
 def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew(modal_start):
