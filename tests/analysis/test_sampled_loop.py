@@ -174,17 +174,13 @@ def test_bad_delays_are_rejected_with_the_name(model):
 def _nonlinear_runs(names, gains):
     """``{kick: (t_s, deviation from the unperturbed hover per DoF, period_s)}`` of the nodes' closed
     loop (run_closed_loop)."""
+    from flap_ros.analysis.bag_metrics import pose_arrays
     from flap_ros.core.closed_loop import run_closed_loop
-    from flap_ros.core.frames import quat_to_euler_rpy
 
     def pose(name, n=None):
         r = run_closed_loop(name, strokes=n, gains=gains)
-        t = r.t_ns / 1e9
-        keep = np.concatenate([[True], np.diff(t) > 0])
-        x = r.x[keep]
-        rpy = quat_to_euler_rpy(x[:, 3:7])
-        vals = {"x": x[:, 0], "y": x[:, 1], "z": x[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
-        return r, t[keep], vals
+        ps = pose_arrays(r.t_ns / 1e9, r.x[:, 0:3], r.x[:, 3:7])
+        return r, ps.t_s, ps.values
 
     out = {}
     for name in names:
