@@ -6,6 +6,8 @@
 ``flap-ros design pd``    the whole pipeline to the controller gains file.
 ``flap-ros design bound`` the best restoring times found for any static feedback of the readings in
                           the loop the nodes run (what the loop timing allows, whatever the gains).
+``flap-ros design cascade`` the best attitude restoring time of any delayed PD cascade (attitude PD
+                          under a position PD) on the canonical double-integrator plant, per timing.
 
 This module is imported at every ``flap-ros`` start: keep it light (numpy, scipy and matplotlib are
 imported inside the handlers only).
@@ -144,6 +146,36 @@ def register(subparsers) -> None:
     b.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=_bound)
+
+    c = sub.add_parser(
+        "cascade", help="best restoring times of a delayed PD cascade on the canonical plant (search)",
+        description="theta'' = -c_a theta' + u, p'' = -c_p p' + theta; u = -k[(theta_r - theta_d) + tau theta_r'], "
+                    "theta_d = -k_p (p_r + tau_p p_r') with delayed readings; time in strokes "
+                    "(analysis/cascade_bound.py). Multi-start CMA-ES over (k, tau, k_p, tau_p) for the smallest worst "
+                    "attitude restoring time after a rate kick and a position-velocity kick, the position back "
+                    "within --slow-target: what a hierarchical PD can do in a loop timing, for any hovering flapper. "
+                    "A search: an upper bound on the best restoring time.")
+    c.add_argument("--timing", choices=("per_stroke", "continuous"), default="per_stroke",
+                   help="per_stroke: the command of each stroke from the readings at its start, held over the "
+                        "stroke (the nodes' loop, default); continuous: the command follows the delayed state at "
+                        "every instant (the thesis' eq. 5.27-5.28 design loop)")
+    c.add_argument("--delay-strokes", type=int, default=1, help="attitude (haltere) delay, whole strokes (default 1)")
+    c.add_argument("--vision-delay-strokes", type=int, default=1,
+                   help="position (vision) delay, whole strokes (default 1)")
+    c.add_argument("--attitude-damping", type=float, default=0.0, metavar="C",
+                   help="c_a in 1/stroke (default 0; chapter 4's c+)")
+    c.add_argument("--position-damping", type=float, default=0.0, metavar="C", help="c_p in 1/stroke (default 0)")
+    c.add_argument("--direct-only", action="store_true",
+                   help="the attitude loop alone (no position loop): the single-axis optimum in this timing")
+    c.add_argument("--slow-target", type=float, default=100.0, metavar="STROKES",
+                   help="the position must be restored within this (default 100)")
+    c.add_argument("--substeps", type=int, default=10, help="samples (continuous: command updates) per stroke")
+    c.add_argument("--evaluations", type=int, default=1500, help="CMA-ES evaluations per start (default 1500)")
+    c.add_argument("--restarts", type=int, default=12,
+                   help="starts: the best grid points, no two neighbours (default 12)")
+    c.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=_cascade)
 
 
 def _finite_args(args, names) -> str | None:
@@ -597,6 +629,56 @@ def _bound(args) -> int:
         return fail(str(exc))
     res["plant"] = args.plant
     emit(res, args.json, _human_bound)
+    return 0
+
+
+def _human_cascade(r: dict) -> str:
+    from flap_ros.analysis.design_pd import format_strokes
+
+    st, g = r["settings"], r["gains"]
+    timing = {"per_stroke": "one command per stroke, held (the nodes' loop)",
+              "continuous": "command follows the delayed state (the thesis' design loop)"}[st["timing"]]
+    loops = "attitude PD alone" if st["direct_only"] else "attitude PD under a position PD"
+    lines = [f"canonical {loops}; {timing}; delays {st['attitude_delay_strokes']}/{st['position_delay_strokes']} "
+             f"stroke(s); damping {st['attitude_damping']:g}/{st['position_damping']:g} per stroke; "
+             f"{st['restarts']} x {st['evaluations']} CMA-ES evaluations (seed {st['seed']}), {r['evaluations']} in all",
+             f"  best found: attitude restored in {format_strokes(r['worst_attitude_strokes'])}"
+             + ("" if st["direct_only"] else
+                f", position in {format_strokes(r['worst_position_strokes'])} (target {st['slow_target_strokes']:g})")
+             + f"; spectral radius {r['spectral_radius']:.4f}",
+             f"  gains: k {g['k']:.4g} /stroke^2, tau {g['tau']:.4g} strokes"
+             + ("" if st["direct_only"] else f", k_p {g['k_p']:.4g}, tau_p {g['tau_p']:.4g} strokes")]
+    for kick, t in r["restoring_strokes"].items():
+        lines.append(f"  {kick:18s} " + ", ".join(f"{k} {format_strokes(v)}" for k, v in t.items()))
+    lines.append("  (a search: an upper bound on the best restoring time this timing allows)")
+    return "\n".join(lines)
+
+
+def _cascade(args) -> int:
+    from flap_ros.cli import emit, fail
+
+    bad = _finite_args(args, ["attitude_damping", "position_damping", "slow_target"])
+    if bad:
+        return fail(bad)
+    for name, low in (("delay_strokes", 0), ("vision_delay_strokes", 0), ("substeps", 1), ("evaluations", 1),
+                      ("restarts", 1)):
+        if getattr(args, name) < low:
+            return fail(f"--{name.replace('_', '-')} must be >= {low}, got {getattr(args, name)}")
+    for name in ("attitude_damping", "position_damping"):
+        if getattr(args, name) < 0:
+            return fail(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    if not args.slow_target > 0:
+        return fail(f"--slow-target must be > 0, got {args.slow_target}")
+    from flap_ros.analysis.cascade_bound import CascadeLoop, cascade_bound
+
+    try:
+        loop = CascadeLoop(args.timing, args.delay_strokes, args.vision_delay_strokes, args.attitude_damping,
+                           args.position_damping, substeps=args.substeps)
+        res = cascade_bound(loop, direct_only=args.direct_only, slow_target_strokes=args.slow_target,
+                            evaluations=args.evaluations, restarts=args.restarts, seed=args.seed)
+    except ValueError as exc:
+        return fail(str(exc))
+    emit(res, args.json, _human_cascade)
     return 0
 
 

@@ -151,3 +151,41 @@ def test_bound_json_contract(capsys):
                       "spectral_radius", "start_objective", "objective", "G_pos", "G_att", "settings", "plant"}
     assert len(r["restoring_strokes"]) == 6 and all(len(v) == 6 for v in r["restoring_strokes"].values())
     assert r["objective"] <= r["start_objective"] + 1e-12 and r["spectral_radius"] < 1
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
+    (["--vision-delay-strokes", "-2"], "--vision-delay-strokes must be >= 0"),
+    (["--attitude-damping", "nan"], "--attitude-damping must be finite"),
+    (["--position-damping", "-0.1"], "--position-damping must be >= 0"),
+    (["--slow-target", "0"], "--slow-target must be > 0"),
+    (["--evaluations", "0"], "--evaluations must be >= 1"),
+    (["--substeps", "0"], "--substeps must be >= 1"),
+], ids=["negative-delay", "negative-vision-delay", "nan-damping", "negative-damping", "no-slow-target",
+        "no-evaluations", "no-substeps"])
+def test_cascade_bad_input(capsys, argv, msg):
+    code, out, err = _run(capsys, ["design", "cascade", *argv, "--json"])
+    assert code == 2 and out == "" and msg in err
+
+
+def test_cascade_unknown_timing_is_an_argparse_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["design", "cascade", "--timing", "half_stroke"])
+    assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
+def test_cascade_json_contract_and_human_output(capsys):
+    """A tiny search: the keys, both kicks with both times, the settings echoed; the human form."""
+    argv = ["design", "cascade", "--evaluations", "30", "--restarts", "1", "--seed", "2"]
+    code, out, err = _run(capsys, [*argv, "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert set(r) >= {"worst_attitude_strokes", "worst_position_strokes", "restoring_strokes", "gains",
+                      "spectral_radius", "objective", "start_objective", "evaluations", "settings"}
+    assert set(r["restoring_strokes"]) == {"attitude_rate", "position_velocity"}
+    assert all(set(v) == {"attitude", "position"} for v in r["restoring_strokes"].values())
+    assert r["settings"]["timing"] == "per_stroke" and r["settings"]["seed"] == 2
+    assert r["objective"] <= r["start_objective"] and r["spectral_radius"] < 1
+    code, out, err = _run(capsys, [*argv, "--direct-only", "--timing", "continuous"])
+    assert code == 0, err
+    assert "attitude PD alone" in out and "thesis' design loop" in out and "position" not in out.split("gains")[1]

@@ -1,0 +1,168 @@
+"""The canonical delayed PD cascade (flap_ros.analysis.cascade_bound) against independent references.
+
+- the per-stroke timing against the closed-form recursion of a double integrator under a held
+  command, written out here;
+- the continuous timing against the delay-differential equation integrated by the method of steps
+  (delayed_pd.integrate_linear_dde), converging as the command updates get finer;
+- the closed-loop matrix's spectral radius against the decay of the simulated response;
+- the scaling that makes the bound universal (the coupling g only rescales k_p);
+- the search: seeded, never worse than its start, the ordering of the timings, bad input.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flap_ros.analysis import delayed_pd as dpd
+from flap_ros.analysis.cascade_bound import KICKS, TIMINGS, CascadeLoop, cascade_bound
+
+GAINS = (0.18, 3.5, 0.01, 25.0)        # (k, tau, k_p, tau_p): near the per-stroke optimum
+
+
+def test_per_stroke_timing_is_the_held_command_recursion():
+    """theta'' = u, p'' = theta with u held over a stroke: over one stroke theta gains w + u/2,
+    w gains u, p gains v + theta/2 + w/6 + u/24, v gains theta + w/2 + u/6 (exact)."""
+    k, tau, kp, taup = GAINS
+    r = CascadeLoop("per_stroke", 1, 1, substeps=4).response(GAINS, "attitude_rate", strokes=40)
+    th, w, p, v = 0.0, 1.0, 0.0, 0.0
+    prev = (0.0, 0.0, 0.0, 0.0)        # the reading at n = 0: the settled hover before the kick
+    for n in range(40):
+        assert r.theta[4 * n] == pytest.approx(th, abs=1e-12)
+        assert r.p[4 * n] == pytest.approx(p, abs=1e-12)
+        rth, rw, rp, rv = prev
+        u = -k * ((rth + kp * (rp + taup * rv)) + tau * rw)
+        assert r.u[n] == pytest.approx(u, abs=1e-12)
+        prev = (th, w, p, v)
+        th, w, p, v = (th + w + u / 2, w + u, p + v + th / 2 + w / 6 + u / 24, v + th + w / 2 + u / 6)
+
+
+@pytest.mark.parametrize("kick", list(KICKS))
+def test_continuous_timing_converges_to_the_delay_differential_equation(kick):
+    k, tau, kp, taup = GAINS
+    # x = (theta, w, p, v): x' = A x + A1 x(t - 1), the command of eq. 5.27 / 5.32 delayed one stroke
+    A = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [1, 0, 0, 0.]])
+    A1 = np.zeros((4, 4))
+    A1[1] = [-k, -k * tau, -k * kp, -k * kp * taup]
+    t_ref, x_ref = dpd.integrate_linear_dde(A, [(A1, 1.0)], KICKS[kick], [0, 0, 0, 0], 60.0, step=1 / 200)
+    errors = []
+    for m in (10, 40):
+        r = CascadeLoop("continuous", 1, 1, substeps=m).response(GAINS, kick, strokes=60)
+        ref = np.interp(r.t_strokes, t_ref, x_ref[:, 0])
+        errors.append(np.max(np.abs(r.theta - ref)) / np.max(np.abs(ref)))
+    # a command held over 1/m of a stroke lags the continuous one by 1/(2m): first order in 1/m
+    # (measured 4.7 % and 1.1 % of the peak for the rate kick)
+    assert errors[1] < 0.3 * errors[0]
+    assert errors[1] < 0.015
+
+
+def test_spectral_radius_is_the_decay_of_the_response():
+    loop = CascadeLoop("per_stroke")
+    rho = loop.spectral_radius(GAINS)
+    assert rho < 1.0
+    r = loop.response(GAINS, "attitude_rate", strokes=400)
+    env = [np.max(np.abs(r.theta[10 * n:10 * (n + 20)])) for n in (200, 350)]
+    # over 150 strokes the envelope decays as rho^150 (within the dominant mode's oscillation)
+    assert math.log(env[1] / env[0]) / 150 == pytest.approx(math.log(rho), rel=0.05)
+    assert not loop.response((0.18, 0.1, 0.0, 0.0)).stable       # D term too small: unstable
+    assert loop.response((0.18, 3.5, 0.0, 0.0)).stable           # the attitude loop alone
+
+
+@pytest.mark.parametrize("timing", TIMINGS)
+def test_coupling_only_rescales_the_position_gain(timing):
+    """Why the bound is universal: with p'' = g theta, gains (k, tau, k_p / g, tau_p) give the same
+    attitude and the position times g."""
+    k, tau, kp, taup = GAINS
+    base = CascadeLoop(timing).response(GAINS, "attitude_rate")
+    for g in (-9.81, 0.37):
+        r = CascadeLoop(timing, coupling=g).response((k, tau, kp / g, taup), "attitude_rate")
+        assert np.allclose(r.theta, base.theta, atol=1e-12 * np.abs(base.theta).max())
+        assert np.allclose(r.p, g * base.p, atol=1e-9 * abs(g) * np.abs(base.p).max())
+        assert r.t_restore == pytest.approx(base.t_restore)
+
+
+@pytest.mark.parametrize("omega", [2.0, 5.0])
+def test_undelayed_critically_damped_loop_restores_at_the_analytic_time(omega):
+    """Without delay, k = omega^2 and tau = 2/omega give theta = t exp(-omega t) after a unit rate
+    kick, which leaves 5 % of its peak exp(-1)/omega for good at omega t = x, x exp(-x) = 0.05/e."""
+    from scipy.optimize import brentq
+
+    x = brentq(lambda x: x * math.exp(-x) - 0.05 / math.e, 2.0, 20.0)
+    r = CascadeLoop("continuous", 0, 0, substeps=160).response((omega ** 2, 2.0 / omega, 0.0, 0.0), "attitude_rate")
+    assert r.stable
+    assert r.t_restore["attitude"] == pytest.approx(x / omega, rel=0.01)
+    # the command held over 1/160 stroke lags by 1/320 stroke: omega / 320 = 1.6 % less peak at omega = 5
+    assert np.max(np.abs(r.theta)) == pytest.approx(math.exp(-1) / omega, rel=0.025)
+
+
+@pytest.mark.parametrize("timing", TIMINGS)
+def test_damping_without_control_is_the_exponential_decay(timing):
+    """theta'' = -c_a theta' and p'' = -c_p p' with the gains off: after a unit kick the deviation is
+    (1 - exp(-c t)) / c."""
+    loop = CascadeLoop(timing, attitude_damping=0.3, position_damping=0.05)
+    for kick, c, key in (("attitude_rate", 0.3, "theta"), ("position_velocity", 0.05, "p")):
+        r = loop.response((0.0, 0.0, 0.0, 0.0), kick, strokes=50)
+        assert np.allclose(getattr(r, key), (1.0 - np.exp(-c * r.t_strokes)) / c, rtol=1e-10, atol=1e-12)
+        assert not r.stable                     # the angle itself is not restored without control
+
+
+def test_search_is_seeded_never_worse_than_its_start_and_reports_what_it_found():
+    loop = CascadeLoop("per_stroke")
+    a = cascade_bound(loop, evaluations=120, restarts=1, seed=3, start=GAINS)
+    b = cascade_bound(loop, evaluations=120, restarts=1, seed=3, start=GAINS)
+    assert a == b
+    assert a["objective"] <= a["start_objective"]
+    g = a["gains"]
+    r = {name: loop.response((g["k"], g["tau"], g["k_p"], g["tau_p"]), name).t_restore for name in KICKS}
+    for name in KICKS:
+        assert a["restoring_strokes"][name] == pytest.approx(r[name])
+    assert a["worst_attitude_strokes"] == pytest.approx(max(v["attitude"] for v in r.values()))
+    assert a["worst_position_strokes"] <= 100.0
+    assert a["spectral_radius"] < 1.0 and a["evaluations"] >= 120
+
+
+def test_the_nodes_timing_costs_restoring_time():
+    """The single-axis optimum (no indirect loop) in the two timings: holding the command over the
+    stroke after a one-stroke-old reading is slower than the thesis' continuous one-stroke delay,
+    and both are within 20 % of the chapter-4 value evaluated on the exact DDE."""
+    per = cascade_bound(CascadeLoop("per_stroke"), direct_only=True, evaluations=200, restarts=1)
+    cont = cascade_bound(CascadeLoop("continuous", substeps=20), direct_only=True, evaluations=200, restarts=1)
+    assert per["worst_position_strokes"] is None and per["gains"]["k_p"] == 0.0
+    assert cont["worst_attitude_strokes"] < per["worst_attitude_strokes"]
+    o = dpd.restoring_optimum_unconstrained(0.0, 1.0)
+    t, x = dpd.simulate_delayed_pd(0.0, 1.0, o.kp, o.lam, 60.0)
+    exact_at_ch4_gains = dpd.restoring_time_from_samples(t, x[:, 0])
+    assert cont["worst_attitude_strokes"] <= 1.2 * exact_at_ch4_gains
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"timing": "half_stroke"}, "timing must be one of"),
+    ({"attitude_delay_strokes": -1}, "attitude_delay_strokes must be a whole number"),
+    ({"position_delay_strokes": 0.5}, "position_delay_strokes must be a whole number"),
+    ({"attitude_damping": float("nan")}, "attitude_damping must be finite"),
+    ({"position_damping": -1.0}, "position_damping must be finite and >= 0"),
+    ({"coupling": 0.0}, "coupling must be finite and non-zero"),
+    ({"substeps": 0}, "substeps must be a whole number >= 1"),
+])
+def test_bad_loop_settings_are_rejected(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        CascadeLoop(**kwargs)
+
+
+def test_bad_gains_kicks_and_search_settings_are_rejected():
+    loop = CascadeLoop()
+    with pytest.raises(ValueError, match="gains must be finite"):
+        loop.response((0.1, float("inf"), 0.0, 1.0))
+    with pytest.raises(ValueError, match="kick must be one of"):
+        loop.response(GAINS, (1.0, 0.0))
+    with pytest.raises(ValueError, match="kick must be one of"):
+        loop.response(GAINS, "kick_wx")
+    with pytest.raises(ValueError, match="attitude_only needs the position loop off"):
+        loop.spectral_radius(GAINS, attitude_only=True)
+    with pytest.raises(ValueError, match="start gains must be > 0"):
+        cascade_bound(loop, start=(0.1, 3.0, -0.01, 20.0), evaluations=5)
+    with pytest.raises(ValueError, match="evaluations must be a whole number >= 1"):
+        cascade_bound(loop, evaluations=0)
+    with pytest.raises(ValueError, match="slow_target_strokes must be finite and > 0"):
+        cascade_bound(loop, slow_target_strokes=0.0, evaluations=5)
