@@ -166,3 +166,23 @@ def test_bad_gains_kicks_and_search_settings_are_rejected():
         cascade_bound(loop, evaluations=0)
     with pytest.raises(ValueError, match="slow_target_strokes must be finite and > 0"):
         cascade_bound(loop, slow_target_strokes=0.0, evaluations=5)
+
+
+#: the optima `flap-ros design cascade` found with its defaults (docs/validation.md), (k, tau, k_p, tau_p)
+PER_STROKE_OPTIMUM = (0.13266772761513174, 3.7354590914085652, 0.003597217765681007, 37.47834858791961)
+CONTINUOUS_OPTIMUM = (0.27432864343966135, 2.6654491671938834, 0.005468718528435075, 36.11217858956787)
+
+
+def test_the_documented_optima_and_what_the_timing_does_to_them():
+    """The figures of docs/validation.md from their gains, and each timing's optimum in the other:
+    the thesis' continuous-timing optimum is unstable with the command held over the stroke (the
+    continuous-time design's trouble in the nodes' loop), the per-stroke one is slower in the
+    continuous timing."""
+    per, cont = CascadeLoop("per_stroke"), CascadeLoop("continuous")
+    for loop, gains, attitude in ((per, PER_STROKE_OPTIMUM, 14.35), (cont, CONTINUOUS_OPTIMUM, 10.01)):
+        for kick in KICKS:
+            t = loop.response(gains, kick).t_restore
+            assert t["attitude"] == pytest.approx(attitude, abs=0.01) and t["position"] <= 100.0
+    assert per.spectral_radius(CONTINUOUS_OPTIMUM) > 1.0
+    assert per.response(CONTINUOUS_OPTIMUM).t_restore == {"attitude": None, "position": None}
+    assert cont.response(PER_STROKE_OPTIMUM).t_restore["attitude"] > 20.0
