@@ -60,12 +60,15 @@ import scipy.linalg
 
 from flap_ros.analysis.delayed_pd import RESTORING_FRACTION, restoring_time_from_samples
 
-__all__ = ["TIMINGS", "KICKS", "CascadeLoop", "CascadeResponse", "cascade_bound"]
+__all__ = ["TIMINGS", "KICKS", "AXES", "CascadeLoop", "CascadeResponse", "cascade_bound", "insect_axis"]
 
 #: how the command follows the readings (module docstring)
 TIMINGS = ("per_stroke", "continuous")
 #: initial states ``(theta, theta', p, p')`` of the kicks
 KICKS = {"attitude_rate": (0.0, 1.0, 0.0, 0.0), "position_velocity": (0.0, 0.0, 0.0, 1.0)}
+#: the insect's axes: (row of the six-DoF D of eq. 5.23 in flap_ros.analysis.linearize, the x/y drag
+#: derivative of the position the axis steers, or None for an axis no position loop goes through)
+AXES = {"z": (0, None), "roll": (1, "day_dvy"), "pitch": (2, "dax_dvx"), "yaw": (3, None)}
 #: gains ``(k, tau, k_p, tau_p)`` as a search starts them on its grid
 _GRID = (np.geomspace(0.02, 2.0, 8), np.geomspace(0.5, 12.0, 8), np.geomspace(1e-4, 0.2, 8),
          np.geomspace(2.0, 400.0, 8))
@@ -79,11 +82,40 @@ def _whole(name: str, value, minimum: int) -> int:
     return int(value)
 
 
-def _nonneg(name: str, value) -> float:
+def _finite(name: str, value) -> float:
     v = float(value)
-    if not (math.isfinite(v) and v >= 0):
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
     return v
+
+
+def insect_axis(axis: str, insect=None, n_samples: int = 256) -> dict:
+    """The canonical loop's damping for one axis of an insect: the diagonal of the six-DoF ``D`` of
+    eq. 5.23 (``flap_ros.analysis.linearize`` at the trimmed hover) and, for roll and pitch, the drag
+    derivative of the position they steer (``day_dvy``, ``dax_dvx`` of eq. 5.21-5.22), in 1/stroke.
+
+    Returns ``{"axis", "attitude_damping", "position_damping" (None for z and yaw), "direct_only"
+    (True for z and yaw: no position loop goes through them), "t_stroke" (c_m/U_ref), "species"}``. The
+    off-diagonal couplings (roll-yaw, z-pitch) and the wings' direct force are left out: this is the
+    canonical axis with the insect's own damping, not the insect's loop (``design bound`` is that).
+    """
+    from flap_ros.analysis.cycle import CycleAverager
+    from flap_ros.analysis.linearize import linearize
+    from flap_ros.analysis.modal_design import stroke_time
+    from flap_ros.core.params import load_insect
+
+    if axis not in AXES:
+        raise ValueError(f"axis must be one of {tuple(AXES)}, got {axis!r}")
+    from pathlib import Path
+
+    insect = load_insect(insect) if insect is None or isinstance(insect, (str, Path)) else insect
+    L = linearize(CycleAverager.from_insect(insect, n_samples=n_samples))
+    m = insect.morphology
+    T = stroke_time(insect.hover().frequency_hz, m.mean_chord_m, m.reference_velocity_m_s)
+    row, drag = AXES[axis]
+    return {"axis": axis, "attitude_damping": -float(L["six_dof"]["D"][row][row]) * T,
+            "position_damping": None if drag is None else -float(L["xy"][drag]) * T,
+            "direct_only": drag is None, "t_stroke": float(T), "species": insect.species}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,7 +146,8 @@ class CascadeLoop:
         Delays of the haltere-like attitude reading and of the vision-like position reading (whole
         strokes, >= 0).
     attitude_damping, position_damping : float
-        ``c_a``, ``c_p`` (1/stroke, >= 0).
+        ``c_a``, ``c_p`` (1/stroke; negative is an aerodynamic instability, as the thesis' printed
+        ``dF_x/dv_x > 0``).
     coupling : float
         ``g`` of ``p'' = -c_p p' + g theta`` (non-zero; its value only rescales ``k_p``).
     substeps : int
@@ -129,8 +162,8 @@ class CascadeLoop:
         self.timing = timing
         self.d_att = _whole("attitude_delay_strokes", attitude_delay_strokes, 0)
         self.d_pos = _whole("position_delay_strokes", position_delay_strokes, 0)
-        self.c_att = _nonneg("attitude_damping", attitude_damping)
-        self.c_pos = _nonneg("position_damping", position_damping)
+        self.c_att = _finite("attitude_damping", attitude_damping)
+        self.c_pos = _finite("position_damping", position_damping)
         g = float(coupling)
         if not (math.isfinite(g) and g != 0):
             raise ValueError(f"coupling must be finite and non-zero, got {coupling!r}")

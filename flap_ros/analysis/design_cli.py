@@ -162,9 +162,14 @@ def register(subparsers) -> None:
     c.add_argument("--delay-strokes", type=int, default=1, help="attitude (haltere) delay, whole strokes (default 1)")
     c.add_argument("--vision-delay-strokes", type=int, default=1,
                    help="position (vision) delay, whole strokes (default 1)")
-    c.add_argument("--attitude-damping", type=float, default=0.0, metavar="C",
+    c.add_argument("--attitude-damping", type=float, default=None, metavar="C",
                    help="c_a in 1/stroke (default 0; chapter 4's c+)")
-    c.add_argument("--position-damping", type=float, default=0.0, metavar="C", help="c_p in 1/stroke (default 0)")
+    c.add_argument("--position-damping", type=float, default=None, metavar="C", help="c_p in 1/stroke (default 0)")
+    c.add_argument("--axis", choices=("z", "roll", "pitch", "yaw"),
+                   help="take c_a (and c_p for roll and pitch) from the insect's linearised hover (the diagonal of "
+                        "D, eq. 5.23, and the x/y drag, eq. 5.21-5.22, per stroke); z and yaw have no position loop, "
+                        "so --direct-only")
+    c.add_argument("--config", metavar="FILE", help="insect YAML for --axis (default config/bumblebee.yaml)")
     c.add_argument("--direct-only", action="store_true",
                    help="the attitude loop alone (no position loop): the single-axis optimum in this timing")
     c.add_argument("--slow-target", type=float, default=100.0, metavar="STROKES",
@@ -639,8 +644,10 @@ def _human_cascade(r: dict) -> str:
     timing = {"per_stroke": "one command per stroke, held (the nodes' loop)",
               "continuous": "command follows the delayed state (the thesis' design loop)"}[st["timing"]]
     loops = "attitude PD alone" if st["direct_only"] else "attitude PD under a position PD"
+    if "axis" in r:
+        loops += f" with the damping of {r['axis']['species']}'s {r['axis']['axis']}"
     lines = [f"canonical {loops}; {timing}; delays {st['attitude_delay_strokes']}/{st['position_delay_strokes']} "
-             f"stroke(s); damping {st['attitude_damping']:g}/{st['position_damping']:g} per stroke; "
+             f"stroke(s); damping {st['attitude_damping']:.4g}/{st['position_damping']:.4g} per stroke; "
              f"{st['restarts']} x {st['evaluations']} CMA-ES evaluations (seed {st['seed']}), {r['evaluations']} in all",
              f"  best found: attitude restored in {format_strokes(r['worst_attitude_strokes'])}"
              + ("" if st["direct_only"] else
@@ -664,20 +671,30 @@ def _cascade(args) -> int:
                       ("restarts", 1)):
         if getattr(args, name) < low:
             return fail(f"--{name.replace('_', '-')} must be >= {low}, got {getattr(args, name)}")
-    for name in ("attitude_damping", "position_damping"):
-        if getattr(args, name) < 0:
-            return fail(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     if not args.slow_target > 0:
         return fail(f"--slow-target must be > 0, got {args.slow_target}")
-    from flap_ros.analysis.cascade_bound import CascadeLoop, cascade_bound
+    if args.axis is not None and (args.attitude_damping is not None or args.position_damping is not None):
+        return fail("--axis takes the damping from the insect: give it or --attitude-damping/--position-damping, "
+                    "not both")
+    if args.config is not None and args.axis is None:
+        return fail("--config is the insect of --axis: give --axis too")
+    from flap_ros.analysis.cascade_bound import CascadeLoop, cascade_bound, insect_axis
+    from flap_ros.core.config import ConfigError
 
+    c_a, c_p, direct_only, axis = args.attitude_damping or 0.0, args.position_damping or 0.0, args.direct_only, None
     try:
-        loop = CascadeLoop(args.timing, args.delay_strokes, args.vision_delay_strokes, args.attitude_damping,
-                           args.position_damping, substeps=args.substeps)
-        res = cascade_bound(loop, direct_only=args.direct_only, slow_target_strokes=args.slow_target,
+        if args.axis is not None:
+            axis = insect_axis(args.axis, args.config)
+            c_a, c_p = axis["attitude_damping"], axis["position_damping"] or 0.0
+            direct_only = direct_only or axis["direct_only"]
+        loop = CascadeLoop(args.timing, args.delay_strokes, args.vision_delay_strokes, c_a, c_p,
+                           substeps=args.substeps)
+        res = cascade_bound(loop, direct_only=direct_only, slow_target_strokes=args.slow_target,
                             evaluations=args.evaluations, restarts=args.restarts, seed=args.seed)
-    except ValueError as exc:
+    except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
+    if axis is not None:
+        res["axis"] = axis
     emit(res, args.json, _human_cascade)
     return 0
 

@@ -105,6 +105,9 @@ def test_damping_without_control_is_the_exponential_decay(timing):
         r = loop.response((0.0, 0.0, 0.0, 0.0), kick, strokes=50)
         assert np.allclose(getattr(r, key), (1.0 - np.exp(-c * r.t_strokes)) / c, rtol=1e-10, atol=1e-12)
         assert not r.stable                     # the angle itself is not restored without control
+    # negative damping (an aerodynamic instability, as the thesis' printed dF_x/dv_x > 0): the same law grows
+    r = CascadeLoop(timing, position_damping=-0.02).response((0.0, 0.0, 0.0, 0.0), "position_velocity", strokes=50)
+    assert np.allclose(r.p, (1.0 - np.exp(0.02 * r.t_strokes)) / -0.02, rtol=1e-10, atol=1e-12)
 
 
 def test_search_is_seeded_never_worse_than_its_start_and_reports_what_it_found():
@@ -141,7 +144,7 @@ def test_the_nodes_timing_costs_restoring_time():
     ({"attitude_delay_strokes": -1}, "attitude_delay_strokes must be a whole number"),
     ({"position_delay_strokes": 0.5}, "position_delay_strokes must be a whole number"),
     ({"attitude_damping": float("nan")}, "attitude_damping must be finite"),
-    ({"position_damping": -1.0}, "position_damping must be finite and >= 0"),
+    ({"position_damping": float("inf")}, "position_damping must be finite"),
     ({"coupling": 0.0}, "coupling must be finite and non-zero"),
     ({"substeps": 0}, "substeps must be a whole number >= 1"),
 ])

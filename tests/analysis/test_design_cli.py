@@ -157,11 +157,14 @@ def test_bound_json_contract(capsys):
     (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
     (["--vision-delay-strokes", "-2"], "--vision-delay-strokes must be >= 0"),
     (["--attitude-damping", "nan"], "--attitude-damping must be finite"),
-    (["--position-damping", "-0.1"], "--position-damping must be >= 0"),
+    (["--axis", "roll", "--attitude-damping", "0.1"], "give it or --attitude-damping/--position-damping"),
+    (["--config", "config/bumblebee.yaml"], "--config is the insect of --axis"),
+    (["--axis", "pitch", "--config", "/nonexistent/insect.yaml"], "insect.yaml"),
     (["--slow-target", "0"], "--slow-target must be > 0"),
     (["--evaluations", "0"], "--evaluations must be >= 1"),
     (["--substeps", "0"], "--substeps must be >= 1"),
-], ids=["negative-delay", "negative-vision-delay", "nan-damping", "negative-damping", "no-slow-target",
+], ids=["negative-delay", "negative-vision-delay", "nan-damping", "axis-and-damping", "config-without-axis",
+                      "missing-insect", "no-slow-target",
         "no-evaluations", "no-substeps"])
 def test_cascade_bad_input(capsys, argv, msg):
     code, out, err = _run(capsys, ["design", "cascade", *argv, "--json"])
@@ -189,3 +192,24 @@ def test_cascade_json_contract_and_human_output(capsys):
     code, out, err = _run(capsys, [*argv, "--direct-only", "--timing", "continuous"])
     assert code == 0, err
     assert "attitude PD alone" in out and "thesis' design loop" in out and "position" not in out.split("gains")[1]
+
+
+def test_cascade_axis_takes_the_insects_damping(capsys):
+    """--axis roll: c_a and c_p from the linearised hover, per stroke (the diagonal of D and the y drag
+    times the stroke time); --axis yaw: no position loop."""
+    from flap_ros.analysis.linearize import linearize
+    from flap_ros.analysis.cycle import CycleAverager
+
+    L = linearize(CycleAverager.from_insect(n_samples=256))
+    code, out, err = _run(capsys, ["design", "cascade", "--axis", "roll", "--evaluations", "20", "--restarts", "1",
+                                   "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    T = r["axis"]["t_stroke"]
+    assert T == pytest.approx(1.0 / 139.0 / (0.0041 / 10.05), rel=1e-3)       # f, c_m, U_ref of Table 2.1
+    assert r["settings"]["attitude_damping"] == pytest.approx(-L["six_dof"]["D"][1][1] * T, rel=1e-9)
+    assert r["settings"]["position_damping"] == pytest.approx(-L["xy"]["day_dvy"] * T, rel=1e-9)
+    assert r["settings"]["attitude_damping"] > 0 and not r["settings"]["direct_only"]
+    code, out, err = _run(capsys, ["design", "cascade", "--axis", "yaw", "--evaluations", "20", "--restarts", "1"])
+    assert code == 0, err
+    assert "attitude PD alone with the damping of Bombus ignitus's yaw" in out
