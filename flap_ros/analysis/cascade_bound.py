@@ -58,7 +58,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import scipy.linalg
 
-from flap_ros.analysis.delayed_pd import RESTORING_FRACTION, restoring_time_from_samples
+from flap_ros.analysis.delayed_pd import RESTORING_FRACTION, _finite, restoring_time_from_samples
 
 __all__ = ["TIMINGS", "KICKS", "AXES", "CascadeLoop", "CascadeResponse", "cascade_bound", "insect_axis"]
 
@@ -80,13 +80,6 @@ def _whole(name: str, value, minimum: int) -> int:
     if isinstance(value, bool) or int(value) != value or value < minimum:
         raise ValueError(f"{name} must be a whole number >= {minimum}, got {value!r}")
     return int(value)
-
-
-def _finite(name: str, value) -> float:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 def insect_axis(axis: str, insect=None, n_samples: int = 256) -> dict:
