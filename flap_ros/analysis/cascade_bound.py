@@ -46,6 +46,10 @@ position back within ``slow_target_strokes``. ``direct_only=True`` drops the ind
 search: its result bounds the best time from above, and the grid, the restarts and the seed make it
 reproducible.
 
+:func:`insect_axis` gives one axis of an insect its own damping (the diagonal of the linearised
+hover's ``D``, eq. 5.23, and the x/y drag, eq. 5.21-5.22, per stroke): the canonical loop of that
+axis without its couplings to the others (``flap-ros design cascade --axis``).
+
 Pure numpy/scipy (and cma); no ROS import.
 """
 from __future__ import annotations
