@@ -60,9 +60,9 @@ import math
 from typing import Mapping, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from flap_ros.analysis.delayed_pd import RESTORING_FRACTION, _finite, restoring_time_from_samples
+from flap_ros.analysis.sampled_loop import zoh
 
 __all__ = ["TIMINGS", "KICKS", "AXES", "CascadeLoop", "CascadeResponse", "cascade_bound", "insect_axis"]
 
@@ -175,14 +175,8 @@ class CascadeLoop:
                       [0.0, 0.0, 0.0, 1.0], [g, 0.0, 0.0, -self.c_pos]])
         B = np.array([0.0, 1.0, 0.0, 0.0])
         q = self.samples_per_update
-        self._sub = [self._zoh(A, B, j / m) for j in range(q + 1)]   # (Phi_j, Gam_j) at j/m of a stroke
-
-    @staticmethod
-    def _zoh(A, B, t):
-        M = np.zeros((5, 5))
-        M[:4, :4], M[:4, 4] = A * t, B * t
-        E = scipy.linalg.expm(M)
-        return E[:4, :4], E[:4, 4]
+        # (Phi_j, Gam_j) at j/m of a stroke
+        self._sub = [(Phi, Gam[:, 0]) for Phi, Gam in (zoh(A, B[:, None], j / m) for j in range(q + 1))]
 
     @staticmethod
     def _check_gains(gains) -> tuple[float, float, float, float]:
@@ -215,10 +209,13 @@ class CascadeLoop:
         """Of :meth:`closed_loop_matrix`; ``attitude_only``: of its attitude rows and columns, the
         loop's modes when the position loop is off (``k_p = 0``: the uncontrolled position then adds
         a double eigenvalue 1 that says nothing about the attitude loop)."""
-        M = self.closed_loop_matrix(gains)
+        if attitude_only and gains[2] != 0:
+            raise ValueError("attitude_only needs the position loop off (k_p = 0)")
+        return self._radius(self.closed_loop_matrix(gains), attitude_only)
+
+    @staticmethod
+    def _radius(M, attitude_only: bool) -> float:
         if attitude_only:
-            if gains[2] != 0:
-                raise ValueError("attitude_only needs the position loop off (k_p = 0)")
             keep = [i for i in range(M.shape[0]) if i % 4 < 2]
             M = M[np.ix_(keep, keep)]
         return float(np.max(np.abs(np.linalg.eigvals(M))))
@@ -234,7 +231,7 @@ class CascadeLoop:
             raise ValueError(f"kick must be one of {tuple(KICKS)} or 4 finite numbers, got {kick!r}")
         strokes = _whole("strokes", strokes, 1)
         M = self.closed_loop_matrix(gains)
-        stable = self.spectral_radius(gains, attitude_only=float(gains[2]) == 0.0) < 1.0
+        stable = self._radius(M, attitude_only=float(gains[2]) == 0.0) < 1.0
         K_att, K_pos = self._rows(gains)
         q = self.samples_per_update
         n_upd = strokes * self.substeps // q

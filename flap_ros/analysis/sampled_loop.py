@@ -77,7 +77,7 @@ from flap_ros.core import frames as F
 __all__ = ["STATES", "DOFS", "KICKS", "LinearHover", "linear_hover_model", "loop_gains_matrices",
            "SampledLoop", "KickResponse", "restoring_times", "predict", "evaluate_gains", "design_sampled",
            "SampledDesign", "modal_matrices", "KICKED_DOF", "OBJECTIVES", "STRUCTURES", "BLOCKS", "StrokeMap",
-           "identified_stroke_map", "static_feedback_bound", "BLOCK_STATES", "FEEDBACKS", "restoring_score"]
+           "identified_stroke_map", "static_feedback_bound", "BLOCK_STATES", "FEEDBACKS", "restoring_score", "zoh"]
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -95,6 +95,17 @@ KICKS = {"kick_vx": (6, 0.03), "kick_vy": (7, 0.03), "kick_vz": (8, 0.03),
 
 # ------------------------------------------------------------------------------------------------
 # linear model
+
+
+def zoh(A, B, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order hold of ``s' = A s + B u`` over ``t``: ``(Phi, Gam)`` with ``s(t) = Phi s(0) +
+    Gam u`` for ``u`` held (``A`` (n, n), ``B`` (n, m); the exponential of the augmented matrix)."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * t, B * t
+    E = scipy.linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -423,7 +434,7 @@ class SampledLoop:
         else:
             self.substeps = int(substeps)
             z = np.zeros_like(model.B)
-            self._sub = [self._zoh(model.A, model.B * e, model.t_stroke * j / self.substeps) + (z,)
+            self._sub = [zoh(model.A, model.B * e, model.t_stroke * j / self.substeps) + (z,)
                          for j in range(self.substeps + 1)]
         self.Ad, self.Bd, self.Bd_prev = self._sub[-1]
         self.J_euler = model.euler_jacobian()
@@ -437,14 +448,6 @@ class SampledLoop:
             self._forward = tuple(sum(wj * sub[i] for wj, sub in zip(w, self._sub)) for i in range(3))
         else:
             self._forward = None
-
-    @staticmethod
-    def _zoh(A, B, t):
-        n, m = B.shape
-        M = np.zeros((n + m, n + m))
-        M[:n, :n], M[:n, n:] = A * t, B * t
-        E = scipy.linalg.expm(M)
-        return E[:n, :n], E[:n, n:]
 
     def closed_loop_matrix(self, G_pos, G_att) -> np.ndarray:
         """One-stroke transition of ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``, ``d = max(delays)``,
