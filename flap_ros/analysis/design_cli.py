@@ -655,8 +655,7 @@ def _human_cascade(r: dict) -> str:
              + f"; spectral radius {r['spectral_radius']:.4f}",
              f"  gains: k {g['k']:.4g} /stroke^2, tau {g['tau']:.4g} strokes"
              + ("" if st["direct_only"] else f", k_p {g['k_p']:.4g}, tau_p {g['tau_p']:.4g} strokes")]
-    for kick, t in r["restoring_strokes"].items():
-        lines.append(f"  {kick:18s} " + ", ".join(f"{k} {format_strokes(v)}" for k, v in t.items()))
+    lines += _kick_rows(r["restoring_strokes"])
     lines.append("  (a search: an upper bound on the best restoring time this timing allows)")
     return "\n".join(lines)
 
