@@ -33,6 +33,12 @@ Timings (:data:`TIMINGS`)
   ``1 / substeps`` of a stroke, which converges to the delay-differential equation as ``substeps``
   grows (a test compares with :func:`delayed_pd.integrate_linear_dde`).
 
+Delays are whole multiples of ``1 / substeps`` of a stroke, fractions included (``design cascade
+--delay-strokes 0.5``), as the haltere node takes them. The per-stroke loop with half-stroke readings
+is the continuous loop with one-stroke delays, because the hold adds half a stroke on average: its
+optimum has the continuous optimum's gains within 3 % and restores in 10.2 strokes against 10.0
+(a test checks it).
+
 Both are exact zero-order-hold recursions of the linear plant over their update period, sampled
 ``substeps`` times per stroke; restoring times are :func:`delayed_pd.restoring_time_from_samples`
 (section 4.5.3: the last time the deviation leaves 5 % of its peak), the definition of chapter 4. The
@@ -84,6 +90,16 @@ def _whole(name: str, value, minimum: int) -> int:
     if isinstance(value, bool) or int(value) != value or value < minimum:
         raise ValueError(f"{name} must be a whole number >= {minimum}, got {value!r}")
     return int(value)
+
+
+def _delay(name: str, value, substeps: int) -> int | float:
+    """A delay in strokes, a whole multiple of ``1 / substeps`` (the sample step); whole strokes as int."""
+    d = float(value) if not isinstance(value, bool) else math.nan
+    n = round(d * substeps) if math.isfinite(d) else -1
+    if not (d >= 0 and abs(d * substeps - n) <= 1e-9 * max(1.0, abs(d * substeps))):
+        raise ValueError(f"{name} must be >= 0 strokes and a whole multiple of 1/substeps = 1/{substeps}, "
+                         f"got {value!r}")
+    return n // substeps if n % substeps == 0 else n / substeps
 
 
 def insect_axis(axis: str, insect=None, n_samples: int = 256) -> dict:
@@ -139,9 +155,11 @@ class CascadeLoop:
     Parameters
     ----------
     timing : {'per_stroke', 'continuous'}
-    attitude_delay_strokes, position_delay_strokes : int
-        Delays of the haltere-like attitude reading and of the vision-like position reading (whole
-        strokes, >= 0).
+    attitude_delay_strokes, position_delay_strokes : float
+        Delays of the haltere-like attitude reading and of the vision-like position reading (strokes,
+        >= 0, whole multiples of ``1 / substeps``). In the per-stroke timing a fractional delay reads
+        inside a held stroke, ``s((n - a) T + r T / m) = Phi_r s_{n-a} + Gam_r u_{n-a}``, so the commands
+        of the last ``a`` strokes join the state (``n_u`` of them).
     attitude_damping, position_damping : float
         ``c_a``, ``c_p`` (1/stroke; negative is an aerodynamic instability, as the thesis' printed
         ``dF_x/dv_x > 0``).
@@ -151,30 +169,38 @@ class CascadeLoop:
         Samples per stroke (and, for ``'continuous'``, command updates per stroke).
     """
 
-    def __init__(self, timing: str = "per_stroke", attitude_delay_strokes: int = 1, position_delay_strokes: int = 1,
+    def __init__(self, timing: str = "per_stroke", attitude_delay_strokes: float = 1, position_delay_strokes: float = 1,
                  attitude_damping: float = 0.0, position_damping: float = 0.0, coupling: float = 1.0,
                  substeps: int = 10):
         if timing not in TIMINGS:
             raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
         self.timing = timing
-        self.d_att = _whole("attitude_delay_strokes", attitude_delay_strokes, 0)
-        self.d_pos = _whole("position_delay_strokes", position_delay_strokes, 0)
+        self.substeps = _whole("substeps", substeps, 1)
+        m = self.substeps
+        self.d_att = _delay("attitude_delay_strokes", attitude_delay_strokes, m)
+        self.d_pos = _delay("position_delay_strokes", position_delay_strokes, m)
         self.c_att = _finite("attitude_damping", attitude_damping)
         self.c_pos = _finite("position_damping", position_damping)
         g = float(coupling)
         if not (math.isfinite(g) and g != 0):
             raise ValueError(f"coupling must be finite and non-zero, got {coupling!r}")
         self.coupling = g
-        self.substeps = _whole("substeps", substeps, 1)
-        m = self.substeps
-        # update period h (strokes) and samples per update; delays in update periods
+        # update period (strokes) and samples per update
         self.samples_per_update = m if timing == "per_stroke" else 1
-        per_stroke = 1 if timing == "per_stroke" else m
-        self.D_att, self.D_pos = self.d_att * per_stroke, self.d_pos * per_stroke
+        q = self.samples_per_update
+        # each reading as (a, r): the state a update periods back, advanced r samples into that period
+        # (r > 0 only for a fractional delay in the per-stroke timing: inside a held stroke)
+        self._reads = []
+        for d in (self.d_att, self.d_pos):
+            n_sub = round(d * m)
+            a = -(-n_sub // q)
+            self._reads.append((a, a * q - n_sub))
+        (self.D_att, self.r_att), (self.D_pos, self.r_pos) = self._reads
+        #: past commands in the state: needed by a reading inside a held stroke
+        self.n_u = max(a for a, r in self._reads if r > 0) if any(r > 0 for _, r in self._reads) else 0
         A = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, -self.c_att, 0.0, 0.0],
                       [0.0, 0.0, 0.0, 1.0], [g, 0.0, 0.0, -self.c_pos]])
         B = np.array([0.0, 1.0, 0.0, 0.0])
-        q = self.samples_per_update
         # (Phi_j, Gam_j) at j/m of a stroke
         self._sub = [(Phi, Gam[:, 0]) for Phi, Gam in (zoh(A, B[:, None], j / m) for j in range(q + 1))]
 
@@ -186,23 +212,41 @@ class CascadeLoop:
         return k, tau, kp, taup
 
     def _rows(self, gains):
-        """``u = -(K_att s_{n - D_att} + K_pos s_{n - D_pos})`` for ``s = (theta, theta', p, p')``."""
+        """``u_n = -(K_att z_att + K_pos z_pos + K_u . (u_{n-1}, ..., u_{n-n_u}))``, ``z_att`` and ``z_pos`` the
+        states ``D_att`` and ``D_pos`` update periods back: the readings ``(theta, theta', p, p')`` are
+        those states or, inside a held stroke, ``Phi_r s + Gam_r u`` of them and the command then held."""
         k, tau, kp, taup = self._check_gains(gains)
-        return np.array([k, k * tau, 0.0, 0.0]), np.array([0.0, 0.0, k * kp, k * kp * taup])
+        K_att, K_pos = np.array([k, k * tau, 0.0, 0.0]), np.array([0.0, 0.0, k * kp, k * kp * taup])
+        K_u = np.zeros(self.n_u)
+        rows = []
+        for K, (a, r) in ((K_att, self._reads[0]), (K_pos, self._reads[1])):
+            if r:
+                Phi, Gam = self._sub[r]
+                K_u[a - 1] += K @ Gam
+                K = K @ Phi
+            rows.append(K)
+        return rows[0], rows[1], K_u
 
     def closed_loop_matrix(self, gains) -> np.ndarray:
-        """Transition of ``(s_n, s_{n-1}, ..., s_{n-D})`` over one update period."""
-        K_att, K_pos = self._rows(gains)
+        """Transition of ``(s_n, s_{n-1}, ..., s_{n-D}, u_{n-1}, ..., u_{n-n_u})`` over one update period
+        (the commands only with a fractional per-stroke delay)."""
+        K_att, K_pos, K_u = self._rows(gains)
         D = max(self.D_att, self.D_pos)
+        N = 4 * (D + 1)
         Ad, Bd = self._sub[-1]
-        M = np.zeros((4 * (D + 1), 4 * (D + 1)))
-        K = np.zeros(4 * (D + 1))
+        M = np.zeros((N + self.n_u, N + self.n_u))
+        K = np.zeros(N + self.n_u)
         K[4 * self.D_att:4 * self.D_att + 4] -= K_att
         K[4 * self.D_pos:4 * self.D_pos + 4] -= K_pos
+        K[N:] -= K_u
         M[:4] = np.outer(Bd, K)
         M[:4, :4] += Ad
         for j in range(D):
             M[4 * (j + 1):4 * (j + 2), 4 * j:4 * (j + 1)] = np.eye(4)
+        if self.n_u:
+            M[N] = K
+            for j in range(self.n_u - 1):
+                M[N + j + 1, N + j] = 1.0
         return M
 
     def spectral_radius(self, gains, attitude_only: bool = False) -> float:
@@ -211,12 +255,12 @@ class CascadeLoop:
         a double eigenvalue 1 that says nothing about the attitude loop)."""
         if attitude_only and gains[2] != 0:
             raise ValueError("attitude_only needs the position loop off (k_p = 0)")
-        return self._radius(self.closed_loop_matrix(gains), attitude_only)
+        return self._radius(self.closed_loop_matrix(gains), attitude_only, self.n_u)
 
     @staticmethod
-    def _radius(M, attitude_only: bool) -> float:
+    def _radius(M, attitude_only: bool, n_u: int = 0) -> float:
         if attitude_only:
-            keep = [i for i in range(M.shape[0]) if i % 4 < 2]
+            keep = [i for i in range(M.shape[0]) if i % 4 < 2 or i >= M.shape[0] - n_u]
             M = M[np.ix_(keep, keep)]
         return float(np.max(np.abs(np.linalg.eigvals(M))))
 
@@ -231,8 +275,8 @@ class CascadeLoop:
             raise ValueError(f"kick must be one of {tuple(KICKS)} or 4 finite numbers, got {kick!r}")
         strokes = _whole("strokes", strokes, 1)
         M = self.closed_loop_matrix(gains)
-        stable = self._radius(M, attitude_only=float(gains[2]) == 0.0) < 1.0
-        K_att, K_pos = self._rows(gains)
+        stable = self._radius(M, float(gains[2]) == 0.0, self.n_u) < 1.0
+        K_att, K_pos, K_u = self._rows(gains)
         q = self.samples_per_update
         n_upd = strokes * self.substeps // q
         z = np.zeros(M.shape[0])
@@ -245,6 +289,8 @@ class CascadeLoop:
                 Z[i + 1] = z
         S = Z[:, :4]
         U = -(Z[:-1, 4 * self.D_att:4 * self.D_att + 4] @ K_att + Z[:-1, 4 * self.D_pos:4 * self.D_pos + 4] @ K_pos)
+        if self.n_u:
+            U -= Z[:-1, Z.shape[1] - self.n_u:] @ K_u
         X = np.empty((n_upd * q + 1, 4))
         for j in range(q):
             Phi, Gam = self._sub[j]

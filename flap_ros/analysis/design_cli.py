@@ -159,9 +159,10 @@ def register(subparsers) -> None:
                    help="per_stroke: the command of each stroke from the readings at its start, held over the "
                         "stroke (the nodes' loop, default); continuous: the command follows the delayed state at "
                         "every instant (the thesis' eq. 5.27-5.28 design loop)")
-    c.add_argument("--delay-strokes", type=int, default=1, help="attitude (haltere) delay, whole strokes (default 1)")
-    c.add_argument("--vision-delay-strokes", type=int, default=1,
-                   help="position (vision) delay, whole strokes (default 1)")
+    c.add_argument("--delay-strokes", type=float, default=1,
+                   help="attitude (haltere) delay in strokes, a multiple of 1/--substeps (default 1)")
+    c.add_argument("--vision-delay-strokes", type=float, default=1,
+                   help="position (vision) delay in strokes, a multiple of 1/--substeps (default 1)")
     c.add_argument("--attitude-damping", type=float, default=None, metavar="C",
                    help="c_a in 1/stroke (default 0; chapter 4's c+)")
     c.add_argument("--position-damping", type=float, default=None, metavar="C", help="c_p in 1/stroke (default 0)")
@@ -663,7 +664,8 @@ def _human_cascade(r: dict) -> str:
 def _cascade(args) -> int:
     from flap_ros.cli import emit, fail
 
-    bad = _finite_args(args, ["attitude_damping", "position_damping", "slow_target"])
+    bad = _finite_args(args, ["attitude_damping", "position_damping", "slow_target", "delay_strokes",
+                              "vision_delay_strokes"])
     if bad:
         return fail(bad)
     for name, low in (("delay_strokes", 0), ("vision_delay_strokes", 0), ("substeps", 1), ("evaluations", 1),

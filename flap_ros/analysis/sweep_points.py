@@ -32,3 +32,23 @@ def restoring_optimum_point(damping: float, delay: float) -> dict:
     x = X[:, 0] if getattr(X, "ndim", 1) == 2 else X
     return {"kp": opt.kp, "lam": opt.lam, "t_rt_pade": opt.t_rt, "t_cl": opt.t_cl,
             "t_rt_exact": float(dpd.restoring_time_from_samples(t, x))}
+
+
+def cascade_point(delay: float, vision_delay: float | None = None, timing: str = "per_stroke",
+                  attitude_damping: float = 0.0, position_damping: float = 0.0, slow_target: float = 100.0,
+                  evaluations: int = 1500, restarts: int = 12, seed: int = 1) -> dict:
+    """Best restoring times of the delayed PD cascade (:mod:`flap_ros.analysis.cascade_bound`) at one
+    haltere delay (strokes; the vision delay the same unless given): ``flap-ros design cascade`` as a
+    sweep over the delay, the cascade's analogue of thesis Fig. 4.8c.
+
+    Returns the worst attitude and position restoring times (strokes) and the gains found.
+    """
+    from flap_ros.analysis.cascade_bound import CascadeLoop, cascade_bound
+
+    loop = CascadeLoop(timing, delay, delay if vision_delay is None else vision_delay,
+                       attitude_damping, position_damping)
+    r = cascade_bound(loop, slow_target_strokes=slow_target, evaluations=evaluations, restarts=restarts, seed=seed)
+    if r["worst_attitude_strokes"] is None:
+        raise ValueError(f"no PD cascade found that restores the attitude at delay {delay} strokes")
+    return {"attitude_strokes": r["worst_attitude_strokes"], "position_strokes": r["worst_position_strokes"],
+            **r["gains"], "spectral_radius": r["spectral_radius"]}

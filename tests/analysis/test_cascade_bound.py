@@ -38,6 +38,54 @@ def test_per_stroke_timing_is_the_held_command_recursion():
         th, w, p, v = (th + w + u / 2, w + u, p + v + th / 2 + w / 6 + u / 24, v + th + w / 2 + u / 6)
 
 
+@pytest.mark.parametrize("delays", [(0.5, 0.5), (0.3, 1.7), (1.0, 0.0)])
+@pytest.mark.parametrize("kick", list(KICKS))
+def test_a_fractional_delay_reads_inside_the_held_stroke(delays, kick):
+    """A reading d strokes old, d a multiple of 1/m: simulated here on the fine grid of m samples per
+    stroke, the state advanced exactly over each 1/m with the stroke's command held, every sample
+    kept and the reading taken m d samples back."""
+    m, strokes = 10, 30
+    k, tau, kp, taup = GAINS
+    h = 1.0 / m
+    d_att, d_pos = (round(d * m) for d in delays)
+    hist = [np.array(KICKS[kick], float)]          # samples from the kick on; before it the hover, 0
+    read = lambda i: hist[i] if i >= 0 else np.zeros(4)
+    theta, us = [], []
+    for n in range(strokes):
+        ra, rp = read(n * m - d_att), read(n * m - d_pos)
+        u = -k * ((ra[0] + kp * (rp[2] + taup * rp[3])) + tau * ra[1])
+        us.append(u)
+        for _ in range(m):
+            th, w, p, v = hist[-1]
+            hist.append(np.array([th + w * h + u * h ** 2 / 2, w + u * h,
+                                  p + v * h + th * h ** 2 / 2 + w * h ** 3 / 6 + u * h ** 4 / 24,
+                                  v + th * h + w * h ** 2 / 2 + u * h ** 3 / 6]))
+    ref = np.array(hist)
+    r = CascadeLoop("per_stroke", *delays, substeps=m).response(GAINS, kick, strokes=strokes)
+    assert np.allclose(r.u, us, rtol=1e-10, atol=1e-12 * np.max(np.abs(us)))
+    assert np.allclose(r.theta, ref[:, 0], rtol=1e-9, atol=1e-11 * np.max(np.abs(ref[:, 0])))
+    assert np.allclose(r.p, ref[:, 2], rtol=1e-9, atol=1e-11 * np.max(np.abs(ref[:, 2])))
+
+
+def test_fractional_delays_keep_the_whole_stroke_loop_and_the_spectral_radius_is_the_decay():
+    """1.0 given as a float is the whole-stroke loop bit for bit; with a fractional delay the
+    command history joins the state, and the closed-loop matrix still gives the response's decay."""
+    whole, same = CascadeLoop("per_stroke", 1, 1), CascadeLoop("per_stroke", 1.0, 1.0)
+    assert same.n_u == 0 and np.array_equal(same.closed_loop_matrix(GAINS), whole.closed_loop_matrix(GAINS))
+    assert np.array_equal(same.response(GAINS).theta, whole.response(GAINS).theta)
+    loop = CascadeLoop("per_stroke", 0.5, 0.5)
+    assert loop.n_u == 1 and loop.closed_loop_matrix(GAINS).shape == (9, 9)
+    rho = loop.spectral_radius(GAINS)
+    r = loop.response(GAINS, "attitude_rate", strokes=400)
+    env = [np.max(np.abs(r.theta[10 * n:10 * (n + 20)])) for n in (200, 350)]
+    assert math.log(env[1] / env[0]) / 150 == pytest.approx(math.log(rho), rel=0.05)
+    # the attitude loop alone keeps the command history (the attitude feeds it)
+    direct = (0.18, 3.5, 0.0, 0.0)
+    assert loop.spectral_radius(direct, attitude_only=True) < 1.0 and loop.response(direct).stable
+    # in the continuous timing a fractional delay is a whole number of command updates
+    assert CascadeLoop("continuous", 0.5, 0.5).n_u == 0
+
+
 @pytest.mark.parametrize("kick", list(KICKS))
 def test_continuous_timing_converges_to_the_delay_differential_equation(kick):
     k, tau, kp, taup = GAINS
@@ -141,8 +189,11 @@ def test_the_nodes_timing_costs_restoring_time():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"timing": "half_stroke"}, "timing must be one of"),
-    ({"attitude_delay_strokes": -1}, "attitude_delay_strokes must be a whole number"),
-    ({"position_delay_strokes": 0.5}, "position_delay_strokes must be a whole number"),
+    ({"attitude_delay_strokes": -1}, "attitude_delay_strokes must be >= 0 strokes and a whole multiple of 1/sub"),
+    ({"position_delay_strokes": 0.55}, "position_delay_strokes must be >= 0 strokes and a whole multiple of 1/sub"),
+    ({"attitude_delay_strokes": 0.5, "substeps": 3}, "a whole multiple of 1/substeps = 1/3"),
+    ({"attitude_delay_strokes": float("nan")}, "attitude_delay_strokes must be >= 0"),
+    ({"position_delay_strokes": True}, "position_delay_strokes must be >= 0"),
     ({"attitude_damping": float("nan")}, "attitude_damping must be finite"),
     ({"position_damping": float("inf")}, "position_damping must be finite"),
     ({"coupling": 0.0}, "coupling must be finite and non-zero"),
@@ -174,6 +225,8 @@ def test_bad_gains_kicks_and_search_settings_are_rejected():
 #: the optima `flap-ros design cascade` found with its defaults (docs/validation.md), (k, tau, k_p, tau_p)
 PER_STROKE_OPTIMUM = (0.13266772761513174, 3.7354590914085652, 0.003597217765681007, 37.47834858791961)
 CONTINUOUS_OPTIMUM = (0.27432864343966135, 2.6654491671938834, 0.005468718528435075, 36.11217858956787)
+#: ... with `--delay-strokes 0.5 --vision-delay-strokes 0.5` (per-stroke timing)
+HALF_STROKE_OPTIMUM = (0.2805342805776253, 2.6772785094249123, 0.005470850528142835, 36.141753508191286)
 
 
 def test_the_documented_optima_and_what_the_timing_does_to_them():
@@ -189,3 +242,37 @@ def test_the_documented_optima_and_what_the_timing_does_to_them():
     assert per.spectral_radius(CONTINUOUS_OPTIMUM) > 1.0
     assert per.response(CONTINUOUS_OPTIMUM).t_restore == {"attitude": None, "position": None}
     assert cont.response(PER_STROKE_OPTIMUM).t_restore["attitude"] > 20.0
+
+
+def test_holding_the_command_over_a_stroke_is_half_a_stroke_of_delay():
+    """The per-stroke loop with half-stroke readings (the hold adds half a stroke on average) is the
+    thesis' continuous loop with one-stroke delays: the search's optimum there (HALF_STROKE_OPTIMUM,
+    10.2 strokes) has the continuous optimum's gains within 3 %, and the continuous optimum restores
+    there, where with the nodes' one-stroke readings it is unstable."""
+    half, cont = CascadeLoop("per_stroke", 0.5, 0.5), CascadeLoop("continuous")
+    for a, b in zip(HALF_STROKE_OPTIMUM, CONTINUOUS_OPTIMUM):
+        assert a == pytest.approx(b, rel=0.03)
+    for kick in KICKS:
+        t = half.response(HALF_STROKE_OPTIMUM, kick).t_restore
+        assert t["attitude"] == pytest.approx(10.23, abs=0.01) and t["position"] <= 100.0
+        t = half.response(CONTINUOUS_OPTIMUM, kick).t_restore
+        assert t["attitude"] < 13.0 and t["position"] <= 100.0
+    # the slow (position) mode is the same: a stroke of the one is ten updates of the other
+    assert half.spectral_radius(CONTINUOUS_OPTIMUM) == pytest.approx(cont.spectral_radius(CONTINUOUS_OPTIMUM) ** 10,
+                                                                     rel=1e-6)
+    assert CascadeLoop("per_stroke").spectral_radius(CONTINUOUS_OPTIMUM) > 1.0
+
+
+def test_the_delay_sweep_point_is_the_search_and_rejects_a_delay_off_the_samples(tmp_path):
+    """`flap-ros sweep grid --function flap_ros.analysis.sweep_points:cascade_point --param delay=...`:
+    each point is `design cascade` at that delay; a delay between samples fails with the reason."""
+    from flap_ros.analysis import sweep
+
+    fn = "flap_ros.analysis.sweep_points:cascade_point"
+    pts = sweep.grid({"delay": sweep.parse_range("0.3:0.55:2")}, {"evaluations": 40, "restarts": 1})
+    res = sweep.run_sweep(fn, pts, tmp_path, workers=1, progress=False)
+    ok, bad = res.rows
+    direct = cascade_bound(CascadeLoop("per_stroke", 0.3, 0.3), evaluations=40, restarts=1)
+    assert ok["status"] == "ok" and ok["results"]["attitude_strokes"] == direct["worst_attitude_strokes"]
+    assert ok["results"]["k"] == direct["gains"]["k"] and ok["results"]["position_strokes"] <= 100.0
+    assert bad["status"] == "failed" and "whole multiple of 1/substeps" in bad["reason"]

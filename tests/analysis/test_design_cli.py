@@ -163,9 +163,12 @@ def test_bound_json_contract(capsys):
     (["--slow-target", "0"], "--slow-target must be > 0"),
     (["--evaluations", "0"], "--evaluations must be >= 1"),
     (["--substeps", "0"], "--substeps must be >= 1"),
+    (["--delay-strokes", "0.25"], "attitude_delay_strokes must be >= 0 strokes and a whole multiple of 1/substeps"),
+    (["--vision-delay-strokes", "0.5", "--substeps", "3"], "a whole multiple of 1/substeps = 1/3"),
+    (["--delay-strokes", "inf"], "--delay-strokes must be finite"),
 ], ids=["negative-delay", "negative-vision-delay", "nan-damping", "axis-and-damping", "config-without-axis",
                       "missing-insect", "no-slow-target",
-        "no-evaluations", "no-substeps"])
+        "no-evaluations", "no-substeps", "delay-off-the-samples", "vision-delay-off-the-samples", "infinite-delay"])
 def test_cascade_bad_input(capsys, argv, msg):
     code, out, err = _run(capsys, ["design", "cascade", *argv, "--json"])
     assert code == 2 and out == "" and msg in err
@@ -188,6 +191,7 @@ def test_cascade_json_contract_and_human_output(capsys):
     assert set(r["restoring_strokes"]) == {"attitude_rate", "position_velocity"}
     assert all(set(v) == {"attitude", "position"} for v in r["restoring_strokes"].values())
     assert r["settings"]["timing"] == "per_stroke" and r["settings"]["seed"] == 2
+    assert r["settings"]["attitude_delay_strokes"] == 1 and isinstance(r["settings"]["attitude_delay_strokes"], int)
     assert r["objective"] <= r["start_objective"] and r["spectral_radius"] < 1
     code, out, err = _run(capsys, [*argv, "--direct-only", "--timing", "continuous"])
     assert code == 0, err
