@@ -117,6 +117,11 @@ def register(subparsers) -> None:
                    help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
                         "kick_wz)")
     t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    t.add_argument("--delay-strokes", type=float, default=None,
+                   help="haltere delay (strokes) in every run, recorded as the gains' direct.delay_strokes "
+                        "(default: the scenarios' sensor, one stroke)")
+    t.add_argument("--vision-delay-strokes", type=float, default=None,
+                   help="vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
     t.add_argument("--workers", type=int, default=2, help="processes flying the runs (default 2)")
     t.add_argument("--out", metavar="FILE", help="gains file to write (default: none)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
@@ -503,6 +508,8 @@ def _human_tune(r: dict) -> str:
              f"  worst z/roll/pitch/yaw {format_strokes(r['worst_fast_strokes'])} (start "
              f"{format_strokes(r['start_worst_fast_strokes'])}), x/y {format_strokes(r['worst_slow_strokes'])} "
              f"(start {format_strokes(r['start_worst_slow_strokes'])})"]
+    if st.get("sensor"):
+        lines.append("  every run with the sensor's " + ", ".join(f"{k} {v:g}" for k, v in st["sensor"].items()))
     lines += _kick_rows(r["restoring_strokes"])
     if r.get("out"):
         lines.append(f"wrote {r['out']}")
@@ -540,6 +547,11 @@ def _tune(args) -> int:
     for name in ("evaluations", "workers"):
         if getattr(args, name) < 1:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    bad = _finite_args(args, ["delay_strokes", "vision_delay_strokes"])
+    if bad:
+        return fail(bad)
+    sensor = {k: v for k, v in (("rate_delay_strokes", args.delay_strokes),
+                                ("position_delay_strokes", args.vision_delay_strokes)) if v is not None}
     start_path = args.gains or str(default_gains_path())
     try:
         load_controller_gains(start_path)                    # strict: the file must be one the controller takes
@@ -549,7 +561,8 @@ def _tune(args) -> int:
         rep = design_pd(CycleAverager.from_insect(insect, n_samples=256), sampled_report=False)["report"]
         W, P = modal_structure(rep)
         res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
-                            workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS))
+                            workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS),
+                            sensor=sensor or None)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     out = {"restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
@@ -564,7 +577,9 @@ def _tune(args) -> int:
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = ("flap-ros design tune" + (f" --gains {args.gains}" if args.gains else "")
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
-           + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
+           + (f" --kicks {' '.join(args.kicks)}" if args.kicks else "")
+           + (f" --delay-strokes {args.delay_strokes:g}" if args.delay_strokes is not None else "")
+           + (f" --vision-delay-strokes {args.vision_delay_strokes:g}" if args.vision_delay_strokes is not None else ""))
     gains["source"] = (f"{cmd} ({stamp}): the modal (k, tau) and indirect gains of [{start.get('source', start_path)}] "
                        f"tuned by CMA-ES ({res.evaluations} evaluations) on the restoring times of the nodes' loop "
                        f"flown in one process (analysis/flown_tuning.py); flown worst restoring time z/roll/pitch/yaw "

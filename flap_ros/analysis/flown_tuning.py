@@ -93,12 +93,25 @@ def modal_gains(start: Mapping, W, P, k, tau, indirect) -> dict:
     return g
 
 
-def _shifted(name: str, hover_strokes: int | None, after_strokes: int | None):
+def _with_sensor(sc, sensor: Mapping | None):
+    """``sc`` with the :class:`~flap_ros.core.sensor.SensorConfig` fields of ``sensor`` replaced (strict:
+    an unknown field or a bad value is an error, as in a scenario's ``sensor:`` mapping)."""
+    if not sensor:
+        return sc
+    from flap_ros.core.config import from_mapping
+    from flap_ros.core.sensor import SensorConfig
+
+    merged = dict(dataclasses.asdict(sc.sensor), **dict(sensor))
+    return dataclasses.replace(sc, sensor=from_mapping(SensorConfig, merged, source="sensor overrides",
+                                                       prefix="sensor"))
+
+
+def _shifted(name: str, hover_strokes: int | None, after_strokes: int | None, sensor: Mapping | None = None):
     """The scenario ``name`` with its perturbation after ``hover_strokes`` of hover and the run
-    ``after_strokes`` longer than that (None: as shipped)."""
+    ``after_strokes`` longer than that (None: as shipped), its sensor fields ``sensor`` replaced."""
     from flap_ros.core.scenario import load_scenario
 
-    sc = load_scenario(name)
+    sc = _with_sensor(load_scenario(name), sensor)
     if hover_strokes is None:
         return sc
     (ev,) = sc.events
@@ -124,17 +137,22 @@ def _fly(args):
 
 
 def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None = 60,
-                    after_strokes: int | None = 150, insect=None, executor=None) -> dict | None:
+                    after_strokes: int | None = 150, insect=None, executor=None,
+                    sensor: Mapping | None = None) -> dict | None:
     """Restoring times (strokes) of the flown loop with ``gains`` (a gains mapping):
     ``{kick: {dof: t}}`` (0 for a DoF the kick does not move, None if not restored in the run), each
     kick scenario against the unperturbed hover of the same gains and length; None if any run
     diverges. ``hover_strokes=None`` flies the scenarios as shipped. ``executor``: a
-    ``concurrent.futures`` executor to fly the runs in parallel (default: one after the other)."""
+    ``concurrent.futures`` executor to fly the runs in parallel (default: one after the other).
+    ``sensor``: :class:`~flap_ros.core.sensor.SensorConfig` fields replaced in every run, the hover's
+    too (e.g. ``{"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}``; None: the scenarios')."""
     from flap_ros.analysis.bag_metrics import dof_metrics
+    from flap_ros.core.scenario import load_scenario
 
-    scen = {name: _shifted(name, hover_strokes, after_strokes) for name in kicks}
+    scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
     n = max(s.strokes for s in scen.values())
-    jobs = [("hover", dict(gains), n, insect)] + [(s, dict(gains), None, insect) for s in scen.values()]
+    hover = _with_sensor(load_scenario("hover"), sensor) if sensor else "hover"
+    jobs = [(hover, dict(gains), n, insect)] + [(s, dict(gains), None, insect) for s in scen.values()]
     runs = list(executor.map(_fly, jobs)) if executor is not None else [_fly(j) for j in jobs]
     (base, T, div_b), flights = runs[0], runs[1:]
     if div_b or any(f[2] for f in flights):
@@ -174,15 +192,18 @@ class FlownTuning:
 def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int = 400, seed: int = 1,
                sigma0: float = 0.15, workers: int = 1, kicks: Sequence[str] = SMALL_KICKS,
                hover_strokes: int | None = 60, after_strokes: int | None = 150, popsize: int | None = None,
-               insect=None) -> FlownTuning:
+               insect=None, sensor: Mapping | None = None) -> FlownTuning:
     """CMA-ES over the modal and indirect gains on the flown loop (module docstring).
 
     ``start``: a six-DoF gains mapping in the modal structure of ``(W, P)``; ``evaluations``: the
     CMA-ES budget (one evaluation flies every kick and the hover); ``workers``: processes flying
     them in parallel; ``popsize``: CMA-ES population (default cma's, 11 for twelve numbers);
     ``insect``: the insect YAML path the runs load (None: the shipped one; an ``InsectParams`` only
-    with ``workers=1``, since it does not cross process boundaries). Seeded: the same arguments give
-    the same gains. The best of the search and the start is returned.
+    with ``workers=1``, since it does not cross process boundaries); ``sensor``: sensor fields replaced
+    in every run (:func:`flown_restoring`), e.g. other haltere and vision delays, whose
+    ``rate_delay_strokes`` the result's ``direct.delay_strokes`` then records (the delay the gains are
+    designed for). Seeded: the same arguments give the same gains. The best of the search and the
+    start is returned.
     """
     import cma
 
@@ -195,6 +216,10 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
             raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
     if workers > 1 and insect is not None and not isinstance(insect, (str, os.PathLike)):
         raise ValueError("with workers > 1 give the insect as a YAML path (the worker processes load it)")
+    if sensor:          # checked once here, as every run would
+        from flap_ros.core.scenario import load_scenario
+
+        _with_sensor(load_scenario("hover"), sensor)
     if start.get("layout") != "six_dof":
         raise ValueError(f"the tuning needs six_dof gains, got layout {start.get('layout')!r}")
     unknown = [k for k in kicks if k not in SMALL_KICKS]
@@ -221,7 +246,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
         if key not in cache:
             g = modal_gains(start, W, P, *unpack(z))
             table = flown_restoring(g, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
-                                    insect=insect, executor=ex)
+                                    insect=insect, executor=ex, sensor=sensor)
             score = 1000.0 if table is None else restoring_score([table], horizon, objective=objective)
             cache[key] = (score, table)
         return cache[key]
@@ -251,7 +276,11 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
     settings = {"objective": objective, "evaluations": int(evaluations), "seed": int(seed), "sigma0": float(sigma0),
                 "popsize": None if popsize is None else int(popsize), "kicks": list(kicks),
                 "hover_strokes": None if hover_strokes is None else int(hover_strokes),
-                "after_strokes": None if after_strokes is None else int(after_strokes)}
-    return FlownTuning(gains=modal_gains(start, W, P, k, tau, ind), k=k, tau=tau, indirect=tuple(ind),
+                "after_strokes": None if after_strokes is None else int(after_strokes),
+                "sensor": None if not sensor else dict(sensor)}
+    gains = modal_gains(start, W, P, k, tau, ind)
+    if sensor and sensor.get("rate_delay_strokes") is not None:
+        gains["direct"]["delay_strokes"] = float(sensor["rate_delay_strokes"])
+    return FlownTuning(gains=gains, k=k, tau=tau, indirect=tuple(ind),
                        restoring=table, start_restoring=start_table, objective=float(best),
                        start_objective=float(start_score), evaluations=n_eval, settings=settings)

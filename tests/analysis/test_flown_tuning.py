@@ -33,6 +33,37 @@ def test_shifted_kicks_measure_what_the_shipped_scenarios_measure():
     assert fast["kick_wy"]["y"] == 0.0 and fast["kick_wx"]["roll"] > 5.0      # not moved / moved
 
 
+def test_sensor_overrides_fly_what_a_scenario_file_with_that_sensor_flies(tmp_path):
+    """`design tune --delay-strokes 0.5 --vision-delay-strokes 0.5`: every run, the hover's too, with
+    half-stroke readings, the same restoring times as scenario files whose `sensor:` says so (flown
+    here through the scenario loader and run_closed_loop), and not those of the one-stroke sensor."""
+    from flap_ros.analysis.bag_metrics import dof_metrics, pose_arrays
+    from flap_ros.core.closed_loop import run_closed_loop
+
+    sensor = {"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}
+    paths = {}
+    for name, strokes in (("kick_wz", 90), ("hover", 90)):
+        doc = yaml.safe_load((REPO / "config" / "scenarios" / f"{name}.yaml").read_text())
+        doc.update(strokes=strokes, sensor=sensor)
+        for ev in doc["events"]:
+            ev["at_stroke"] = 30
+        paths[name] = tmp_path / f"{name}.yaml"
+        paths[name].write_text(yaml.safe_dump(doc))
+    gains = from_mapping(ControllerGains, SHIPPED, source="shipped")
+    runs = {name: run_closed_loop(path, gains=gains) for name, path in paths.items()}
+    pose = {name: pose_arrays(r.t_ns / 1e9, r.x[:, 0:3], r.x[:, 3:7]) for name, r in runs.items()}
+    T = runs["hover"].period_s
+    ref = dof_metrics(pose["kick_wz"], t_perturbation_s=30 * T, stroke_period_s=T, baseline=pose["hover"])
+    got = ft.flown_restoring(SHIPPED, ("kick_wz",), hover_strokes=30, after_strokes=60, sensor=sensor)
+    assert got["kick_wz"] == {dof: q["t_restore_strokes"] for dof, q in ref.items()}
+    one = ft.flown_restoring(SHIPPED, ("kick_wz",), hover_strokes=30, after_strokes=60)
+    assert abs(one["kick_wz"]["yaw"] - got["kick_wz"]["yaw"]) > 0.5         # the delay matters
+    with pytest.raises(ValueError, match="sensor.rate_delay"):
+        ft.flown_restoring(SHIPPED, ("kick_wz",), sensor={"rate_delay": 0.5})
+    with pytest.raises(ValueError, match="rate_delay_strokes"):
+        ft.flown_restoring(SHIPPED, ("kick_wz",), sensor={"rate_delay_strokes": -1.0})
+
+
 def test_modal_parameters_round_trip_and_reject_other_structures():
     rng = np.random.default_rng(3)
     W = np.eye(4) + 0.3 * rng.standard_normal((4, 4))
@@ -73,6 +104,12 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew(modal_sta
     again = ft.flown_restoring(a.gains, ("kick_wy",), hover_strokes=30, after_strokes=60)
     assert again == a.restoring
     assert a.start_restoring == ft.flown_restoring(SHIPPED, ("kick_wy",), hover_strokes=30, after_strokes=60)
+    assert a.gains["direct"]["delay_strokes"] == 1.0 and a.settings["sensor"] is None
+    half = {"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}
+    c = ft.tune_flown(SHIPPED, W, P, **dict(kw, evaluations=1, popsize=2), sensor=half)
+    assert c.gains["direct"]["delay_strokes"] == 0.5 and c.settings["sensor"] == half      # what it is designed for
+    assert c.start_restoring == ft.flown_restoring(SHIPPED, ("kick_wy",), hover_strokes=30, after_strokes=60,
+                                                   sensor=half)
 
 
 @pytest.mark.parametrize("kw,msg", [
@@ -106,6 +143,11 @@ def test_cli_writes_tuned_gains_the_controller_accepts(tmp_path):
     from flap_ros.core.controller import load_controller_gains
 
     assert load_controller_gains(out).layout == "six_dof"
+    p = subprocess.run(exe + ["--delay-strokes", "nan"], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "--delay-strokes must be finite" in p.stderr
+    p = subprocess.run(exe + ["--vision-delay-strokes", "-1", "--evaluations", "1"], capture_output=True, text=True,
+                       timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "position_delay_strokes" in p.stderr
     p = subprocess.run(exe + ["--workers", "0"], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert p.returncode == 2 and "--workers must be >= 1" in p.stderr
     p = subprocess.run(exe + ["--gains", str(tmp_path / "none.yaml")], capture_output=True, text=True,
