@@ -95,13 +95,19 @@ def modal_gains(start: Mapping, W, P, k, tau, indirect) -> dict:
 
 def _with_sensor(sc, sensor: Mapping | None):
     """``sc`` with the :class:`~flap_ros.core.sensor.SensorConfig` fields of ``sensor`` replaced (strict:
-    an unknown field or a bad value is an error, as in a scenario's ``sensor:`` mapping)."""
+    an unknown field or a bad value is an error, as in a scenario's ``sensor:`` mapping). A delay
+    given in strokes replaces the scenario's in seconds, and the other way round."""
     if not sensor:
         return sc
     from flap_ros.core.config import from_mapping
     from flap_ros.core.sensor import SensorConfig
 
-    merged = dict(dataclasses.asdict(sc.sensor), **dict(sensor))
+    merged = dataclasses.asdict(sc.sensor)
+    for key in sensor:
+        for a, b in (("_strokes", "_s"), ("_s", "_strokes")):
+            if key.endswith("_delay" + a):
+                merged.pop(key[: -len(a)] + b, None)
+    merged.update(sensor)
     return dataclasses.replace(sc, sensor=from_mapping(SensorConfig, merged, source="sensor overrides",
                                                        prefix="sensor"))
 

@@ -58,6 +58,15 @@ def test_sensor_overrides_fly_what_a_scenario_file_with_that_sensor_flies(tmp_pa
     assert got["kick_wz"] == {dof: q["t_restore_strokes"] for dof, q in ref.items()}
     one = ft.flown_restoring(SHIPPED, ("kick_wz",), hover_strokes=30, after_strokes=60)
     assert abs(one["kick_wz"]["yaw"] - got["kick_wz"]["yaw"]) > 0.5         # the delay matters
+    # a delay in strokes replaces one a scenario gives in seconds (and the other way round)
+    import dataclasses
+
+    from flap_ros.core.scenario import load_scenario
+    from flap_ros.core.sensor import SensorConfig
+
+    in_s = dataclasses.replace(load_scenario("kick_wz"), sensor=SensorConfig(rate_delay_s=0.004))
+    assert ft._with_sensor(in_s, {"rate_delay_strokes": 0.5}).sensor.rate_delay(T) == 0.5 * T
+    assert ft._with_sensor(in_s, {"rate_delay_s": 0.001}).sensor.rate_delay(T) == 0.001
     with pytest.raises(ValueError, match="sensor.rate_delay"):
         ft.flown_restoring(SHIPPED, ("kick_wz",), sensor={"rate_delay": 0.5})
     with pytest.raises(ValueError, match="rate_delay_strokes"):
