@@ -579,7 +579,8 @@ def _tune(args) -> int:
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else "")
            + (f" --delay-strokes {args.delay_strokes:g}" if args.delay_strokes is not None else "")
-           + (f" --vision-delay-strokes {args.vision_delay_strokes:g}" if args.vision_delay_strokes is not None else ""))
+           + (f" --vision-delay-strokes {args.vision_delay_strokes:g}"
+              if args.vision_delay_strokes is not None else ""))
     gains["source"] = (f"{cmd} ({stamp}): the modal (k, tau) and indirect gains of [{start.get('source', start_path)}] "
                        f"tuned by CMA-ES ({res.evaluations} evaluations) on the restoring times of the nodes' loop "
                        f"flown in one process (analysis/flown_tuning.py); flown worst restoring time z/roll/pitch/yaw "
