@@ -195,9 +195,9 @@ class CascadeLoop:
             n_sub = round(d * m)
             a = -(-n_sub // q)
             self._reads.append((a, a * q - n_sub))
-        (self.D_att, self.r_att), (self.D_pos, self.r_pos) = self._reads
+        (self.D_att, _), (self.D_pos, _) = self._reads
         #: past commands in the state: needed by a reading inside a held stroke
-        self.n_u = max(a for a, r in self._reads if r > 0) if any(r > 0 for _, r in self._reads) else 0
+        self.n_u = max((a for a, r in self._reads if r > 0), default=0)
         A = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, -self.c_att, 0.0, 0.0],
                       [0.0, 0.0, 0.0, 1.0], [g, 0.0, 0.0, -self.c_pos]])
         B = np.array([0.0, 1.0, 0.0, 0.0])

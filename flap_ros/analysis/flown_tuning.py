@@ -157,7 +157,7 @@ def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover
 
     scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
     n = max(s.strokes for s in scen.values())
-    hover = _with_sensor(load_scenario("hover"), sensor) if sensor else "hover"
+    hover = _with_sensor(load_scenario("hover"), sensor)
     jobs = [(hover, dict(gains), n, insect)] + [(s, dict(gains), None, insect) for s in scen.values()]
     runs = list(executor.map(_fly, jobs)) if executor is not None else [_fly(j) for j in jobs]
     (base, T, div_b), flights = runs[0], runs[1:]
@@ -222,10 +222,6 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
             raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
     if workers > 1 and insect is not None and not isinstance(insect, (str, os.PathLike)):
         raise ValueError("with workers > 1 give the insect as a YAML path (the worker processes load it)")
-    if sensor:          # checked once here, as every run would
-        from flap_ros.core.scenario import load_scenario
-
-        _with_sensor(load_scenario("hover"), sensor)
     if start.get("layout") != "six_dof":
         raise ValueError(f"the tuning needs six_dof gains, got layout {start.get('layout')!r}")
     unknown = [k for k in kicks if k not in SMALL_KICKS]
