@@ -58,7 +58,7 @@ setup(
     description="A virtual bumblebee on ROS 2 (CDAM aerodynamics, delayed PD flight control, gusts, bags)",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["flap-ros = flap_ros.cli:main"]
+        "console_scripts": ["flap-ros = flap_ros.cli.main:main"]
         + [f"{name} = {target}" for name, target in NODE_EXECUTABLES.items()],
     },
 )

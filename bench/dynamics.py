@@ -27,7 +27,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
 
-    from flap_ros.core.dynamics import initial_state, params_from_insect
+    from flap_ros.core.dynamics import initial_state
+    from flap_ros.core.insect_model import params_from_insect
     from flap_ros.core.dynamics_fast import FastDynamics, warm_up
     from flap_ros.core.integrator import integrate
 

@@ -59,9 +59,19 @@ def _without_wall_time(obj):
     return obj
 
 
-def _json_hash(text: str) -> str:
+def _json_hash(text: str, project=None) -> str:
     obj = _without_wall_time(json.loads(text))
+    if project is not None:
+        obj = project(obj)
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
+
+
+def _siso_before(obj: dict) -> dict:
+    """What ``design siso --json`` printed before the reorganisation: it now also prints the exact-DDE
+    check, its input and figures, and the unconstrained optimum's t_cl (which its table used)."""
+    obj = {k: v for k, v in obj.items() if k not in ("check", "input", "figures")}
+    obj["restoring_unconstrained"] = {k: v for k, v in obj["restoring_unconstrained"].items() if k != "t_cl"}
+    return obj
 
 
 def bag_hashes(scenario: str, work: Path) -> dict:
@@ -96,7 +106,8 @@ def json_hashes(work: Path) -> dict:
     out["trim --hover"] = _json_hash(_run(["trim", "--hover", "--json"]))
     lin = _run(["linearize", "--six-dof", "--json"])
     out["linearize --six-dof"] = _json_hash(lin)
-    out["design siso"] = _json_hash(_run(["design", "siso", "--damping", "0.46", "--delay", "0.96", "--json"]))
+    out["design siso"] = _json_hash(_run(["design", "siso", "--damping", "0.46", "--delay", "0.96", "--json"]),
+                                    _siso_before)
     lin_obj = json.loads(lin)
     matrices = work / "linearized.json"
     six, units = lin_obj["six_dof"], lin_obj["units"]

@@ -1,6 +1,6 @@
 """Benchmark of the full ROS pipeline (issue 5): five node processes in lockstep over loopback DDS.
 
-Runs ``flap-ros sim`` (:func:`flap_ros.ros.sim_cli.run_simulation`: recorder, haltere, controller,
+Runs ``flap-ros sim`` (:func:`flap_ros.ros.sim.run_simulation`: recorder, haltere, controller,
 gust_injector, physics, each its own process, the localhost-only DDS profile, a recorded bag) on one
 scenario and prints one JSON object:
 
@@ -27,8 +27,8 @@ from pathlib import Path
 
 
 def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path) -> dict:
-    from flap_ros.analysis import bag_reader as br
-    from flap_ros.ros.sim_cli import run_simulation
+    from flap_ros.bags import reader as br
+    from flap_ros.ros.sim import run_simulation
 
     bag = workdir / f"bag_{samples}"
     res = run_simulation(scenario, strokes=strokes, bag=bag, samples_per_stroke=samples, summarize=True)

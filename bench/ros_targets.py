@@ -3,7 +3,7 @@
 For each shipped perturbation scenario (``kick_v*``, ``kick_w*``, their ``_large`` versions,
 ``gust_1cos``, ``torque_pulse_roll``) it runs ``flap-ros sim`` (five node processes, a bag), reads the
 bag back and reports per DoF the peak deviation and the restoring time in strokes
-(:func:`flap_ros.analysis.bag_metrics.dof_metrics`: 5 % criterion of thesis section 4.5.3 on the
+(:func:`flap_ros.bags.metrics.dof_metrics`: 5 % criterion of thesis section 4.5.3 on the
 one-stroke moving mean, from the applied perturbation), whether the run diverged, and how many of the
 last 50 strokes had a command limit active. Then it checks the targets of issue 5:
 
@@ -52,9 +52,9 @@ def _table(metrics: dict) -> dict:
 def measure(name: str, work: Path, baseline: Path | None = None, strokes: int | None = None) -> dict:
     import numpy as np
 
-    from flap_ros.analysis import bag_metrics as bm
-    from flap_ros.analysis import bag_reader as br
-    from flap_ros.ros.sim_cli import run_simulation
+    from flap_ros.bags import metrics as bm
+    from flap_ros.bags import reader as br
+    from flap_ros.ros.sim import run_simulation
 
     res = run_simulation(name, bag=work / name, strokes=strokes)
     rep = res.report

@@ -1,9 +1,9 @@
 """Benchmark: sweep throughput with 1 and 2 local workers (prints one JSON object).
 
-Runs the same grid twice through flap_ros.analysis.sweep.run_sweep (fresh output folders, so nothing
+Runs the same grid twice through flap_ros.studies.sweep.run_sweep (fresh output folders, so nothing
 is resumed): with one worker process and with two. ``ratio`` = points_per_min_2 / points_per_min_1.
 
-The representative point is the hinge study's (flap_ros.analysis.hinge_study:hinge_point: tethered
+The representative point is the hinge study's (flap_ros.studies.hinge_study:hinge_point: tethered
 hover with passive elevation and feathering run to a periodic state, then analysed; what
 ``flap-ros sweep hinge`` runs), over a grid of elevation and feathering stiffnesses in air with its
 default settings. ``--function``/``--param`` run any other point function and grid. The load average
@@ -21,12 +21,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flap_ros.analysis import sweep  # noqa: E402
+from flap_ros.studies import sweep  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--function", default="flap_ros.analysis.hinge_study:hinge_point")
+    ap.add_argument("--function", default="flap_ros.studies.hinge_study:hinge_point")
     ap.add_argument("--param", action="append", default=None, metavar="NAME=RANGE")
     a = ap.parse_args(argv)
     params = a.param or ["k_theta_k0=50:1000:16:log", "k_eta_k0=1,2,4"]

@@ -55,7 +55,7 @@ planform:
   # length_m: <R> (default: morphology.wing_length_m).
 
 hover_kinematics:
-  # Parametric hover kinematics (SPEC "Hover kinematics"); the thesis' measured hover kinematics
+  # Parametric hover kinematics (docs/model.md); the thesis' measured hover kinematics
   # (its Fig. 2.2) are not public. The trim (section 5.2.3) adjusts phi_amplitude_deg, phi_mean_deg
   # and eta_mean_deg and writes them back here.
   frequency_hz: 139.0            # f of Table 2.1

@@ -2,7 +2,7 @@
 # controller node (flap_ros/core/controller.py). Regenerate, do not edit.
 # `flap-ros design tune --gains config/controller_gains_sampled.yaml --objective all --evaluations 600 --seed 1`:
 # the modal structure of the start gains kept (their provenance is in `source` below), their twelve
-# numbers tuned on the nodes' loop (analysis/flown_tuning.py). Flown for the six small kicks: worst restoring time
+# numbers tuned on the nodes' loop (control/flown_tuning.py). Flown for the six small kicks: worst restoring time
 # of z/roll/pitch/yaw 25.9 strokes, of x/y 45.9 strokes (the start: 34.7 strokes, 50.9 strokes).
 layout: six_dof
 state_convention: body_flu
@@ -15,7 +15,7 @@ source: 'flap-ros design tune --gains config/controller_gains_sampled.yaml --obj
   structure (P, W) and the indirect gains re-designed for the sampled loop (per-stroke command, readings 1/1 stroke(s)
   old; plant ''identified'') by CMA-ES (seed 1, 3003 evaluations, objective ''all'', design band 4 %); predicted
   worst restoring time z/roll/pitch/yaw 20.5 strokes, x/y 33.4 strokes] tuned by CMA-ES (605 evaluations) on the
-  restoring times of the nodes'' loop flown in one process (analysis/flown_tuning.py); flown worst restoring time
+  restoring times of the nodes'' loop flown in one process (control/flown_tuning.py); flown worst restoring time
   z/roll/pitch/yaw 25.9 strokes, x/y 45.9 strokes'
 direct:
   K_position:

@@ -1,11 +1,11 @@
 # Three-Torsional-Spring Wing Hinge Model (TTSWHM) of the thesis, chapter 3 (Chiba University 2021),
 # eq. 3.1-3.4 with the constants fitted in its section 3.2, and the reference stiffness k_0 of
-# section 3.3. Read strictly by flap_ros.analysis.hinge_study.load_ttswhm (an unknown or misspelt key
+# section 3.3. Read strictly by flap_ros.studies.hinge_study.load_ttswhm (an unknown or misspelt key
 # is an error naming this file and the key).
 #
 # The values under `thesis_values` are copied as printed, in the THESIS' sign conventions; the code
 # maps them to ours with `mapping` (flap_ros/core/frames.py: the thesis' positional angle runs opposite
-# to ours, flap_ros/analysis/trim.py and linearize.py; its feathering angle is measured from the
+# to ours, flap_ros/flight/trim.py and linearize.py; its feathering angle is measured from the
 # perpendicular position, eta_thesis = 90 deg - eta; its elevation is positive dorsal, as ours).
 # A torque conjugate to an angle whose sign flips flips as well, so stiffnesses, dampings and the drive
 # d keep their sign; only the resting angles change. In our conventions (what the simulation uses):

@@ -4,7 +4,7 @@ provenance:
   written_by: flap-ros trim --hover --write
   written_at: '2026-12-14T18:57:31+00:00'
   method: 'section 5.2.3: CMA-ES (pycma) on the normalised cost of eq. 2.36, polished by scipy least_squares;
-    cycle-averaged CDAM (flap_ros/analysis/cycle.py)'
+    cycle-averaged CDAM (flap_ros/flight/cycle.py)'
   samples_per_wingbeat: 128
   cdam_coefficients_file: cdam_coefficients.yaml
 base:

@@ -2,8 +2,8 @@
 # Nondimensional as in section 4.2: time in stroke periods T; c+ = c T / I, dt+ = dt / T,
 # kp+ = beta kp T^2 / I, lam+ = kd / (T kp).
 # Only inputs live here (aerodynamic damping, delay, experimentally fitted gains). The optimal gains of
-# Table 4.1 (kp+CL, lam+CL, kp+RT, lam+RT) are outputs of flap_ros.analysis.delayed_pd, never stored.
-# Loaded strictly by flap_ros.analysis.delayed_pd.load_species (unknown keys are errors).
+# Table 4.1 (kp+CL, lam+CL, kp+RT, lam+RT) are outputs of flap_ros.control.delayed_pd, never stored.
+# Loaded strictly by flap_ros.control.delayed_pd.load_species (unknown keys are errors).
 cases:
   fruit_fly_roll:
     species: Drosophila melanogaster

@@ -9,7 +9,7 @@
   Physics waits (start_barrier) until every endpoint of the topic contract (msg_docs/) is in the graph,
   runs the scenario and exits; the recorder then closes the bag and exits, which ends the launch.
   tests/ros/test_launch_file.py checks that every executable named here is in setup.py and that the
-  barrier matches flap_ros.ros.sim_cli.barrier_entries().
+  barrier matches flap_ros.ros.sim.barrier_entries().
 -->
 <launch>
   <arg name="scenario" default="gust_1cos" description="shipped scenario name or path to a scenario YAML"/>

@@ -10,7 +10,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from flap_ros.dds_env import apply_dds_environment  # noqa: E402
+from flap_ros.ros.dds_env import apply_dds_environment  # noqa: E402
 
 apply_dds_environment()
 

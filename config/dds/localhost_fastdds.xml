@@ -6,7 +6,7 @@
     FASTDDS_DEFAULT_PROFILES_FILE=<this file>
     FASTRTPS_DEFAULT_PROFILES_FILE=<this file>
     ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT   (otherwise rmw_fastrtps overrides the transports)
-  flap_ros.dds_env.dds_environment() builds exactly that environment.
+  flap_ros.ros.dds_env.dds_environment() builds exactly that environment.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

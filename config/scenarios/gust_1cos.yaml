@@ -12,7 +12,7 @@ name: gust_1cos
 description: >-
   Controlled hover, then a 1-cos headwind gust (peak 0.5 m/s toward -x, 10 strokes long) starting
   at stroke 150; the air velocity enters the aerodynamics.
-source: "SPEC.md Perturbations (1-cos discrete gust); gust shape as CS/FAR-25 (full wave); magnitude our choice"
+source: "docs/model.md Perturbations (1-cos discrete gust); gust shape as CS/FAR-25 (full wave); magnitude our choice"
 strokes: 310
 seed: 0
 events:

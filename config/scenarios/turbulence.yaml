@@ -11,7 +11,7 @@
 name: turbulence
 description: >-
   Hover in a 0.5 m/s breeze with seeded Dryden turbulence (sigma 0.1 m/s, L 0.1 m) for 300 strokes.
-source: "SPEC.md Perturbations (seeded Dryden-type turbulence); parameters flap_ros.core.gusts.DRYDEN_DEFAULTS"
+source: "docs/model.md Perturbations (seeded Dryden-type turbulence); parameters flap_ros.core.gusts.DRYDEN_DEFAULTS"
 strokes: 300
 seed: 0
 events:

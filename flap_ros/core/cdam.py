@@ -41,7 +41,7 @@ chord coordinate x moves normal to the wing at ``-w_y x``); with it a positive C
 force opposing the rotation, whereas eq. 2.16-2.17 as printed carry the opposite overall sign for a
 signed f_t. The fit (eq. 2.33-2.34) is unaffected; only the sign of those fitted coefficients is.
 
-Variants (SPEC.md "Model decisions"):
+Variants (docs/model.md "Aerodynamics"):
 
 - ``thesis``: exactly the above, force normal to the wing applied on the rotation axis; torque
   eq. 2.22 and power eq. 2.23.

@@ -1,7 +1,7 @@
 r"""Wing commands per stroke: offsets to the hover kinematics, blending and limits.
 
-The controller changes, once per stroke, a few parameters of the hover kinematics (SPEC.md "Wing
-commands"; thesis Fig. 5.1 and 5.5):
+The controller changes, once per stroke, a few parameters of the hover kinematics (docs/model.md "Hover kinematics
+and wing commands"; thesis Fig. 5.1 and 5.5):
 
 ========  =========================  ===========================================================
 index     name                        meaning (rad)

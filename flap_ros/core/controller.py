@@ -16,10 +16,10 @@ Six-DoF layout (section 5.3.1):
       chi_des = -k_x (x + tau_x x')          roll_des = -k_y (y + tau_y y')
 
   ``chi_des`` is a desired *nose-up* pitch change (the thesis' chi_x; the variable of
-  :func:`flap_ros.analysis.linearize.linearize`'s ``dax_dpitch``), so the direct loop's reference of
+  :func:`flap_ros.flight.linearize.linearize`'s ``dax_dpitch``), so the direct loop's reference of
   theta_y (nose-down positive about our body y) is ``-chi_des``; ``roll_des`` is the reference of
   theta_x (about our body x, the variable of ``day_droll``). The signs follow the design,
-  ``k = k_opt / (da/d angle)`` (:func:`flap_ros.analysis.modal_design.design_indirect_axis`): nose-up
+  ``k = k_opt / (da/d angle)`` (:func:`flap_ros.control.modal_design.design_indirect_axis`): nose-up
   tilts the force backward (Fig. 5.5a, da_x/dchi < 0), so ``k_x < 0`` and a forward position error
   asks for nose-up; rolling about +x (left wing up) tilts the force to -y (da_y/droll < 0), so
   ``k_y < 0`` and a left error rolls the insect to its right.
@@ -90,6 +90,7 @@ import numpy as np
 
 from flap_ros.core.commands import N_COMMAND, CommandLimits, Saturation, apply_limits
 from flap_ros.core.config import ConfigError, field_spec, load_yaml, from_mapping
+from flap_ros.core.paths import config_file
 
 __all__ = [
     "LAYOUTS", "THESIS_STATE_SIGNS", "THESIS_INDIRECT_SIGNS", "INDIRECT_ATTITUDE_LATENCY_STROKES", "ModalGains", "DirectGains", "IndirectAxisGains", "IndirectGains",
@@ -325,16 +326,12 @@ class ControllerGains:
 
 
 def default_gains_path() -> Path:
-    """``config/controller_gains.yaml`` of the repository, else of ``<sys.prefix>/share/flap_ros``."""
-    import sys
-    here = Path(__file__).resolve()
-    cands = [here.parents[2] / "config" / DEFAULT_GAINS_FILE,
-             Path(sys.prefix) / "share" / "flap_ros" / "config" / DEFAULT_GAINS_FILE]
-    for p in cands:
-        if p.is_file():
-            return p
-    raise ConfigError(DEFAULT_GAINS_FILE, "", "not found in " + ", ".join(map(str, cands))
-                      + " (write it with the design tool, `flap-ros design pd`)")
+    """The shipped ``controller_gains.yaml`` (:func:`flap_ros.core.paths.config_file`)."""
+    try:
+        return config_file(DEFAULT_GAINS_FILE)
+    except FileNotFoundError as exc:
+        raise ConfigError(DEFAULT_GAINS_FILE, "", f"{exc} (write it with the design tool, `flap-ros design pd`)") \
+            from None
 
 
 def load_controller_gains(path: str | Path | None = None) -> ControllerGains:

@@ -8,7 +8,7 @@ and :func:`evaluate` returning everything behind it (accelerations, hinge torque
 The compiled integrator of :mod:`flap_ros.core.dynamics_fast` implements the same arithmetic and is
 tested against this module. Typical use::
 
-    par = params_from_insect()                     # shipped bumblebee, CDAM, all angles prescribed
+    par = insect_model.params_from_insect()        # shipped bumblebee, CDAM, all angles prescribed
     x0 = initial_state(par)                        # hover attitude (45 deg), at rest
     tr = integrator.integrate(par, x0, 0.0, n_steps, commands)          # numpy reference RK4
     tr = dynamics_fast.FastDynamics(par).integrate(x0, 0.0, n_steps, commands)   # compiled, same result
@@ -93,8 +93,8 @@ from flap_ros.core.loads import Vacuum, affine_wing_loads, check_aero_model, che
 
 __all__ = [
     "N_STATE", "STATE_NAMES", "SL", "MassProperties", "DynamicsParams", "Evaluation", "evaluate", "f",
-    "initial_state", "wing_mass_properties", "joint_jacobian", "GRAVITY_M_S2", "params_from_insect",
-    "insect_wing_geometry", "DynamicsSettings", "load_dynamics_settings", "check_external_wrench",
+    "initial_state", "wing_mass_properties", "joint_jacobian", "GRAVITY_M_S2",
+    "DynamicsSettings", "load_dynamics_settings", "check_external_wrench",
 ]
 
 GRAVITY_M_S2 = 9.81
@@ -703,70 +703,3 @@ class DynamicsSettings:
 def load_dynamics_settings(path, section: str | None = "dynamics") -> DynamicsSettings:
     """Read :class:`DynamicsSettings` from a YAML file (its ``section``); errors name file and key."""
     return load_config(DynamicsSettings, path, section)
-
-
-def insect_wing_geometry(insect, n_elements: int | None = None):
-    """Blade elements of the insect's planform (``planform`` section of :func:`flap_ros.core.params.load_insect`)."""
-    from flap_ros.core import wing_geometry as wg
-    pf = insect.planform
-    n = int(n_elements if n_elements is not None else pf.n_elements)
-    if pf.kind == "parametric":
-        m = insect.morphology
-        return wg.parametric_planform(m.wing_length_m, m.mean_chord_m, r2_hat=pf.r2_hat, le_fraction=pf.le_fraction,
-                                      root_offset_hat=pf.root_offset_hat, n_elements=n)
-    return wg.blade_elements(wg.load_fourier_wing(pf.path), n, length_m=pf.length_m)
-
-
-def params_from_insect(insect=None, *, hinges=None, aerodynamics: bool = True, variant: str | None = None,
-                       wing_coefficients=None, n_elements: int | None = None, body_aerodynamics: bool = True,
-                       kinematics=None, settings: DynamicsSettings | None = None, **overrides) -> DynamicsParams:
-    """:class:`DynamicsParams` of an insect config (default: the shipped bumblebee).
-
-    Parameters
-    ----------
-    insect : InsectParams, path or None
-        :func:`flap_ros.core.params.load_insect` result or its YAML path.
-    hinges : WingHinges or (left, right), optional
-        Default: all angles prescribed.
-    aerodynamics : bool
-        CDAM (:class:`flap_ros.core.loads.CdamAero`) or vacuum.
-    variant : {'thesis', 'extended'}, optional
-        CDAM variant (default: the config's ``cdam.variant``); coefficients from its
-        ``cdam.coefficients_file`` unless ``wing_coefficients`` is given.
-    n_elements : int, optional
-        Blade elements (default: the config's).
-    kinematics : optional
-        Hover kinematics (default: the config's parametric hover).
-    settings : DynamicsSettings, optional
-        Step count, bounds, tethering, limits and hinges (default: the insect's ``dynamics`` section
-        when it has one, else the defaults); explicit keywords win over it.
-    **overrides
-        Any other :class:`DynamicsParams` field (``wind``, ``tethered``, ``steps_per_stroke``, ...).
-    """
-    from flap_ros.core import cdam
-    from flap_ros.core.loads import CdamAero
-    from flap_ros.core.params import load_insect
-    if insect is None or not hasattr(insect, "morphology"):
-        insect = load_insect(insect)
-    morph = MassProperties.from_insect(insect)
-    if settings is None:
-        settings = getattr(insect, "dynamics", None)
-    skw = settings.params_kwargs() if settings is not None else {}
-    if n_elements is None and settings is not None:
-        n_elements = settings.n_elements
-    kin = kinematics if kinematics is not None else insect.hover()
-    aero = Vacuum()
-    if aerodynamics:
-        v = variant or insect.cdam.variant
-        wc = wing_coefficients if wing_coefficients is not None else cdam.load_wing_coefficients(
-            insect.cdam.coefficients_file, v)
-        ba = insect.body_aero
-        bc = cdam.BodyCoefficients(ba.c_lift, ba.c_drag_0, ba.c_drag_90, ba.x_p_hat, ba.z_p_hat)
-        aero = CdamAero(insect_wing_geometry(insect, n_elements), wc, bc, insect.morphology.air_density_kg_m3,
-                        insect.morphology.wing_length_m, body=body_aerodynamics)
-    kw = dict(gravity_m_s2=insect.morphology.gravity_m_s2)
-    kw.update(skw)
-    kw.update(overrides)
-    if hinges is not None:
-        kw["hinges"] = hinges
-    return DynamicsParams(morph, kin, aero=aero, **kw)

@@ -33,7 +33,7 @@ Relation to the thesis (eq. 2.4-2.9): the thesis' stroke-plane and wing frames p
 stroke-plane normal, so its feathering angle is measured from the perpendicular position
 (eta_thesis = 90 deg - eta) and its sweep is a rotation about that normal; we keep its order of
 rotations (sweep, then elevation, then feathering about the span). The mapping of the public CFD
-data's (WABBIT/FLUSI) angles lives in :mod:`flap_ros.analysis.cfd_wabbit`.
+data's (WABBIT/FLUSI) angles lives in :mod:`flap_ros.fit.cfd_wabbit`.
 
 Everything here is vectorised: angle arguments may be arrays of any shape ``(...)``, matrices come
 back with shape ``(..., 3, 3)``.

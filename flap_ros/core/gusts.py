@@ -1,6 +1,6 @@
 r"""Perturbation models: wind fields, velocity and angular-velocity kicks, external wrench pulses.
 
-SPEC.md "Perturbations"; thesis Fig. 5.8-5.11 (velocity kicks of 0.03 m/s and angular-velocity kicks
+docs/model.md "Perturbations"; thesis Fig. 5.8-5.11 (velocity kicks of 0.03 m/s and angular-velocity kicks
 of 5 rad/s, and ten times those) and chapter 4 (a magnetic roll-torque pulse of about 5 ms).
 
 Wind fields

@@ -25,7 +25,7 @@ Contents
   with :meth:`FourierAngle.from_wabbit` for the CFD-data convention (``a0`` halved, degrees, t in
   periods) and :meth:`FourierAngle.fit` (numerical projection of any periodic function).
 - :class:`HarmonicAngle`, :class:`PlateauAngle`: the building blocks of the parametric hover model.
-- :class:`HoverKinematics`: the parametric hover kinematics of the SPEC ("Hover kinematics"):
+- :class:`HoverKinematics`: the parametric hover kinematics of docs/model.md ("Hover kinematics and wing commands"):
   sinusoidal ``phi``, smoothed-plateau ``eta``, small second-harmonic ``theta``.
 - :class:`WingKinematics`: ``(phi, theta, eta)`` of one wing, ``evaluate(t) -> (angles, rates,
   accelerations)`` each of shape ``(3,) + t.shape``.
@@ -509,7 +509,7 @@ class WingKinematics:
 
 
 # --------------------------------------------------------------------------------------------------
-# Parametric hover kinematics (SPEC "Hover kinematics")
+# Parametric hover kinematics (docs/model.md "Hover kinematics and wing commands")
 # --------------------------------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class HoverKinematics:

@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
 import numpy as np
 
 from flap_ros.core.config import ConfigError, field_spec, load_config
+from flap_ros.core.paths import config_file
 from flap_ros.core.dynamics import DynamicsSettings
 from flap_ros.core.kinematics import (
     MAX_ROTATION_FRACTION, HoverKinematics, rotation_fraction_from_sharpness,
@@ -386,7 +386,7 @@ class CdamSelection:
     ----------
     variant : {'thesis', 'extended'}
         ``thesis``: the five-term normal-force model of eq. 2.12-2.23; ``extended``: with fitted
-        chordwise centre of pressure and chordwise force term (SPEC "Model decisions").
+        chordwise centre of pressure and chordwise force term (docs/model.md "Aerodynamics").
     coefficients_file : str
         Coefficient table written by the fitting tool (``flap-ros cdam fit``); a relative path is
         resolved against the YAML file's folder by :func:`load_insect` (absolute afterwards). Its
@@ -496,25 +496,18 @@ class InsectParams:
                                              if Path(self.cdam.coefficients_file).is_file() else "")}
 
 
-def _candidate_paths() -> list[Path]:
-    here = Path(__file__).resolve()
-    return [here.parents[2] / "config" / DEFAULT_INSECT_FILE,
-            Path(sys.prefix) / "share" / "flap_ros" / "config" / DEFAULT_INSECT_FILE]
-
-
 def default_insect_path() -> Path:
-    """The shipped ``bumblebee.yaml``: the repository's ``config/`` (found relative to this module),
-    else ``<sys.prefix>/share/flap_ros/config/``.
+    """The shipped ``bumblebee.yaml`` (:func:`flap_ros.core.paths.config_file`).
 
     Raises
     ------
     ConfigError
-        If neither exists (the message lists both places).
+        If no config folder has it (the message lists the places looked in).
     """
-    for p in _candidate_paths():
-        if p.is_file():
-            return p
-    raise ConfigError(DEFAULT_INSECT_FILE, "", "not found in " + ", ".join(str(p) for p in _candidate_paths()))
+    try:
+        return config_file(DEFAULT_INSECT_FILE)
+    except FileNotFoundError as exc:
+        raise ConfigError(DEFAULT_INSECT_FILE, "", str(exc)) from None
 
 
 def _resolve(base: Path, p: str) -> Path:

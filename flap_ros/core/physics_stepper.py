@@ -28,7 +28,8 @@ import numpy as np
 
 from flap_ros.core import frames, gusts
 from flap_ros.core.commands import N_COMMAND
-from flap_ros.core.dynamics import SL, DynamicsParams, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, DynamicsParams, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.integrator import IntegrationError
 from flap_ros.core.lockstep import HeldSignal, stroke_start_s
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul

@@ -47,7 +47,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import sys
 import zlib
 from pathlib import Path
 from typing import Any, Literal
@@ -56,6 +55,7 @@ import numpy as np
 
 from flap_ros.core import gusts
 from flap_ros.core.config import ConfigError, field_spec, from_mapping, load_yaml
+from flap_ros.core.paths import config_dirs
 from flap_ros.core.sensor import SensorConfig
 
 __all__ = [
@@ -373,11 +373,9 @@ class Scenario:
 
 
 def scenario_dirs() -> list[Path]:
-    """Where shipped scenarios are looked up: the repository's ``config/scenarios``, then
-    ``<sys.prefix>/share/flap_ros/config/scenarios`` (an installed package)."""
-    here = Path(__file__).resolve()
-    return [here.parents[2] / "config" / "scenarios",
-            Path(sys.prefix) / "share" / "flap_ros" / "config" / "scenarios"]
+    """Where shipped scenarios are looked up: ``scenarios/`` of every config folder
+    (:func:`flap_ros.core.paths.config_dirs`), in that order."""
+    return [d / "scenarios" for d in config_dirs()]
 
 
 def list_scenarios() -> list[str]:

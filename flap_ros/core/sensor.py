@@ -4,7 +4,7 @@ Thesis background (chapter 5): the direct PD loop feeds back body rates and atti
 stroke, ``xi(t - T)`` (eq. 5.13, 5.27); the proportional (attitude) term is "directly obtained by
 integrating equation (5.16) over time" (section 5.3.1), i.e. the attitude is the time integral of the
 sensed body rate, and "the proportional feedback is normally integrated from derivative feedback"
-(section 5.3.3). Positions come from vision (section 5.3.3), delayed. SPEC.md "Sensor".
+(section 5.3.3). Positions come from vision (section 5.3.3), delayed. docs/model.md "Sensing and control".
 
 What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or finer)
 -----------------------------------------------------------------------------------

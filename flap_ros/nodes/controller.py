@@ -31,7 +31,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from flap_ros.core.closed_loop import LoopController  # noqa: E402
 from flap_ros.core.lockstep import stroke_of_stamp  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, config_file, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, load_node_inputs  # noqa: E402
 
 
 class ControllerNode(Node):
@@ -39,14 +39,14 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
-        from flap_ros.core.controller import load_controller_gains
+        from flap_ros.core.controller import default_gains_path, load_controller_gains
 
         self.declare_parameter("scenario", "hover")
         self.declare_parameter("gains_file", "")
         self.declare_parameter("insect", "")
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         sc, insect = load_node_inputs(g("scenario"), g("insect"))
-        gains = load_controller_gains(g("gains_file") or sc.gains_path() or config_file("controller_gains.yaml"))
+        gains = load_controller_gains(g("gains_file") or sc.gains_path() or default_gains_path())
         self.core = LoopController(gains, insect, sc.sensor, sc.controller.enabled)
         self.T = self.core.period_s
         self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])

@@ -10,7 +10,7 @@ diagnostic says the scenario finished or stopped (``stop_on_finish``). On exit o
 stdout: ``{"bag": ..., "messages": {topic: count}, "wall_s": ...}``.
 
 The bag's ``custom_data`` carries ``flap_ros.scenario``, ``flap_ros.seed``, ``flap_ros.stroke_period_s``
-(read by :mod:`flap_ros.analysis.bag_metrics`).
+(read by :mod:`flap_ros.bags.metrics`).
 
 Parameters
 ----------

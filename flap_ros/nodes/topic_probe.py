@@ -35,7 +35,7 @@ import os
 import sys
 import time
 
-from flap_ros.dds_env import apply_dds_environment
+from flap_ros.ros.dds_env import apply_dds_environment
 
 # before rclpy is imported: every flap_ros process stays on loopback, unless the user runs their own
 # DDS set-up (FASTDDS_DEFAULT_PROFILES_FILE set), as every flap_ros node (flap_ros.ros.node_common)

@@ -21,7 +21,7 @@ What makes a bag survive the recording process being killed:
   writes at close) is also written right after the header, so that rosbag2 parses the channels'
   string-valued QoS even when the summary and the closing record are missing.
 
-A killed bag has no summary section and no closing magic. ``flap_ros.analysis.bag_reader`` reads
+A killed bag has no summary section and no closing magic. ``flap_ros.bags.reader`` reads
 it up to the last intact record; rosbags (0.11) refuses such a file ("File end magic is invalid");
 :func:`repair_bag` (or the mcap CLI's ``mcap recover``) rewrites it into a complete bag that every
 tool reads. rosbag2's MCAP plugin scans a file without summary (``AllowFallbackScan``).
@@ -500,7 +500,7 @@ def open_bag_writer(path: str | os.PathLike, topics: Mapping[str, str] | Iterabl
 def repair_bag(source: str | os.PathLike, destination: str | os.PathLike, **writer_kwargs):
     """Rewrite a damaged or unclosed bag into a complete one (summary, footer, final metadata.yaml).
 
-    Every message :func:`flap_ros.analysis.bag_reader.open_bag` can recover from ``source`` is
+    Every message :func:`flap_ros.bags.reader.open_bag` can recover from ``source`` is
     copied byte for byte, with its log/publish times and sequence, together with the original
     schema text, QoS metadata and type hashes. Tools that need a complete MCAP (rosbags reads no
     file without its closing magic) can then read what the killed recorder left.
@@ -516,10 +516,10 @@ def repair_bag(source: str | os.PathLike, destination: str | os.PathLike, **writ
 
     Returns
     -------
-    flap_ros.analysis.bag_reader.Recovery
+    flap_ros.bags.reader.Recovery
         The reading report of ``source`` (what was recovered, what was lost).
     """
-    from flap_ros.analysis.bag_reader import open_bag
+    from flap_ros.bags.reader import open_bag
 
     with open_bag(source) as bag:
         meta = bag.metadata or {}

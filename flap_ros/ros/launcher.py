@@ -12,7 +12,7 @@ Executable resolution (:func:`resolve_executable`), in this order:
    directory of ``sys.executable``. The fallback is used whenever step 1 finds nothing (package not
    indexed, or indexed without that executable).
 
-Every process gets the localhost-only DDS environment (:func:`flap_ros.dds_env.dds_environment`),
+Every process gets the localhost-only DDS environment (:func:`flap_ros.ros.dds_env.dds_environment`),
 ``--ros-args -p use_sim_time:=true`` (unless the spec says otherwise) and the spec's node name,
 namespace, remaps, parameters and parameter files; its stdout and stderr go to
 ``<log_dir>/<label>.stdout.log`` / ``.stderr.log``. It runs in its own session (a terminal's Ctrl-C
@@ -40,7 +40,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
-from flap_ros.dds_env import dds_environment
+from flap_ros.ros.dds_env import dds_environment
 
 PACKAGE = "flap_ros"
 

@@ -5,12 +5,12 @@ global. QoS are those of ``msg_docs/README.md``.
 
 DDS. :func:`prepare_dds` is called by each node's ``main()`` before ``rclpy.init``: when
 ``FASTDDS_DEFAULT_PROFILES_FILE`` is unset it applies the project's localhost-only profile
-(:func:`flap_ros.dds_env.apply_dds_environment`); when it is set (a full ROS user's own DDS set-up, or
-the launcher, which always passes :func:`flap_ros.dds_env.dds_environment`) the environment is left
+(:func:`flap_ros.ros.dds_env.apply_dds_environment`); when it is set (a full ROS user's own DDS set-up, or
+the launcher, which always passes :func:`flap_ros.ros.dds_env.dds_environment`) the environment is left
 alone.
 
-Executor. Nodes spin with ``rclpy.experimental.EventsExecutor`` (about 3x the message rate of the
-single-threaded executor, ROS_NOTES.md); ``FLAP_ROS_EXECUTOR=single`` selects the single-threaded one.
+Executor. Nodes spin with ``rclpy.experimental.EventsExecutor`` (it kept up with higher message rates
+than the single-threaded executor on rclpy 7.1 from PyPI); ``FLAP_ROS_EXECUTOR=single`` selects the single-threaded one.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from flap_ros.ros.node_topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
 __all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort",
-           "NODE_TOPICS", "spin", "config_file", "scenario_path", "load_node_inputs"]
+           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs"]
 
 def reliable(depth: int) -> QoSProfile:
     """Reliable, volatile, keep-last ``depth``."""
@@ -61,7 +61,7 @@ def prepare_dds() -> bool:
     _debug_signal()
     if os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
         return False
-    from flap_ros.dds_env import apply_dds_environment
+    from flap_ros.ros.dds_env import apply_dds_environment
 
     apply_dds_environment()
     return True
@@ -107,35 +107,8 @@ def spin(executor, stop=lambda: False, poll_s: float = 0.25) -> None:
         executor.spin_once(timeout_sec=poll_s)
 
 
-def _share_config_dirs() -> list:
-    """``<prefix>/share/flap_ros/config`` of the ament index (a colcon or ROS install), if indexed."""
-    from pathlib import Path
-
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return [Path(get_package_share_directory("flap_ros")) / "config"]
-    except Exception:  # noqa: BLE001 - not indexed (a source tree or a pip install)
-        return []
-
-
-def config_file(name: str):
-    """A shipped config file (``bumblebee.yaml``, ``controller_gains.yaml``): the source tree or
-    ``<sys.prefix>/share/flap_ros/config`` as the cores look it up, else the ament share directory
-    (``ros2 run`` of a colcon/ROS install, where the package's prefix is not ``sys.prefix``)."""
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).resolve()
-    for d in [here.parents[2] / "config", Path(sys.prefix) / "share" / "flap_ros" / "config"] + _share_config_dirs():
-        if (d / name).is_file():
-            return d / name
-    raise FileNotFoundError(f"flap_ros config file {name} not found (source tree, {sys.prefix}/share/flap_ros, "
-                            "ament share directory)")
-
-
 def scenario_path(name_or_path: str):
-    """A scenario file: a path as given, else a shipped name in the cores' folders or the ament share."""
+    """A scenario file: a path as given, else a shipped name (:func:`flap_ros.core.scenario.scenario_dirs`)."""
     from pathlib import Path
 
     from flap_ros.core.scenario import scenario_dirs
@@ -143,7 +116,7 @@ def scenario_path(name_or_path: str):
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
         return p
-    for d in scenario_dirs() + [c / "scenarios" for c in _share_config_dirs()]:
+    for d in scenario_dirs():
         if (d / f"{name_or_path}.yaml").is_file():
             return d / f"{name_or_path}.yaml"
     return p          # load_scenario then names it as unknown, listing the shipped ones
@@ -156,7 +129,7 @@ def load_node_inputs(scenario: str, insect: str = "", seed: int = -1):
     from flap_ros.core.scenario import load_scenario
 
     sc = scenario_with_seed(load_scenario(scenario_path(scenario)), seed if seed >= 0 else None)
-    ins = load_insect(insect or config_file("bumblebee.yaml"))
+    ins = load_insect(insect or None)
     return sc, ins
 
 

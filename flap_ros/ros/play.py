@@ -1,4 +1,4 @@
-"""``flap-ros play BAG``: republish a recorded run with its timing and a /clock, like ``ros2 bag play --clock``.
+"""Republish a recorded run with its timing and a /clock, like ``ros2 bag play --clock`` (``flap-ros play BAG``).
 
 Every message of the selected topics is published, as the recorded CDR bytes (no re-serialisation),
 at ``t_wall = t_wall0 + (log_time - log_time0) / rate``: the recorded receive times (in a flap_ros
@@ -19,13 +19,12 @@ acknowledged everything, so the last messages are not lost when it exits.
 
 A damaged bag is played up to its last intact record (the reader's recovery report is printed on
 stderr). The localhost-only DDS profile is applied before ``rclpy.init``
-(:func:`flap_ros.dds_env.apply_dds_environment`). SIGINT and SIGTERM stop the playback cleanly.
+(:func:`flap_ros.ros.dds_env.apply_dds_environment`). SIGINT and SIGTERM stop the playback cleanly.
 
-Only :func:`register` is imported at ``flap-ros`` start; rclpy is imported by the handler.
+rclpy is imported by :func:`play_bag` (``flap-ros play``, :mod:`flap_ros.cli.play`, starts without it).
 """
 from __future__ import annotations
 
-import argparse
 import math
 import signal
 import sys
@@ -34,35 +33,6 @@ import time
 from dataclasses import dataclass, field
 
 CLOCK_TOPIC = "/clock"
-
-
-def register(subparsers) -> None:
-    """Add ``play`` to the ``flap-ros`` parser."""
-    p = subparsers.add_parser(
-        "play", help="republish a bag with its recorded timing and a /clock (like ros2 bag play --clock)",
-        description="Republish the recorded messages of BAG (bag directory or .mcap) at their recorded "
-                    "timing, scaled by --rate, with the bag time on /clock, using the recorded QoS. "
-                    "DDS stays on loopback (the project's localhost profile).")
-    p.add_argument("bag", metavar="BAG", help="rosbag2 bag directory or .mcap file")
-    p.add_argument("--rate", type=float, default=1.0, metavar="X", help="playback speed factor (default 1.0)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics (default: all)")
-    p.add_argument("--loop", action="store_true", help="play again from the start until interrupted")
-    p.add_argument("--clock-hz", type=float, default=100.0, metavar="HZ",
-                   help="publish the bag time on /clock at this wall-clock rate (default 100; 0: no clock, "
-                        "a recorded /clock is then replayed as recorded)")
-    p.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
-    p.add_argument("--wait-for-subscribers", type=float, default=None, metavar="S",
-                   help="before playing, wait up to S seconds until some played topic has a subscriber and "
-                        "every subscription in the graph on the played topics is matched")
-    p.add_argument("--queue-depth", type=int, default=100, metavar="N",
-                   help="publisher history depth (DDS does not record it; default 100)")
-    p.add_argument("--ack-timeout", type=float, default=5.0, metavar="S",
-                   help="at the end, wait up to S seconds for reliable subscribers to acknowledge (default 5)")
-    p.add_argument("--json", action="store_true", help="print one JSON summary object at the end")
-    p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args", default=None,
-                   help="everything after this goes to rclpy, as for a node (e.g. --ros-args -r "
-                        "/flap/state:=/replay/state to remap a topic, -r __node:=NAME)")
-    p.set_defaults(func=cmd_play)
 
 
 @dataclass
@@ -85,7 +55,7 @@ class BagPlayer:
 
     Parameters
     ----------
-    bag : flap_ros.analysis.bag_reader.Bag
+    bag : flap_ros.bags.reader.Bag
         The opened bag.
     node : rclpy.node.Node
         Node that owns the publishers.
@@ -251,55 +221,19 @@ def select_topics(bag, wanted, clock_hz: float) -> tuple[list[str], list[str], l
     return chosen, missing, notes
 
 
-def cmd_play(args) -> int:
-    """Handler of ``flap-ros play``."""
-    from flap_ros.dds_env import apply_dds_environment
-
-    apply_dds_environment()          # before anything imports or initialises rclpy
-    from flap_ros.analysis import bag_reader as br
-    from flap_ros.cli import emit, fail
-
-    for name in ("rate", "clock_hz", "delay", "ack_timeout"):
-        v = getattr(args, name)
-        if not math.isfinite(v) or v < 0:
-            return fail(f"--{name.replace('_', '-')} must be a finite non-negative number, got {v}")
-    if args.rate <= 0:
-        return fail(f"--rate must be positive, got {args.rate}")
-    if args.queue_depth < 1:
-        return fail(f"--queue-depth must be >= 1, got {args.queue_depth}")
-    try:
-        bag = br.open_bag(args.bag)
-    except br.BagReadError as exc:
-        return fail(f"nothing readable in {args.bag}: {exc}", 1)
-    with bag:
-        if bag.recovery.warning:
-            sys.stderr.write(f"flap-ros: warning: {args.bag}: {bag.recovery.warning}\n")
-        if bag.message_count == 0:
-            return fail(f"nothing readable in {args.bag}: no message", 1)
-        topics, missing, notes = select_topics(bag, args.topics, args.clock_hz)
-        if missing:
-            sys.stderr.write(f"flap-ros: warning: topic(s) not in {args.bag}: {', '.join(missing)}; "
-                             f"available: {', '.join(sorted(bag.topics))}\n")
-        from flap_ros.ros.raw_recorder import message_class
-
-        for t in list(topics):
-            try:
-                message_class(bag.topics[t].type)
-            except LookupError as exc:
-                sys.stderr.write(f"flap-ros: warning: not playing {t}: {exc}\n")
-                topics.remove(t)
-        if not topics and not (args.clock_hz > 0):
-            return fail("no topic to play" + (f" (missing: {', '.join(missing)})" if missing else ""))
-        for n in notes:
-            sys.stderr.write(f"flap-ros: note: {n}\n")
-        return _run(bag, topics, args, missing, notes, emit)
-
-
-def _run(bag, topics, args, missing, notes, emit) -> int:
+def play_bag(bag, topics, *, rate: float = 1.0, clock_hz: float = 100.0, queue_depth: int = 100,
+             loop: bool = False, delay_s: float = 0.0, wait_for_subscribers_s: float | None = None,
+             ack_timeout_s: float = 5.0, ros_args: list[str] | None = None) -> dict:
+    """Play ``topics`` of an open bag (:func:`flap_ros.bags.reader.open_bag`) in this process, as described
+    above; returns the summary (``topics``: messages published per topic, ``messages``, ``clock_*``,
+    ``loops``, ``bag_span_s``, ``wall_s``, ``max_lag_s``, ``interrupted``, ``all_acknowledged``,
+    ``no_subscriber``, ``qos``). SIGINT and SIGTERM stop it cleanly. Raises ValueError (or LookupError)
+    when a recorded QoS or type cannot be used. Call :func:`flap_ros.ros.dds_env.apply_dds_environment`
+    before (rclpy is initialised here, with ``ros_args`` as a node's ``--ros-args``)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    ros_argv = ["flap-ros-play", "--ros-args", *args.ros_args] if args.ros_args is not None else None
+    ros_argv = ["flap-ros-play", "--ros-args", *ros_args] if ros_args is not None else None
     rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("flap_ros_player")
     player = None
@@ -315,28 +249,22 @@ def _run(bag, topics, args, missing, notes, emit) -> int:
     lonely: list[str] = []
     acked = None
     try:
-        try:
-            player = BagPlayer(bag, node, topics, rate=args.rate, clock_hz=args.clock_hz,
-                               queue_depth=args.queue_depth)
-        except (ValueError, LookupError) as exc:     # a recorded QoS or type this rclpy cannot use
-            from flap_ros.cli import fail
-
-            return fail(f"cannot play {bag.path}: {exc}")
-        if args.wait_for_subscribers:
-            if not player.wait_for_subscribers(args.wait_for_subscribers):
-                sys.stderr.write(f"flap-ros: warning: subscribers not all matched after {args.wait_for_subscribers} "
+        player = BagPlayer(bag, node, topics, rate=rate, clock_hz=clock_hz, queue_depth=queue_depth)
+        if wait_for_subscribers_s:
+            if not player.wait_for_subscribers(wait_for_subscribers_s):
+                sys.stderr.write(f"flap-ros: warning: subscribers not all matched after {wait_for_subscribers_s} "
                                  f"s; playing anyway\n")
             lonely = [t for t, p in player.publishers.items() if p.get_subscription_count() < 1]
-        if args.delay > 0:
-            player.stop_event.wait(args.delay)
-        sys.stderr.write(f"flap-ros: playing {bag.path} ({len(topics)} topics, rate {args.rate:g}"
-                         f"{', loop' if args.loop else ''}{', /clock at %g Hz' % args.clock_hz if args.clock_hz else ''})\n")
+        if delay_s > 0:
+            player.stop_event.wait(delay_s)
+        sys.stderr.write(f"flap-ros: playing {bag.path} ({len(topics)} topics, rate {rate:g}"
+                         f"{', loop' if loop else ''}{', /clock at %g Hz' % clock_hz if clock_hz else ''})\n")
         t0 = time.monotonic()
         while not player.stop_event.is_set():
-            if not player.play_once() or not args.loop:
+            if not player.play_once() or not loop:
                 break
         player.stats.interrupted = player.stats.interrupted or player.stop_event.is_set()
-        acked = player.wait_for_acks(args.ack_timeout)
+        acked = player.wait_for_acks(ack_timeout_s)
     finally:
         for sig, h in previous.items():
             signal.signal(sig, h)
@@ -348,29 +276,12 @@ def _run(bag, topics, args, missing, notes, emit) -> int:
     result = {
         "bag": str(bag.path), "topics": st.published, "messages": sum(st.published.values()),
         "clock_messages": st.clock_messages, "clock_first_ns": st.first_clock_ns, "clock_last_ns": st.last_clock_ns,
-        "loops": st.loops, "rate": args.rate, "bag_span_s": st.bag_span_s, "wall_s": st.wall_s,
+        "loops": st.loops, "rate": rate, "bag_span_s": st.bag_span_s, "wall_s": st.wall_s,
         "max_lag_s": st.max_lag_s, "interrupted": st.interrupted, "all_acknowledged": acked,
-        "missing_topics": missing, "no_subscriber": lonely, "notes": notes,
+        "no_subscriber": lonely,
         "qos": {t: {"reliability": q.reliability.name.lower(), "durability": q.durability.name.lower(),
                     "depth": q.depth} for t, q in player.qos.items()},
     }
     if not bag.recovery.complete:
         result["recovery"] = bag.recovery.as_dict()
-    emit(result, args.json, _human)
-    return 0
-
-
-def _human(r: dict) -> str:
-    n = len(r["topics"])
-    lines = [f"played {r['messages']} messages on {n} topic{'s' if n != 1 else ''} from {r['bag']} "
-             f"({r['loops']} pass{'es' if r['loops'] != 1 else ''}, bag span {r['bag_span_s']:.3f} s, "
-             f"wall {r['wall_s']:.3f} s at rate {r['rate']:g}; latest message {r['max_lag_s'] * 1e3:.1f} ms "
-             f"behind schedule)"]
-    for t, n in r["topics"].items():
-        lines.append(f"  {t}: {n}")
-    lines.append(f"  /clock (bag time): {r['clock_messages']} messages")
-    if r["interrupted"]:
-        lines.append("interrupted")
-    if r.get("all_acknowledged") is False:
-        lines.append("warning: not every reliable message was acknowledged before exit")
-    return "\n".join(lines)
+    return result

@@ -31,7 +31,7 @@ _ENUMS = {
     "liveliness": LivelinessPolicy,
 }
 
-#: /clock as rclpy's time source subscribes to it (SPEC: best effort, depth 1)
+#: /clock as rclpy's time source subscribes to it (best effort, depth 1, as rclcpp::ClockQoS)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 

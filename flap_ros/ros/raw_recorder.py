@@ -1,7 +1,7 @@
 """Record topics of an rclpy node into a :class:`~flap_ros.ros.bag_writer.BagWriter`.
 
 Raw subscriptions (``raw=True``) hand the CDR bytes straight to the writer: no deserialisation in
-the recorder (ROS_NOTES: 2000 of 2000 Odometry at 500 Hz kept this way). The subscription QoS is
+the recorder, which keeps up with the physics' publishing rate this way. The subscription QoS is
 adapted to the publishers present when the topic is added, as rosbag2 does (RELIABLE only if
 every publisher is reliable, TRANSIENT_LOCAL only if every publisher is), with a deep queue; their
 offered profiles go into the bag.

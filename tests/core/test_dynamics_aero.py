@@ -6,7 +6,8 @@ import math
 import numpy as np
 
 from flap_ros.core import cdam, frames
-from flap_ros.core.dynamics import SL, evaluate, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, evaluate, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.hinges import HingeJoint, WingHinges
 from flap_ros.core.loads import affine_wing_loads
 

@@ -8,7 +8,8 @@ import pytest
 
 from flap_ros.core.commands import (CommandLimits, HoverReference, apply_limits, blend_weights, commanded_angles,
                                     smoothstep)
-from flap_ros.core.dynamics import SL, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.dynamics_fast import integrate_fast
 from flap_ros.core.integrator import integrate
 from tests.core.test_dynamics_support import hover_kinematics

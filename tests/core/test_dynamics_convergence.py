@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from flap_ros.core.dynamics import SL, DynamicsParams, MassProperties, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, DynamicsParams, MassProperties, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.dynamics_fast import integrate_fast
 from flap_ros.core.hinges import K0_N_M, HingeJoint, WingHinges, thesis_passive_case_2_6_2
 from flap_ros.core.params import load_insect

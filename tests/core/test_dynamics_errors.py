@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from flap_ros.core.dynamics import SL, DynamicsParams, MassProperties, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, DynamicsParams, MassProperties, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.dynamics_fast import integrate_fast
 from flap_ros.core.hinges import HingeJoint, WingHinges
 from flap_ros.core.integrator import IntegrationError, integrate

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from flap_ros.core import frames
-from flap_ros.core.dynamics import SL, evaluate, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, evaluate, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.dynamics_fast import FastDynamics, integrate_fast
 from flap_ros.core.hinges import HingeJoint, WingHinges, thesis_passive_case_2_6_2
 from flap_ros.core.integrator import integrate

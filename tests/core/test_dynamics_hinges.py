@@ -6,7 +6,8 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from flap_ros.core.dynamics import SL, MassProperties, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, MassProperties, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.dynamics_fast import integrate_fast
 from flap_ros.core.hinges import HingeJoint, WingHinges, hinge_torque, minimal_elevation_1dof_rhs
 from flap_ros.core.integrator import integrate, power_summary

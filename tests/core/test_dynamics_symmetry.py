@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from flap_ros.core import frames
-from flap_ros.core.dynamics import SL, initial_state, params_from_insect
+from flap_ros.core.dynamics import SL, initial_state
+from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.dynamics_fast import integrate_fast
 from flap_ros.core.integrator import integrate
 

@@ -193,7 +193,7 @@ def test_installed_nodes_run_under_a_namespace_and_publish(sourced, ros_node, tm
     for name, k in watch.items():
         assert counts[k] > 0, f"{name} was not seen to publish /test/flap/... ({k}): {counts}"
     assert counts["state"] == 6 * 10 + 1
-    from flap_ros.analysis import bag_reader as br
+    from flap_ros.bags import reader as br
 
     with br.open_bag(bag) as b:
         assert b.recovery.complete

@@ -19,7 +19,7 @@ import yaml
 
 pytest.importorskip("rclpy")
 
-from flap_ros.analysis.bag_reader import open_bag  # noqa: E402
+from flap_ros.bags.reader import open_bag  # noqa: E402
 from flap_ros.ros.launcher import Launcher, NodeSpec  # noqa: E402
 from flap_ros.ros.msg_definitions import type_hash  # noqa: E402
 

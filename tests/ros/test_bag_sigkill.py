@@ -17,7 +17,7 @@ import yaml
 
 pytest.importorskip("rclpy")
 
-from flap_ros.analysis.bag_reader import odometry, open_bag  # noqa: E402
+from flap_ros.bags.reader import odometry, open_bag  # noqa: E402
 from flap_ros.ros.bag_writer import repair_bag  # noqa: E402
 from flap_ros.ros.launcher import Launcher, NodeSpec  # noqa: E402
 

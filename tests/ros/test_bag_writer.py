@@ -18,7 +18,7 @@ from mcap.reader import make_reader  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
-from flap_ros.analysis.bag_reader import open_bag  # noqa: E402
+from flap_ros.bags.reader import open_bag  # noqa: E402
 from flap_ros.ros.bag_writer import BagWriter  # noqa: E402
 from flap_ros.ros.msg_definitions import (  # noqa: E402
     DEFINITION_DELIMITER,

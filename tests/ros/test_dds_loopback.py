@@ -7,7 +7,7 @@ import sys
 import textwrap
 import time
 
-from flap_ros.dds_env import FLAP_ROS_DOMAIN_ID, dds_environment, profile_path
+from flap_ros.ros.dds_env import FLAP_ROS_DOMAIN_ID, dds_environment, profile_path
 
 NODE_SCRIPT = textwrap.dedent("""
     import sys, time

@@ -6,7 +6,7 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from flap_ros.ros.sim_cli import NODES, barrier_entries
+from flap_ros.ros.sim import NODES, barrier_entries
 from tests.ros.test_ament_layout import node_executables
 
 REPO = Path(__file__).resolve().parents[2]

@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from flap_ros.dds_env import profile_path  # noqa: E402
+from flap_ros.ros.dds_env import profile_path  # noqa: E402
 from flap_ros.ros.launcher import (  # noqa: E402
     ExecutableNotFoundError,
     Launcher,

@@ -30,10 +30,10 @@ import yaml
 
 pytest.importorskip("rclpy")
 
-from flap_ros.analysis import bag_reader as br  # noqa: E402
+from flap_ros.bags import reader as br  # noqa: E402
 from flap_ros.core.closed_loop import run_closed_loop  # noqa: E402
 from flap_ros.core.lockstep import stroke_stamp_ns  # noqa: E402
-from flap_ros.ros.sim_cli import run_simulation  # noqa: E402
+from flap_ros.ros.sim import run_simulation  # noqa: E402
 
 T = 1.0 / 139.0
 REPO = Path(__file__).resolve().parents[2]
@@ -228,7 +228,7 @@ def test_divergence_stops_physics_and_sim_exits_3_with_the_reason(tmp_path):
     sc = write_scenario(tmp_path / "tumble.yaml", "tumble", 40,
                         [{"kind": "angular_velocity_kick", "at_stroke": 3, "delta_w_B_rad_s": [400.0, 0, 0]}])
     bag = tmp_path / "bag"
-    out = subprocess.run([sys.executable, "-m", "flap_ros.cli", "sim", "--scenario", str(sc), "--bag", str(bag),
+    out = subprocess.run([sys.executable, "-m", "flap_ros.cli.main", "sim", "--scenario", str(sc), "--bag", str(bag),
                           "--json", "--domain-id", str(DOMAIN)], capture_output=True, text=True, timeout=180,
                          cwd=tmp_path)
     assert out.returncode == 3, out.stderr[-2000:]

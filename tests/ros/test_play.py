@@ -22,9 +22,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from flap_ros.analysis import bag_reader as br  # noqa: E402
+from flap_ros.bags import reader as br  # noqa: E402
 from flap_ros.ros.launcher import Launcher, NodeSpec  # noqa: E402
-from tests.analysis.test_analyze_synthetic import COMMAND_NAMES, T_S, qos_dict, write_synthetic_flight  # noqa: E402
+from tests.bags.test_analyze_synthetic import COMMAND_NAMES, T_S, qos_dict, write_synthetic_flight  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 #: a DDS domain of this test run's own: a flap_ros run elsewhere on the machine (domain 47) publishes
@@ -34,7 +34,7 @@ DOMAIN_ID = 60 + os.getpid() % 100
 SUBSCRIBER = f"""
 import json, sys, time
 sys.path.insert(0, {str(REPO)!r})
-from flap_ros.dds_env import apply_dds_environment
+from flap_ros.ros.dds_env import apply_dds_environment
 apply_dds_environment()
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -96,7 +96,7 @@ def _result(proc) -> dict:
 
 
 def _player(launch, bag, *args, label="player"):
-    cmd = [sys.executable, "-m", "flap_ros.cli", "play", str(bag), "--json", *args]
+    cmd = [sys.executable, "-m", "flap_ros.cli.main", "play", str(bag), "--json", *args]
     return launch.start(NodeSpec(command=cmd, use_sim_time=None, label=label))
 
 

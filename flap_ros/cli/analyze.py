@@ -1,0 +1,280 @@
+"""``flap-ros analyze BAG`` and ``flap-ros compare BAG BAG``: metrics, figures and CSV of recorded runs.
+
+``analyze`` prints the per-DoF response to the perturbation (restoring time of section 4.5.3 in
+seconds and strokes, peak, overshoot, fitted time constant), per-stroke power, saturation, lockstep
+timeouts and rejected perturbations (:func:`flap_ros.bags.metrics.analyze_bag`); ``--plot``
+draws a multi-panel figure in the style of the thesis' Fig. 5.8, ``--csv`` writes tidy per-topic
+CSV files. ``compare`` puts two runs side by side and overlays their time courses, aligned on the
+perturbation.
+
+A damaged bag (cut, killed recorder, corrupted chunk) is analysed from what is readable; the command
+says on stderr how much was recovered and from where, and the JSON carries ``recovery``. The exit
+code is non-zero only when nothing is readable (or the arguments are wrong).
+
+The computing lives in :mod:`flap_ros.bags` (:mod:`~flap_ros.bags.metrics` the report,
+:mod:`~flap_ros.bags.plots` the figures, :mod:`~flap_ros.bags.export` the CSV files,
+:mod:`~flap_ros.bags.compare` the side-by-side metrics); this module parses the arguments and prints.
+numpy, matplotlib and the bag reader are imported when a command runs. No rclpy.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+
+from flap_ros.bags.compare import compare_reports
+from flap_ros.bags.export import write_csv
+from flap_ros.bags.plots import DOF_DISPLAY, format_value, plot_analysis, plot_compare
+
+def register(subparsers) -> None:
+    """Add ``analyze`` and ``compare`` to the ``flap-ros`` parser."""
+    a = subparsers.add_parser(
+        "analyze", help="metrics, figure and CSV of a recorded run (bag directory or .mcap)",
+        description="Per-DoF response to the perturbation (restoring time, 5 %% criterion of section 4.5.3, "
+                    "in seconds and strokes; peak; overshoot; fitted closed-loop time constant), per-stroke "
+                    "aerodynamic power, wing commands and saturation, lockstep timeouts and rejected "
+                    "perturbations. A damaged bag is read up to its last intact record.")
+    a.add_argument("bag", metavar="BAG", help="rosbag2 bag directory (metadata.yaml + .mcap) or a .mcap file")
+    a.add_argument("--json", action="store_true", help="print one JSON object")
+    a.add_argument("--plot", metavar="FILE.png", help="write the multi-panel figure (thesis Fig. 5.8 style)")
+    a.add_argument("--csv", metavar="DIR", help="write tidy per-topic CSV files (and strokes.csv, dofs.csv) to DIR")
+    _common(a)
+    a.set_defaults(func=cmd_analyze)
+
+    c = subparsers.add_parser(
+        "compare", help="two runs side by side: metrics and overlaid time courses",
+        description="Analyse two bags like `flap-ros analyze` and put their metrics side by side (with "
+                    "B - A differences); --plot overlays their time courses aligned on the perturbation.")
+    c.add_argument("bag_a", metavar="BAG_A", help="first bag (directory or .mcap)")
+    c.add_argument("bag_b", metavar="BAG_B", help="second bag")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.add_argument("--plot", metavar="FILE.png", help="write the overlay figure")
+    c.add_argument("--labels", nargs=2, metavar=("A", "B"), help="names of the runs in the table and figure "
+                                                                 "(default: the bag names)")
+    _common(c)
+    c.set_defaults(func=cmd_compare)
+
+
+def _common(p) -> None:
+    p.add_argument("--perturbation-time", type=float, metavar="S",
+                   help="perturbation instant in sim time, s (default: first applied perturbation in the bag, "
+                        "else the scenario's first event, else the first sample)")
+    p.add_argument("--scenario", metavar="NAME|FILE",
+                   help="scenario to take the perturbation time from when the bag has no /flap/applied/* message")
+    p.add_argument("--stroke-period", type=float, metavar="S",
+                   help="stroke period T, s (default: the bag's custom_data, else the /flap/wing_command stamps)")
+    p.add_argument("--no-cycle-average", action="store_true",
+                   help="analyse the raw samples instead of the one-stroke moving mean")
+    p.add_argument("--restore-fraction", type=float, default=0.05, metavar="F",
+                   help="restoring-time band as a fraction of the peak deviation (default 0.05, section 4.5.3)")
+    p.add_argument("--baseline", metavar="BAG",
+                   help="reference flight (e.g. the unperturbed hover run, same seed): measure the deviation from "
+                        "it instead of from the value before the perturbation")
+
+
+def _check_args(args) -> str | None:
+    for name in ("perturbation_time", "stroke_period", "restore_fraction"):
+        v = getattr(args, name, None)
+        if v is not None and not math.isfinite(v):
+            return f"--{name.replace('_', '-')} must be finite, got {v}"
+    if args.stroke_period is not None and args.stroke_period <= 0:
+        return f"--stroke-period must be positive, got {args.stroke_period}"
+    if not 0 < args.restore_fraction < 1:
+        return f"--restore-fraction must be in (0, 1), got {args.restore_fraction}"
+    return None
+
+
+def _analyze(path: str, args):
+    """(Analysis, bag) for one path, or raise BagReadError. The bag is returned open (for --csv)."""
+    from flap_ros.bags import metrics as bm
+    from flap_ros.bags import reader as br
+
+    bag = br.open_bag(path)
+    try:
+        result = bm.analyze_bag(bag, t_perturbation_s=args.perturbation_time, stroke_period_s=args.stroke_period,
+                                scenario=args.scenario, cycle_average=not args.no_cycle_average,
+                                restore_fraction=args.restore_fraction, baseline=args.baseline)
+    except BaseException:
+        bag.close()
+        raise
+    return result, bag
+
+
+def _say_recovery(report: dict) -> None:
+    rec = report.get("recovery")
+    if rec and rec.get("warning"):
+        sys.stderr.write(f"flap-ros: warning: {report['bag']}: {rec['warning']}\n")
+    if report.get("missing_topics"):
+        sys.stderr.write(f"flap-ros: warning: {report['bag']}: topic(s) not in the bag: "
+                         f"{', '.join(report['missing_topics'])}; metrics needing them are omitted "
+                         f"({', '.join(report.get('omitted', {})) or 'none'})\n")
+
+
+# ----------------------------------------------------------------------------- analyze
+def cmd_analyze(args) -> int:
+    """Handler of ``flap-ros analyze``."""
+    from flap_ros.bags import reader as br
+    from flap_ros.cli.output import emit, fail
+
+    problem = _check_args(args)
+    if problem:
+        return fail(problem)
+    if args.baseline is not None and not os.path.exists(args.baseline):
+        return fail(f"--baseline {args.baseline}: no such bag")
+    try:
+        result, bag = _analyze(args.bag, args)
+    except br.BagReadError as exc:
+        return fail(f"nothing readable in {args.bag if args.baseline is None else args.bag + ' or ' + args.baseline}: {exc}", 1)
+    except ValueError as exc:
+        return fail(f"--baseline {args.baseline}: {exc}" if args.baseline is not None else str(exc))
+    try:
+        report = result.report
+        _say_recovery(report)
+        if args.plot:
+            try:
+                report["plot"] = str(plot_analysis(result, args.plot))
+            except OSError as exc:
+                return fail(f"cannot write the figure {args.plot}: {exc}")
+        if args.csv:
+            try:
+                report["csv"] = [str(p) for p in write_csv(bag, result, args.csv)]
+            except OSError as exc:
+                return fail(f"cannot write CSV files to {args.csv}: {exc}")
+    finally:
+        bag.close()
+    emit(report, args.json, format_analysis)
+    return 0
+
+
+def format_analysis(r: dict) -> str:
+    """Human table of an analysis report."""
+    lines = [f"bag: {r['bag']} ({r['messages']} messages)"]
+    T = r.get("stroke_period_s")
+    lines.append(f"stroke period: {format_value(T and T * 1e3, '{:.4f}')} ms"
+                 + (f" ({r.get('stroke_period_source')})" if T else " (unknown: stroke values omitted)"))
+    p = r.get("perturbation", {})
+    lines.append(f"perturbation at {format_value(p.get('t_s'), '{:.4f}')} s"
+                 + (f" (stroke {p['stroke']:.2f})" if p.get("stroke") is not None else "")
+                 + f" from {p.get('source')}")
+    if "dofs" in r:
+        lines.append("")
+        lines.append(f"{'dof':<6}{'before':>12}{'peak':>13}{'t_peak':>9}{'t_restore':>14}{'t_restore':>11}"
+                     f"{'overshoot':>11}{'tau':>9}")
+        lines.append(f"{'':<6}{'':>12}{'':>13}{'strokes':>9}{'s':>14}{'strokes':>11}{'%':>11}{'strokes':>9}")
+        for dof, m in r["dofs"].items():
+            k, u = DOF_DISPLAY[dof]
+            before = format_value(m["value_before"] is not None and m["value_before"] * k, "{:+.2f}")
+            peak = format_value(m["peak"] is not None and m["peak"] * k, "{:+.3g}")
+            t_rt = format_value(m["t_restore_s"], "{:.4f}", "not restored")
+            lines.append(f"{dof:<6}{before + ' ' + u:>12}{peak + ' ' + u:>13}"
+                         f"{format_value(m['t_peak_strokes'], '{:.1f}'):>9}{t_rt:>14}"
+                         f"{format_value(m['t_restore_strokes'], '{:.1f}'):>11}"
+                         f"{format_value(m['overshoot'] is not None and m['overshoot'] * 100, '{:.1f}'):>11}"
+                         f"{format_value(m['time_constant_strokes'], '{:.2f}'):>9}")
+        lines.append(("(deviations from the baseline flight " + r["baseline"]["bag"] + "; "
+                      if r.get("baseline") else "(deviations from the pre-perturbation value; ")
+                     + ("one-stroke moving mean" if any(m.get("cycle_averaged") for m in r["dofs"].values())
+                        else "raw samples") + "; restoring time: 5 % criterion, section 4.5.3)")
+    lines.append("")
+    if "power" in r:
+        pw = r["power"]
+        lines.append(f"aerodynamic power: mean {format_value(pw['mean_w'] and pw['mean_w'] * 1e3, '{:.4g}')} mW over "
+                     f"{pw['strokes']} strokes (before the perturbation "
+                     f"{format_value(pw.get('mean_w_before_perturbation') and pw['mean_w_before_perturbation'] * 1e3, '{:.4g}')}"
+                     f" mW; max {format_value(pw['max_w'] and pw['max_w'] * 1e3, '{:.4g}')} mW)"
+                     + (f"; positive actuator power {pw['mean_actuator_positive_w'] * 1e3:.4g} mW"
+                        if pw.get("mean_actuator_positive_w") is not None else ""))
+    if "saturation" in r:
+        s = r["saturation"]
+        per = ", ".join(f"{k} {v * 100:.1f} %" for k, v in s["per_command_fraction"].items() if v > 0)
+        lines.append(f"saturation: {s['fraction'] * 100:.1f} % of the time ({s['saturated_strokes']} strokes, "
+                     f"longest run {s['longest_saturated_run_strokes']})" + (f": {per}" if per else ""))
+    if "timeouts" in r:
+        lines.append(f"lockstep timeouts: {len(r['timeouts'])}"
+                     + "".join(f"\n  t={e['t_s']:.4f} s: {e['message'] or e['name']}" for e in r["timeouts"][:10])
+                     + ("\n  ..." if len(r["timeouts"]) > 10 else ""))
+        lines.append(f"rejected perturbations: {len(r['rejected'])}"
+                     + "".join(f"\n  t={e['t_s']:.4f} s: {e['message'] or e['name']}" for e in r["rejected"][:10])
+                     + ("\n  ..." if len(r["rejected"]) > 10 else ""))
+    for key, what in (("late_commands", "late wing commands"), ("late_perturbations", "perturbations applied late"),
+                      ("divergence", "DIVERGENCE")):
+        if r.get(key):
+            lines.append(f"{what}: {len(r[key])}" + "".join(f"\n  t={e['t_s']:.4f} s: {e['message'] or e['name']}"
+                                                         for e in r[key][:5]))
+    if r.get("missing_topics"):
+        lines.append(f"missing topics: {', '.join(r['missing_topics'])}")
+    for key, why in r.get("omitted", {}).items():
+        lines.append(f"omitted {key}: {why}")
+    for n in r.get("notes", []):
+        lines.append(f"note: {n}")
+    if r.get("recovery"):
+        lines.append(f"RECOVERED: {r['recovery']['warning']}")
+    if r.get("plot"):
+        lines.append(f"figure: {r['plot']}")
+    if r.get("csv"):
+        lines.append(f"csv: {len(r['csv'])} files in {Path(r['csv'][0]).parent}")
+    return "\n".join(lines)
+
+
+def cmd_compare(args) -> int:
+    """Handler of ``flap-ros compare``."""
+    from flap_ros.bags import reader as br
+    from flap_ros.cli.output import emit, fail
+
+    problem = _check_args(args)
+    if problem:
+        return fail(problem)
+    results = []
+    for path in (args.bag_a, args.bag_b):
+        try:
+            res, bag = _analyze(path, args)
+        except br.BagReadError as exc:
+            return fail(f"nothing readable in {path}: {exc}", 1)
+        bag.close()
+        _say_recovery(res.report)
+        results.append(res)
+    labels = list(args.labels) if args.labels else [Path(args.bag_a).name, Path(args.bag_b).name]
+    if labels[0] == labels[1]:
+        labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
+    out = compare_reports(results[0].report, results[1].report)
+    out["labels"] = labels
+    out["a"], out["b"] = results[0].report, results[1].report
+    if args.plot:
+        try:
+            out["plot"] = str(plot_compare(results, labels, args.plot))
+        except OSError as exc:
+            return fail(f"cannot write the figure {args.plot}: {exc}")
+    emit(out, args.json, format_compare)
+    return 0
+
+
+def format_compare(c: dict) -> str:
+    """Human side-by-side table of :func:`compare_reports` output."""
+    la, lb = c["labels"]
+    lines = [f"A = {la}: {c['a']['bag']}", f"B = {lb}: {c['b']['bag']}", ""]
+    w = 14
+    lines.append(f"{'dof':<6}{'metric':<27}{'A':>{w}}{'B':>{w}}{'B - A':>{w}}")
+    for dof, d in c["dofs"].items():
+        k, u = DOF_DISPLAY[dof]
+        for key, scale, unit in (("peak", k, u), ("t_peak_strokes", 1, "T"), ("t_restore_strokes", 1, "T"),
+                                 ("t_restore_s", 1e3, "ms"), ("overshoot", 100, "%"),
+                                 ("time_constant_strokes", 1, "T")):
+            if key not in d:
+                continue
+            v = d[key]
+            def f(x):
+                return format_value(x if x is None else x * scale, "{:+.4g}" if key == "peak" else "{:.4g}")
+            lines.append(f"{dof:<6}{key + ' [' + unit + ']':<27}{f(v['a']):>{w}}{f(v['b']):>{w}}"
+                         f"{format_value(v['diff'] if v['diff'] is None else v['diff'] * scale, '{:+.3g}'):>{w}}")
+    lines.append("")
+    for key, scale, unit in (("power", 1e3, "mW"), ("saturation_fraction", 100, "%"), ("timeouts", 1, ""),
+                             ("rejected", 1, ""), ("strokes", 1, "")):
+        v = c[key]["mean_w"] if key == "power" else c[key]
+        def g(x):
+            return format_value(x if x is None else x * scale, "{:.4g}")
+        lines.append(f"{'':<6}{key + (' [' + unit + ']' if unit else ''):<27}{g(v['a']):>{w}}{g(v['b']):>{w}}"
+                     f"{format_value(v['diff'] if v['diff'] is None else v['diff'] * scale, '{:+.3g}'):>{w}}")
+    if c.get("plot"):
+        lines.append(f"\nfigure: {c['plot']}")
+    return "\n".join(lines)

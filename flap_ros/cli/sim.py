@@ -1,0 +1,91 @@
+"""``flap-ros sim``: run a scenario with every node as its own process, record a bag, summarise it.
+
+::
+
+    flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--json]
+
+The run itself is :func:`flap_ros.ros.sim.run_simulation`; this module parses the arguments and prints
+the summary (a table, or with ``--json`` one object with the keys ``dofs`` (as ``flap-ros analyze``),
+``real_time_factor``, ``timeouts``, ``rejected``, ``bag`` and ``scenario``, ``strokes``, ``seed``,
+``exit``, ``reason``, ``startup_s``, ``wall_s``, ``processes``). Exit codes: 0 done; 3 the state
+diverged (the reason is printed, the bag is closed); 1 a process failed; 2 bad arguments or config.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from flap_ros.ros.sim import run_simulation
+
+
+def _fmt(v, unit="", scale=1.0, digits=3) -> str:
+    if v is None:
+        return "-"
+    return f"{v * scale:.{digits}g}{unit}"
+
+
+def human(r: dict) -> str:
+    """The summary table."""
+    lines = [f"scenario {r['scenario']}  ({r.get('strokes_done', '?')} of {r['strokes']} strokes, seed {r['seed']})"]
+    dofs = r.get("dofs") or {}
+    if dofs:
+        lines.append(f"{'dof':6} {'peak':>12} {'t_peak [strokes]':>17} {'restored [strokes]':>19} {'overshoot':>10}")
+        for k in ("x", "y", "z", "roll", "pitch", "yaw"):
+            m = dofs.get(k)
+            if not m:
+                continue
+            unit, scale = (" mm", 1e3) if k in ("x", "y", "z") else (" deg", 180.0 / math.pi)
+            tr = m.get("t_restore_strokes")
+            lines.append(f"{k:6} {_fmt(m.get('peak'), unit, scale):>12} {_fmt(m.get('t_peak_strokes')):>17} "
+                         f"{(_fmt(tr) if tr is not None else 'not restored'):>19} {_fmt(m.get('overshoot')):>10}")
+    elif r.get("dofs_error"):
+        lines.append(f"per-DoF metrics unavailable: {r['dofs_error']}")
+    lines.append(f"real-time factor {_fmt(r.get('real_time_factor'))} (after start-up {_fmt(r.get('startup_s'), ' s')})")
+    lines.append(f"lockstep timeouts {r.get('timeouts')}, rejected perturbations {r.get('rejected')}")
+    lines.append(f"bag {r['bag']}   (logs {r['logs']})")
+    if r.get("reason"):
+        lines.append(f"stopped: {r['reason']}")
+    return "\n".join(lines)
+
+
+def register(subparsers) -> None:
+    """Add ``flap-ros sim``."""
+    p = subparsers.add_parser("sim", help="run a scenario: every node its own process, lockstep, bag + summary",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenario", default="gust_1cos", help="shipped scenario name or YAML file (default gust_1cos)")
+    p.add_argument("--strokes", type=int, default=None, help="run length in strokes (default: the scenario's)")
+    p.add_argument("--bag", default=None, help="bag directory to create (default flap_ros_runs/<scenario>-<time>)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random stream (default: the scenario's)")
+    p.add_argument("--samples-per-stroke", type=int, default=10, help="state samples per stroke (default 10)")
+    p.add_argument("--timeout", type=float, default=2.0, help="lockstep timeout per stroke, wall s (default 2)")
+    p.add_argument("--report", default=None, help="also write the JSON report to this file")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 47); one per concurrent run")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from flap_ros.cli.output import emit, fail
+    from flap_ros.core.config import ConfigError
+
+    if args.strokes is not None and args.strokes < 1:
+        return fail("--strokes must be >= 1")
+    try:
+        res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
+                             samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
+                             domain_id=args.domain_id)
+    except (ConfigError, FileExistsError, ValueError) as exc:
+        return fail(str(exc))
+    rep = res.report
+    if args.report:
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        from flap_ros.cli.output import _finite, _json_default
+        Path(args.report).write_text(json.dumps(_finite(json.loads(json.dumps(rep, default=_json_default))),
+                                                indent=2) + "\n")
+    emit(rep, args.json, human)
+    if res.exit_code:
+        sys.stderr.write(f"flap-ros sim: {rep.get('reason') or 'failed'}\n")
+    return res.exit_code

@@ -1,0 +1,297 @@
+"""A flight through the five processes: run a scenario with every node as its own process, record a bag,
+summarise it (the library behind ``flap-ros sim``, :mod:`flap_ros.cli.sim`).
+
+What it does (:func:`run_simulation`):
+
+1. loads the scenario (a bad file is an error naming the key, exit 2);
+2. starts ``recorder``, ``haltere``, ``controller``, ``gust_injector`` and ``physics``, each as its own
+   process with the executable ``ros2 run flap_ros <exe>`` resolves (ament index, else the venv's
+   ``bin``; :mod:`flap_ros.ros.launcher`), the localhost-only DDS profile, ``use_sim_time`` and the
+   scenario's parameters; per-process logs go to ``<bag>.logs/``;
+3. physics waits for discovery (its ``start_barrier``: every contract endpoint of the graph present
+   and its own publishers matched), then runs the scenario in lockstep;
+4. when physics exits (end of the scenario, or a divergence) the recorder closes the bag by itself;
+   then every process it started is stopped (SIGINT, SIGTERM, SIGKILL) and reaped, also on errors
+   and Ctrl-C;
+5. reads the bag back (:mod:`flap_ros.bags.reader`, :mod:`flap_ros.bags.metrics`) and
+   prints the summary: per degree of freedom the peak deviation and the restoring time in strokes
+   (5 % criterion, thesis section 4.5.3), the real-time factor (simulated over wall time, after
+   start-up, as the physics measured it), the lockstep timeouts, the rejected perturbations and the
+   bag path.
+
+``--json`` prints one object with the keys ``dofs`` (as ``flap-ros analyze``), ``real_time_factor``,
+``timeouts``, ``rejected``, ``bag`` (and ``scenario``, ``strokes``, ``seed``, ``exit``, ``reason``,
+``startup_s``, ``wall_s``, ``processes``). Exit codes: 0 done; 3 the state diverged (the reason is
+printed, the bag is closed); 1 a process failed; 2 bad arguments or config.
+
+No rclpy import here: it only starts processes and reads the bag.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+__all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES", "EXIT_DIVERGED"]
+
+#: start order (physics last: it owns the start barrier)
+NODES = ("recorder", "haltere", "controller", "gust_injector", "physics")
+EXIT_DIVERGED = 3
+
+
+def barrier_entries() -> list[str]:
+    """``topic:publishers:subscribers`` for physics' start barrier: every endpoint of the contract."""
+    from flap_ros.ros.node_topics import NODE_TOPICS, TOPICS
+
+    pubs: dict[str, int] = {}
+    subs: dict[str, int] = {}
+    for node, ends in NODE_TOPICS.items():
+        for k in ends["pub"]:
+            pubs[k] = pubs.get(k, 0) + 1
+        for k in ends["sub"]:
+            subs[k] = subs.get(k, 0) + 1
+    out = []
+    for k, topic in TOPICS.items():
+        out.append(f"{topic}:{pubs.get(k, 0)}:{subs.get(k, 0)}")
+    return out
+
+
+@dataclass
+class SimResult:
+    """What :func:`run_simulation` returns (also the JSON report)."""
+
+    report: dict
+    exit_code: int
+    bag: Path
+    processes: dict = field(default_factory=dict)
+
+
+def _default_bag(scenario_name: str) -> Path:
+    return Path("flap_ros_runs") / f"{scenario_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def summarize_bag(bag_path: Path, scenario=None) -> dict:
+    """Per-DoF metrics, timeouts, rejections and the physics' own figures from a recorded bag."""
+    from flap_ros.bags import metrics as bm
+    from flap_ros.bags import reader as br
+
+    out: dict[str, Any] = {}
+    with br.open_bag(bag_path) as bag:
+        diags = [dict(d, t_s=d["t_s"]) for d in br.diagnostics(bag, "/flap/diagnostics")] \
+            if "/flap/diagnostics" in bag.topics else []
+        finished = next((d for d in diags if d["name"].endswith("/physics/run") and d["message"] != "started"), None)
+        started = next((d for d in diags if d["name"].endswith("/physics/run") and d["message"] == "started"), None)
+        div = next((d for d in diags if d["name"].endswith("/physics/divergence")), None)
+        out["timeouts"] = [d for d in diags if d["name"].endswith("/lockstep") and "timeout" in d["message"]]
+        out["rejected"] = [d for d in diags if d["name"].endswith("/perturbation") and "rejected" in d["message"]]
+        out["diagnostics_count"] = len(diags)
+        out["finished"] = finished
+        out["started"] = started
+        out["divergence"] = div
+        try:
+            out["dofs"] = bm.dof_metrics(bag, scenario=scenario)
+        except Exception as exc:  # noqa: BLE001 - a summary never hides the run's own result
+            out["dofs"] = {}
+            out["dofs_error"] = f"{type(exc).__name__}: {exc}"
+        out["messages"] = {t: i.message_count for t, i in sorted(bag.topics.items())}
+        out["recovery"] = None if bag.recovery.complete else bag.recovery.as_dict()
+    return out
+
+
+def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, bag: str | os.PathLike | None = None,
+                   seed: int | None = None, samples_per_stroke: int = 10, command_timeout_s: float = 2.0,
+                   node_params: Mapping[str, Mapping[str, Any]] | None = None, log_dir: str | os.PathLike | None = None,
+                   namespace: str | None = None, env: Mapping[str, str] | None = None,
+                   on_poll: Callable[[Any, dict, float], None] | None = None, timeout_s: float | None = None,
+                   summarize: bool = True, start_timeout_s: float = 60.0,
+                   node_env: Mapping[str, Mapping[str, str]] | None = None,
+                   domain_id: int | None = None) -> SimResult:
+    """Run one scenario through the node processes (module docstring).
+
+    Parameters
+    ----------
+    scenario : str
+        Shipped scenario name or path to a scenario YAML.
+    strokes, seed : int, optional
+        Override the scenario's run length / seed.
+    bag : path, optional
+        Bag directory to create (must not exist); default ``flap_ros_runs/<scenario>-<date-time>``.
+    samples_per_stroke : int
+        State samples per stroke (physics).
+    command_timeout_s : float
+        Lockstep timeout of the physics (wall time per stroke).
+    node_params : mapping, optional
+        Extra ``{node: {param: value}}``.
+    log_dir : path, optional
+        Per-process logs (default ``<bag>.logs``).
+    namespace : str, optional
+        Run the graph in this namespace (``-r __ns:=...``).
+    env : mapping, optional
+        Base environment of the processes (the DDS profile is applied on top).
+    on_poll : callable, optional
+        ``on_poll(launcher, processes, elapsed_s)`` while waiting for physics (tests: kill a node).
+    timeout_s : float, optional
+        Wall-clock limit of the whole run (default: generous from the stroke count and timeout).
+    summarize : bool
+        Read the bag and compute the metrics.
+    start_timeout_s : float
+        Physics' start-barrier timeout (wall s).
+    node_env : mapping, optional
+        Extra environment per node ``{node: {VAR: value}}``.
+    domain_id : int, optional
+        ROS_DOMAIN_ID of every process (default: the environment's, else the project's 47); two
+        runs at the same time need different domains (or namespaces).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    flap_ros.core.config.ConfigError
+        Bad scenario; FileExistsError: the bag exists.
+    """
+    from flap_ros.core.closed_loop import scenario_with_seed
+    from flap_ros.core.scenario import load_scenario
+    from flap_ros.ros.launcher import Launcher, NodeSpec
+
+    sc = scenario_with_seed(load_scenario(scenario), seed)
+    n_strokes = int(strokes) if strokes else sc.strokes
+    bag_path = Path(bag) if bag is not None else _default_bag(sc.name)
+    if bag_path.exists() and any(bag_path.iterdir()):
+        raise FileExistsError(f"bag directory {bag_path} exists and is not empty")
+    bag_path.parent.mkdir(parents=True, exist_ok=True)
+    logs = Path(log_dir) if log_dir is not None else bag_path.with_name(bag_path.name + ".logs")
+    common = {"scenario": str(Path(sc.file).resolve()), "seed": int(sc.seed)}
+    params: dict[str, dict[str, Any]] = {
+        "recorder": dict(common, bag=str(bag_path.resolve())),
+        "haltere": dict(common),
+        "controller": {"scenario": common["scenario"]},
+        "gust_injector": dict(common),
+        "physics": dict(common, strokes=n_strokes, samples_per_stroke=int(samples_per_stroke),
+                        command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(),
+                        start_timeout_s=float(start_timeout_s)),
+    }
+    for node, extra in (node_params or {}).items():
+        params.setdefault(node, {}).update(extra)
+    if timeout_s is None:
+        timeout_s = start_timeout_s + 60.0 + n_strokes * (float(command_timeout_s) + 0.5)
+    report: dict[str, Any] = {"scenario": sc.name, "scenario_file": sc.file, "strokes": n_strokes, "seed": sc.seed,
+                              "bag": str(bag_path), "logs": str(logs)}
+    t_launch = time.monotonic()
+    codes: dict[str, Any] = {}
+    exit_code = 0
+    reason = ""
+    with Launcher(logs, env=env, domain_id=domain_id) as launch:
+        procs = {}
+        for name in NODES:
+            procs[name] = launch.start(NodeSpec(name, namespace=namespace, params=params[name],
+                                                env=dict((node_env or {}).get(name, {}))))
+        phys = procs["physics"]
+        deadline = time.monotonic() + timeout_s
+        cpu: dict[str, float] = {}
+        while phys.running and time.monotonic() < deadline:
+            if on_poll is not None:
+                on_poll(launch, procs, time.monotonic() - t_launch)
+            for name, p in procs.items():
+                c = _cpu_s(p.pid)
+                if c is not None:
+                    cpu[name] = c
+            time.sleep(0.05)
+        if phys.running:
+            reason = f"physics still running after {timeout_s:.0f} s (wall-clock limit of the run)"
+            exit_code = 1
+        # the recorder closes the bag by itself once it has seen physics' final diagnostic
+        rec = procs["recorder"]
+        end = time.monotonic() + 15.0
+        while rec.running and time.monotonic() < end:
+            time.sleep(0.05)
+        codes = launch.stop_all()
+        report["processes"] = {p.label: {"pid": p.pid, "exit": p.returncode, "stopped_by": p.stopped_by,
+                                         "cpu_s": cpu.get(p.label)} for p in launch.processes}
+        phys_rc = phys.returncode
+    report["wall_s"] = time.monotonic() - t_launch
+    if phys_rc == EXIT_DIVERGED:
+        exit_code = EXIT_DIVERGED
+    elif phys_rc not in (0, None) and not exit_code:
+        exit_code = 1
+        reason = f"physics exited with {phys_rc}: " + _tail(logs / "physics.stderr.log")
+    rec_summary = _last_json_line(logs / "recorder.stdout.log")
+    if rec_summary is None and not reason:
+        reason = "the recorder did not report (see " + str(logs / "recorder.stderr.log") + ")"
+        exit_code = exit_code or 1
+    if summarize and (bag_path / "metadata.yaml").exists():
+        s = summarize_bag(bag_path, scenario=sc.file)
+        fin = s["finished"] or {}
+        vals = fin.get("values", {})
+        report["dofs"] = s["dofs"]
+        if "dofs_error" in s:
+            report["dofs_error"] = s["dofs_error"]
+        report["real_time_factor"] = _float(vals.get("real_time_factor"))
+        report["sim_wall_s"] = _float(vals.get("wall_s"))
+        report["strokes_done"] = int(vals["strokes"]) if "strokes" in vals else None
+        report["timeouts"] = len(s["timeouts"])
+        report["timeout_events"] = [{"t_s": d["t_s"], "message": d["message"]} for d in s["timeouts"][:20]]
+        report["rejected"] = len(s["rejected"])
+        report["rejected_events"] = [{"t_s": d["t_s"], "message": d["message"]} for d in s["rejected"][:20]]
+        report["messages"] = s["messages"]
+        report["bag_recovery"] = s["recovery"]
+        if s["started"] is not None and report.get("sim_wall_s") is not None:
+            report["startup_s"] = None   # filled below from the process start times
+        if s["divergence"] is not None:
+            d = s["divergence"]
+            reason = reason or d["message"]
+            exit_code = EXIT_DIVERGED
+    else:
+        report.setdefault("dofs", {})
+        report.setdefault("real_time_factor", None)
+        report.setdefault("timeouts", None)
+        report.setdefault("rejected", None)
+    if report.get("sim_wall_s") is not None:
+        report["startup_s"] = max(0.0, report["wall_s"] - report["sim_wall_s"])
+    report["recorder"] = rec_summary
+    report["exit"] = exit_code
+    report["reason"] = reason
+    return SimResult(report, exit_code, bag_path, codes)
+
+
+def _cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a running process (Linux /proc), None if unavailable."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _float(v):
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _tail(path: Path, n: int = 600) -> str:
+    try:
+        return path.read_text(errors="replace")[-n:].strip()
+    except OSError:
+        return ""
+
+
+def _last_json_line(path: Path):
+    try:
+        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.startswith("{")]
+    except OSError:
+        return None
+    for ln in reversed(lines):
+        try:
+            return json.loads(ln)
+        except ValueError:
+            continue
+    return None

@@ -1,0 +1,54 @@
+"""Point functions for :mod:`flap_ros.studies.sweep` (pure functions of their parameters).
+
+Each returns a flat dict of scalar results; a point that cannot be evaluated raises, and the sweep
+records it as failed with the reason.
+"""
+from __future__ import annotations
+
+
+def delayed_pd_point(damping: float, delay: float, initial: str = "rate") -> dict:
+    """Chapter-4 optimum of one (c+, dt+) point: the map of thesis Fig. 4.8b as a sweep.
+
+    Returns the closed-loop optimum (kp+, lam+, t_CL+) and the restoring time at it, in strokes.
+    """
+    from flap_ros.control import delayed_pd as dpd
+
+    opt = dpd.closed_loop_optimum(damping, delay)
+    if not opt.stable:
+        raise ValueError(f"no stabilising PD gains for c+={damping}, dt+={delay}")
+    ev = dpd.evaluate(damping, delay, opt.kp, opt.lam, initial=initial)
+    return {"kp": opt.kp, "lam": opt.lam, "t_cl": opt.t_cl, "t_rt": ev.t_rt}
+
+
+def restoring_optimum_point(damping: float, delay: float) -> dict:
+    """Restoring-time optimum (section 4.5.3, three equal real parts) of one (c+, dt+) point, with
+    the exact delay-equation restoring time at those gains (thesis Fig. 4.8a as a sweep)."""
+    from flap_ros.control import delayed_pd as dpd
+
+    opt = dpd.restoring_optimum_constrained(damping, delay)
+    if not opt.stable:
+        raise ValueError(f"no stable restoring optimum for c+={damping}, dt+={delay}")
+    t, X = dpd.simulate_delayed_pd(damping, delay, opt.kp, opt.lam, 60.0 * max(delay, 0.1))[:2]
+    x = X[:, 0] if getattr(X, "ndim", 1) == 2 else X
+    return {"kp": opt.kp, "lam": opt.lam, "t_rt_pade": opt.t_rt, "t_cl": opt.t_cl,
+            "t_rt_exact": float(dpd.restoring_time_from_samples(t, x))}
+
+
+def cascade_point(delay: float, vision_delay: float | None = None, timing: str = "per_stroke",
+                  attitude_damping: float = 0.0, position_damping: float = 0.0, slow_target: float = 100.0,
+                  evaluations: int = 1500, restarts: int = 12, seed: int = 1) -> dict:
+    """Best restoring times of the delayed PD cascade (:mod:`flap_ros.control.cascade_bound`) at one
+    haltere delay (strokes; the vision delay the same unless given): ``flap-ros design cascade`` as a
+    sweep over the delay, the cascade's analogue of thesis Fig. 4.8c.
+
+    Returns the worst attitude and position restoring times (strokes) and the gains found.
+    """
+    from flap_ros.control.cascade_bound import CascadeLoop, cascade_bound
+
+    loop = CascadeLoop(timing, delay, delay if vision_delay is None else vision_delay,
+                       attitude_damping, position_damping)
+    r = cascade_bound(loop, slow_target_strokes=slow_target, evaluations=evaluations, restarts=restarts, seed=seed)
+    if r["worst_attitude_strokes"] is None:
+        raise ValueError(f"no PD cascade found that restores the attitude at delay {delay} strokes")
+    return {"attitude_strokes": r["worst_attitude_strokes"], "position_strokes": r["worst_position_strokes"],
+            **r["gains"], "spectral_radius": r["spectral_radius"]}

@@ -1,0 +1,234 @@
+"""``flap-ros design siso|modal``: JSON contract, figures, error handling, light import."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flap_ros.cli import main as cli
+from flap_ros.control import delayed_pd as dpd
+
+REPO = Path(__file__).resolve().parents[2]
+D_LONG = (np.array([[-4.47, 2.28, -5.99], [-0.15, -9.37, -0.69], [-10.7, 3.62, -31.2]]) * 1e-4).tolist()
+W_LONG = (np.array([[0.29, -0.45, 6.55], [7.71, 0.00, -1.24], [1.66, -7.36, 9.84]]) * 1e-4).tolist()
+BEE_ARGS = ["--frequency", "139", "--chord", "0.0041", "--uref", "10.05"]
+
+
+def _run(capsys, argv):
+    code = cli.main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _pairs_ok(poles, n=4):
+    assert len(poles) == n and all(len(p) == 2 and all(isinstance(v, float) for v in p) for p in poles)
+
+
+def test_siso_json_contract(capsys):
+    code, out, err = _run(capsys, ["design", "siso", "--damping", "0.46", "--delay", "0.96",
+                                   "--kp", "0.2964", "--lam", "1.863", "--json"])
+    assert code == 0, err
+    assert out.count("\n") == 1
+    r = json.loads(out)
+    assert set(r) == {"closed_loop", "restoring", "restoring_unconstrained", "p_only", "evaluated", "check",
+                      "input", "figures"}
+    assert set(r["closed_loop"]) == {"kp", "lam", "t_cl", "poles"}
+    assert set(r["restoring"]) == {"kp", "lam", "t_rt", "t_cl"}
+    assert set(r["restoring_unconstrained"]) == {"kp", "lam", "t_rt", "t_cl"}
+    assert set(r["p_only"]) == {"kp", "t_cl"}
+    assert set(r["evaluated"]) == {"t_cl", "t_rt", "poles", "stable"}
+    assert set(r["check"]) == {"restoring", "restoring_unconstrained"} and r["figures"] == []
+    assert r["input"] == {"damping": 0.46, "delay": 0.96, "initial": "rate", "history": "constant",
+                          "evaluated_gains": {"kp": 0.2964, "lam": 1.863}}
+    _pairs_ok(r["closed_loop"]["poles"])
+    _pairs_ok(r["evaluated"]["poles"])
+    # the numbers are the library's (stroke units)
+    cl = dpd.closed_loop_optimum(0.46, 0.96)
+    assert r["closed_loop"]["t_cl"] == pytest.approx(cl.t_cl, rel=1e-12)
+    assert r["closed_loop"]["poles"][0][0] == pytest.approx(-1 / cl.t_cl, rel=1e-9)
+    ev = dpd.evaluate(0.46, 0.96, 0.2964, 1.863)
+    assert r["evaluated"]["t_rt"] == pytest.approx(ev.t_rt, rel=1e-12)
+    assert r["restoring_unconstrained"]["t_rt"] <= r["restoring"]["t_rt"] < ev.t_rt * 1.2
+    # the verification on the exact delay equation, as --json and the table both report it
+    for key in ("restoring", "restoring_unconstrained"):
+        g = r[key]
+        t, x = dpd.simulate_delayed_pd(0.46, 0.96, g["kp"], g["lam"], 3 * g["t_rt"] + 5 * 0.96, step=0.96 / 400)
+        assert r["check"][key] == dpd.restoring_time_from_samples(t, x[:, 0])
+    code, human, err = _run(capsys, ["design", "siso", "--damping", "0.46", "--delay", "0.96",
+                                     "--kp", "0.2964", "--lam", "1.863"])
+    assert code == 0, err
+    for key in ("restoring", "restoring_unconstrained"):
+        assert f"{r['check'][key]:.4g}" in human
+
+
+def test_siso_figures_and_human_output(capsys, tmp_path):
+    rl, mp = tmp_path / "rl.png", tmp_path / "map.png"
+    code, out, err = _run(capsys, ["design", "siso", "--damping", "0.426", "--delay", "0.756",
+                                   "--plot-root-locus", str(rl), "--plot-map", str(mp)])
+    assert code == 0, err
+    for f in (rl, mp):
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 10_000
+    assert "closed-loop optimum" in out and "exact-DDE restoring time" in out
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--damping", "0.4", "--delay", "-1"], "delay"),
+    (["--damping", "0.4", "--delay", "0"], "delay"),
+    (["--damping", "nan", "--delay", "1"], "finite"),
+    (["--damping", "0.4", "--delay", "1", "--kp", "0.2"], "together"),
+], ids=["negative-delay", "zero-delay", "nan", "kp-without-lam"])
+def test_siso_bad_input(capsys, argv, msg):
+    code, out, err = _run(capsys, ["design", "siso", *argv, "--json"])
+    assert code == 2 and out == "" and msg in err
+
+
+def test_modal_json_contract(capsys, tmp_path):
+    f = tmp_path / "long.yaml"
+    f.write_text("D: " + json.dumps(D_LONG) + "\nW: " + json.dumps(W_LONG) + "\n")
+    code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(f), *BEE_ARGS, "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert {"eigenvalues", "P", "modes", "controller"} <= set(r)
+    assert len(r["modes"]) == 3
+    for m in r["modes"]:
+        assert set(m) == {"lambda", "k", "tau", "poles", "t_cl"}
+        _pairs_ok(m["poles"])
+    P, lam = np.array(r["P"]), np.array(r["eigenvalues"])
+    np.testing.assert_allclose(P @ np.array(D_LONG) @ np.linalg.inv(P), np.diag(lam), atol=1e-16)
+    ctl = r["controller"]
+    assert np.array(ctl["K_position"]).shape == (3, 3) and np.array(ctl["K_rate"]).shape == (3, 3)
+    assert ctl["state"] == ["x", "z", "chi"]
+
+
+def test_modal_separate_files_and_errors(capsys, tmp_path):
+    d, w = tmp_path / "d.json", tmp_path / "w.yaml"
+    d.write_text(json.dumps({"D": D_LONG}))
+    w.write_text("W: " + json.dumps(W_LONG) + "\n")
+    code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(d), "--effect-matrix", str(w),
+                                   *BEE_ARGS, "--delay-strokes", "2", "--json"])
+    assert code == 0, err
+    assert json.loads(out)["delay_strokes"] == 2.0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("D: [[-1.0e-4, 0.0, 0.0], [0.0, -2.0e-4, 0.0]]\n")
+    code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(bad), *BEE_ARGS, "--json"])
+    assert code == 2 and out == "" and "square" in err and str(bad) in err
+    sing = tmp_path / "singular.yaml"
+    sing.write_text("D: [[-1.0e-4, 0.0], [0.0, 0.0]]\n")
+    code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(sing), *BEE_ARGS])
+    assert code == 2 and "singular" in err
+    code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(tmp_path / "missing.yaml"),
+                                   *BEE_ARGS])
+    assert code == 2 and "missing.yaml" in err
+
+
+def test_design_cli_import_is_light():
+    code = ("import sys; import flap_ros.cli.design as m; "
+            "print(sorted(k for k in ('numpy', 'scipy', 'matplotlib', 'control') if k in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_entry_point_prints_exactly_one_json_object():
+    exe = Path(sys.executable).with_name("flap-ros")
+    if not exe.exists():
+        pytest.skip("flap-ros entry point not installed in this environment")
+    res = subprocess.run([str(exe), "design", "siso", "--damping", "0.75", "--delay", "2.5", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert len(res.stdout.splitlines()) == 1
+    assert set(json.loads(res.stdout)) == {"closed_loop", "restoring", "restoring_unconstrained", "p_only", "check",
+                                           "input", "figures"}
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
+    (["--evaluations", "0"], "--evaluations must be >= 1"),
+    (["--restarts", "0"], "--restarts must be >= 1"),
+    (["--gains", "/nonexistent/gains.yaml"], "gains.yaml"),
+    (["--feedback", "predicted", "--delay-strokes", "2"], "--feedback predicted predicts over one stroke"),
+], ids=["negative-delay", "no-evaluations", "no-restarts", "missing-gains", "predictor-needs-one-stroke"])
+def test_bound_bad_input(capsys, argv, msg):
+    code, out, err = _run(capsys, ["design", "bound", "--plant", "averaged", *argv, "--json"])
+    assert code == 2 and out == "" and msg in err
+
+
+def test_bound_json_contract(capsys):
+    """A tiny search on the averaged plant: the keys, six kicks of six DoFs, and the start included."""
+    code, out, err = _run(capsys, ["design", "bound", "--plant", "averaged", "--evaluations", "12",
+                                   "--restarts", "1", "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert set(r) >= {"restoring_strokes", "worst_fast_strokes", "worst_slow_strokes", "worst_kicked_strokes",
+                      "spectral_radius", "start_objective", "objective", "G_pos", "G_att", "settings", "plant"}
+    assert len(r["restoring_strokes"]) == 6 and all(len(v) == 6 for v in r["restoring_strokes"].values())
+    assert r["objective"] <= r["start_objective"] + 1e-12 and r["spectral_radius"] < 1
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
+    (["--vision-delay-strokes", "-2"], "--vision-delay-strokes must be >= 0"),
+    (["--attitude-damping", "nan"], "--attitude-damping must be finite"),
+    (["--axis", "roll", "--attitude-damping", "0.1"], "give it or --attitude-damping/--position-damping"),
+    (["--config", "config/bumblebee.yaml"], "--config is the insect of --axis"),
+    (["--axis", "pitch", "--config", "/nonexistent/insect.yaml"], "insect.yaml"),
+    (["--slow-target", "0"], "--slow-target must be > 0"),
+    (["--evaluations", "0"], "--evaluations must be >= 1"),
+    (["--substeps", "0"], "--substeps must be >= 1"),
+    (["--delay-strokes", "0.25"], "attitude_delay_strokes must be >= 0 strokes and a whole multiple of 1/substeps"),
+    (["--vision-delay-strokes", "0.5", "--substeps", "3"], "a whole multiple of 1/substeps = 1/3"),
+    (["--delay-strokes", "inf"], "--delay-strokes must be finite"),
+], ids=["negative-delay", "negative-vision-delay", "nan-damping", "axis-and-damping", "config-without-axis",
+                      "missing-insect", "no-slow-target",
+        "no-evaluations", "no-substeps", "delay-off-the-samples", "vision-delay-off-the-samples", "infinite-delay"])
+def test_cascade_bad_input(capsys, argv, msg):
+    code, out, err = _run(capsys, ["design", "cascade", *argv, "--json"])
+    assert code == 2 and out == "" and msg in err
+
+
+def test_cascade_unknown_timing_is_an_argparse_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["design", "cascade", "--timing", "half_stroke"])
+    assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
+def test_cascade_json_contract_and_human_output(capsys):
+    """A tiny search: the keys, both kicks with both times, the settings echoed; the human form."""
+    argv = ["design", "cascade", "--evaluations", "30", "--restarts", "1", "--seed", "2"]
+    code, out, err = _run(capsys, [*argv, "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert set(r) >= {"worst_attitude_strokes", "worst_position_strokes", "restoring_strokes", "gains",
+                      "spectral_radius", "objective", "start_objective", "evaluations", "settings"}
+    assert set(r["restoring_strokes"]) == {"attitude_rate", "position_velocity"}
+    assert all(set(v) == {"attitude", "position"} for v in r["restoring_strokes"].values())
+    assert r["settings"]["timing"] == "per_stroke" and r["settings"]["seed"] == 2
+    assert r["settings"]["attitude_delay_strokes"] == 1 and isinstance(r["settings"]["attitude_delay_strokes"], int)
+    assert r["objective"] <= r["start_objective"] and r["spectral_radius"] < 1
+    code, out, err = _run(capsys, [*argv, "--direct-only", "--timing", "continuous"])
+    assert code == 0, err
+    assert "attitude PD alone" in out and "thesis' design loop" in out and "position" not in out.split("gains")[1]
+
+
+def test_cascade_axis_takes_the_insects_damping(capsys):
+    """--axis roll: c_a and c_p from the linearised hover, per stroke (the diagonal of D and the y drag
+    times the stroke time); --axis yaw: no position loop."""
+    from flap_ros.flight.linearize import linearize
+    from flap_ros.flight.cycle import CycleAverager
+
+    L = linearize(CycleAverager.from_insect(n_samples=256))
+    code, out, err = _run(capsys, ["design", "cascade", "--axis", "roll", "--evaluations", "20", "--restarts", "1",
+                                   "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    T = r["axis"]["t_stroke"]
+    assert T == pytest.approx(1.0 / 139.0 / (0.0041 / 10.05), rel=1e-3)       # f, c_m, U_ref of Table 2.1
+    assert r["settings"]["attitude_damping"] == pytest.approx(-L["six_dof"]["D"][1][1] * T, rel=1e-9)
+    assert r["settings"]["position_damping"] == pytest.approx(-L["xy"]["day_dvy"] * T, rel=1e-9)
+    assert r["settings"]["attitude_damping"] > 0 and not r["settings"]["direct_only"]
+    code, out, err = _run(capsys, ["design", "cascade", "--axis", "yaw", "--evaluations", "20", "--restarts", "1"])
+    assert code == 0, err
+    assert "attitude PD alone with the damping of Bombus ignitus's yaw" in out
