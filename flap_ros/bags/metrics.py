@@ -85,6 +85,7 @@ import numpy as np
 from flap_ros.bags import reader as br
 from flap_ros.bags.signals import RESTORING_FRACTION, last_exceedance
 from flap_ros.core.frames import quat_to_euler_rpy
+from flap_ros.core.topics import absolute
 
 __all__ = [
     "DOFS", "DOF_UNITS", "DOF_RESOLUTION", "TOPICS", "APPLIED_PREFIX", "RESTORING_FRACTION", "PoseSeries",
@@ -97,17 +98,9 @@ __all__ = [
 DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
 #: SI unit of each DoF
 DOF_UNITS = {"x": "m", "y": "m", "z": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
-#: default topic names (msg_docs/ is the contract)
-TOPICS = {
-    "state": "/flap/state",
-    "wing_joints": "/flap/wing_joints",
-    "aero_wrench": "/flap/aero_wrench",
-    "stroke_power": "/flap/stroke_power",
-    "wing_command": "/flap/wing_command",
-    "haltere": "/flap/haltere",
-    "diagnostics": "/flap/diagnostics",
-    "clock": "/clock",
-}
+#: default topic names of what the analysis reads (:mod:`flap_ros.core.topics`, the contract)
+TOPICS = {k: absolute(k) for k in ("state", "wing_joints", "aero_wrench", "stroke_power", "wing_command", "haltere",
+                                   "diagnostics", "clock")}
 #: perturbations the physics actually applied are published under this prefix
 APPLIED_PREFIX = "/flap/applied/"
 #: the 5 % band of the restoring-time criterion (thesis section 4.5.3)

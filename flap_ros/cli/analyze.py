@@ -26,6 +26,7 @@ from pathlib import Path
 from flap_ros.bags.compare import compare_reports
 from flap_ros.bags.export import write_csv
 from flap_ros.bags.plots import DOF_DISPLAY, format_value, plot_analysis, plot_compare
+from flap_ros.core.exit_codes import EXIT_FAILED
 
 def register(subparsers) -> None:
     """Add ``analyze`` and ``compare`` to the ``flap-ros`` parser."""
@@ -125,7 +126,7 @@ def cmd_analyze(args) -> int:
     try:
         result, bag = _analyze(args.bag, args)
     except br.BagReadError as exc:
-        return fail(f"nothing readable in {args.bag if args.baseline is None else args.bag + ' or ' + args.baseline}: {exc}", 1)
+        return fail(f"nothing readable in {args.bag if args.baseline is None else args.bag + ' or ' + args.baseline}: {exc}", EXIT_FAILED)
     except ValueError as exc:
         return fail(f"--baseline {args.baseline}: {exc}" if args.baseline is not None else str(exc))
     try:
@@ -230,7 +231,7 @@ def cmd_compare(args) -> int:
         try:
             res, bag = _analyze(path, args)
         except br.BagReadError as exc:
-            return fail(f"nothing readable in {path}: {exc}", 1)
+            return fail(f"nothing readable in {path}: {exc}", EXIT_FAILED)
         bag.close()
         _say_recovery(res.report)
         results.append(res)

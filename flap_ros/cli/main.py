@@ -11,6 +11,7 @@ import argparse
 import sys
 
 from flap_ros.cli import analyze, cdam, design, linearize, play, sim, sweep, trim
+from flap_ros.core.exit_codes import EXIT_INTERRUPTED
 
 #: the subcommand groups, in the order ``--help`` lists them; each has register(subparsers)
 COMMAND_MODULES = (cdam, trim, linearize, sweep, design, analyze, play, sim)
@@ -33,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

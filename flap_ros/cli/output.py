@@ -7,6 +7,8 @@ import math
 import sys
 from typing import Any, Callable
 
+from flap_ros.core.exit_codes import EXIT_USAGE
+
 
 def _json_default(obj: Any):
     import numpy as np
@@ -43,7 +45,7 @@ def emit(result: dict, as_json: bool, human: Callable[[dict], str] | None = None
     sys.stdout.flush()
 
 
-def fail(message: str, code: int = 2) -> int:
+def fail(message: str, code: int = EXIT_USAGE) -> int:
     """Report an error on stderr and return the exit code."""
     sys.stderr.write(f"flap-ros: error: {message}\n")
     return code

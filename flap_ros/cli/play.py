@@ -10,6 +10,7 @@ import argparse
 import math
 import sys
 
+from flap_ros.core.exit_codes import EXIT_FAILED
 from flap_ros.ros.play import play_bag, select_topics
 
 
@@ -61,12 +62,12 @@ def cmd_play(args) -> int:
     try:
         bag = br.open_bag(args.bag)
     except br.BagReadError as exc:
-        return fail(f"nothing readable in {args.bag}: {exc}", 1)
+        return fail(f"nothing readable in {args.bag}: {exc}", EXIT_FAILED)
     with bag:
         if bag.recovery.warning:
             sys.stderr.write(f"flap-ros: warning: {args.bag}: {bag.recovery.warning}\n")
         if bag.message_count == 0:
-            return fail(f"nothing readable in {args.bag}: no message", 1)
+            return fail(f"nothing readable in {args.bag}: no message", EXIT_FAILED)
         topics, missing, notes = select_topics(bag, args.topics, args.clock_hz)
         if missing:
             sys.stderr.write(f"flap-ros: warning: topic(s) not in {args.bag}: {', '.join(missing)}; "

@@ -7,8 +7,9 @@
 The run itself is :func:`flap_ros.ros.sim.run_simulation`; this module parses the arguments and prints
 the summary (a table, or with ``--json`` one object with the keys ``dofs`` (as ``flap-ros analyze``),
 ``real_time_factor``, ``timeouts``, ``rejected``, ``bag`` and ``scenario``, ``strokes``, ``seed``,
-``exit``, ``reason``, ``startup_s``, ``wall_s``, ``processes``). Exit codes: 0 done; 3 the state
-diverged (the reason is printed, the bag is closed); 1 a process failed; 2 bad arguments or config.
+``exit``, ``reason``, ``startup_s``, ``wall_s``, ``processes``). Exit codes
+(:mod:`flap_ros.core.exit_codes`): 0 done; 3 the state diverged (the reason is printed, the bag is closed);
+1 a process failed; 2 bad arguments or config.
 """
 from __future__ import annotations
 

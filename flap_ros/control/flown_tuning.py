@@ -134,12 +134,13 @@ def _fly(args):
     from flap_ros.core.closed_loop import run_closed_loop
     from flap_ros.core.config import from_mapping
     from flap_ros.core.controller import ControllerGains
+    from flap_ros.core.dynamics import SL
 
     scenario, gains, strokes, insect = args
     g = from_mapping(ControllerGains, gains, source="tuned gains")
     r = run_closed_loop(scenario, gains=g, strokes=strokes, insect=insect)
     # the conversion the bags' state gets (a kick's pre/post pair is 1 ns apart there too)
-    return pose_arrays(r.t_ns / 1e9, r.x[:, 0:3], r.x[:, 3:7]), r.period_s, r.divergence is not None
+    return pose_arrays(r.t_ns / 1e9, r.x[:, SL.p], r.x[:, SL.q]), r.period_s, r.divergence is not None
 
 
 def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None = 60,

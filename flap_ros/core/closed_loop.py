@@ -33,6 +33,7 @@ import numpy as np
 
 from flap_ros.core.commands import N_COMMAND
 from flap_ros.core.controller import ControllerOutput, HierarchicalPD, load_controller_gains
+from flap_ros.core.dynamics import SL
 from flap_ros.core.lockstep import ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
 from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, quat_conj, quat_exp, quat_log,
                                   quat_mul)
@@ -153,7 +154,7 @@ class LoopController:
 
     def __init__(self, gains, insect, sensor_config: SensorConfig, enabled: bool = True):
         self.pd = HierarchicalPD.from_insect(gains, insect)
-        self.period_s = 1.0 / insect.hover_kinematics.frequency_hz
+        self.period_s = insect.period_s
         self.rate_delay_s = sensor_config.rate_delay(self.period_s)
         self.position_delay_s = sensor_config.position_delay(self.period_s)
         self.enabled = bool(enabled)
@@ -272,7 +273,7 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
                 stepper.set_wrench(ns_to_s(o.t_ns), o.a, o.b)
 
     def state_msg(t_ns, x):
-        return sensor.on_state(t_ns, x[0:3], x[3:7], x[7:10], x[10:13])
+        return sensor.on_state(t_ns, x[SL.p], x[SL.q], x[SL.v], x[SL.w])
 
     t_list, x_list, cmds, cmds_u = [0], [stepper.x.copy()], [], []
     wire = state_msg(0, stepper.x)

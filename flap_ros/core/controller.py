@@ -471,7 +471,7 @@ class HierarchicalPD:
         the period of its hover kinematics."""
         hover = insect.hover()
         return cls(gains, NondimUnits.from_morphology(insect.morphology), float(hover.phi_amplitude),
-                   p_ref_W_m, period_s=1.0 / insect.hover_kinematics.frequency_hz)
+                   p_ref_W_m, period_s=insect.period_s)
 
     def set_reference(self, p_ref_W_m) -> None:
         """Set the position to hold (world frame, m)."""

@@ -112,6 +112,8 @@ class _Slices:
     rate_R = slice(22, 25)
     angles = slice(13, 19)
     rates = slice(19, 25)
+    body = slice(0, 13)          # p, q, v, w: what /flap/state carries
+    joints = slice(13, 25)       # angles, rates: what /flap/wing_joints carries
 
 
 SL = _Slices()

@@ -456,9 +456,18 @@ class InsectParams:
     hover_trim: HoverTrimFile | None = dataclasses.field(default=None, init=False)
 
     def __post_init__(self):
+        f_m, f_k = self.morphology.flap_frequency_hz, self.hover_kinematics.frequency_hz
+        if f_k != f_m:
+            raise ValueError(f"hover_kinematics.frequency_hz ({f_k!r} Hz) differs from morphology.flap_frequency_hz "
+                             f"({f_m!r} Hz): the wingbeat has one frequency; set both to the same value")
         if self.planform.kind == "fourier_file" and self.planform.length_m is None:
             object.__setattr__(self, "planform",
                                dataclasses.replace(self.planform, length_m=self.morphology.wing_length_m))
+
+    @property
+    def period_s(self) -> float:
+        """The wingbeat (stroke) period T = 1/f, s: the one period of every loop and tool."""
+        return self.morphology.period_s
 
     @property
     def stroke_velocity_m_s(self) -> float:

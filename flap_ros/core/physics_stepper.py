@@ -243,7 +243,7 @@ class PhysicsStepper:
         from flap_ros.core.params import load_insect
         if insect is None or not hasattr(insect, "morphology"):
             insect = load_insect(insect)
-        par = params_from_insect(insect, wind=HeldSignal(3), external_wrench_B=HeldSignal(6))
+        par = params_from_insect(insect)          # its wind and wrench: the stepper's held signals
         return cls(par, initial_hover_state(par, insect), **kwargs)
 
     # ------------------------------------------------------------------ inputs
@@ -319,7 +319,7 @@ class PhysicsStepper:
         u = np.array(command, float).reshape(-1)
         if u.shape != (N_COMMAND,) or not np.all(np.isfinite(u)):
             raise ValueError(f"command must be {N_COMMAND} finite numbers, got {command!r}")
-        n, S, N, h = self.stroke, self.steps_per_stroke, self.samples_per_stroke, self.step_s
+        n, S, h = self.stroke, self.steps_per_stroke, self.step_s
         t_n = stroke_start_s(n, self.period_s) if n else 0.0
         # kicks of this stroke, by step boundary index j in [0, S)
         due: dict[int, list] = {}

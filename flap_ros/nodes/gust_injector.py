@@ -50,7 +50,7 @@ class GustInjectorNode(Node):
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         sc, insect = load_node_inputs(g("scenario"), g("insect"), seed)
-        self.T = 1.0 / insect.hover_kinematics.frequency_hz
+        self.T = insect.period_s
         self.lookahead = int(g("lookahead_strokes"))
         if self.lookahead < 1:
             raise ValueError(f"lookahead_strokes must be >= 1, got {self.lookahead}")

@@ -43,7 +43,7 @@ class HaltereNode(Node):
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         sc, insect = load_node_inputs(g("scenario"), g("insect"), seed)
-        T = 1.0 / insect.hover_kinematics.frequency_hz
+        T = insect.period_s
         cfg = sc.sensor
         self.core = LoopSensor(cfg, T, sc.seed_for("sensor"), bool(g("publish_every_sample")))
         self.sigma = cfg.rate_noise_sigma_rad_s

@@ -49,11 +49,11 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from flap_ros.core.closed_loop import sample_stamps_ns  # noqa: E402
+from flap_ros.core.dynamics import SL  # noqa: E402
+from flap_ros.core.exit_codes import EXIT_DIVERGED  # noqa: E402
 from flap_ros.core.lockstep import ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS, load_node_inputs  # noqa: E402
-
-EXIT_DIVERGED = 3
 
 
 def parse_barrier(entries) -> list[tuple[str, int, int]]:
@@ -208,12 +208,12 @@ class PhysicsNode(Node):
         x = np.asarray(x, float)
         if "state" in what:
             ps, enc = self.pub["state"], self.enc_state.encode
-            for t_ns, row in zip(st, x[:, :13].tolist()):
+            for t_ns, row in zip(st, x[:, SL.body].tolist()):
                 ps.publish(enc(t_ns, row))
         if "aux" in what:
             pj, pw = self.pub["wing_joints"], self.pub["aero_wrench"]
             ej, ew = self.enc_joints.encode, self.enc_wrench.encode
-            rows = np.concatenate([x[:, 13:25], np.asarray(tau, float)], axis=1).tolist()
+            rows = np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1).tolist()
             for t_ns, jr, wr in zip(st, rows, np.asarray(aero, float).tolist()):
                 pj.publish(ej(t_ns, jr))
                 pw.publish(ew(t_ns, wr))

@@ -54,7 +54,7 @@ class RecorderNode(Node):
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         sc, insect = load_node_inputs(g("scenario"), g("insect"), seed)
-        T = 1.0 / insect.hover_kinematics.frequency_hz
+        T = insect.period_s
         path = g("bag") or f"flap_ros_{sc.name}_{time.strftime('%Y%m%d-%H%M%S')}"
         self.writer = BagWriter(path, chunk_size_bytes=int(g("chunk_size_bytes")),
                                 custom_data={"flap_ros.scenario": sc.name, "flap_ros.scenario_file": sc.file,

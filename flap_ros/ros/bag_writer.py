@@ -38,7 +38,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 from mcap.writer import CompressionType, IndexType, Writer
@@ -485,16 +485,6 @@ class BagWriter:
     def _write_rosbag2_record(self, final: bool) -> None:
         self._writer.add_metadata(ROSBAG2_METADATA_RECORD,
                                   {"serialized_metadata": dump_yaml(self._bag_metadata(final))})
-
-
-def open_bag_writer(path: str | os.PathLike, topics: Mapping[str, str] | Iterable[tuple[str, str]] = (),
-                    **kwargs) -> BagWriter:
-    """Open a :class:`BagWriter` and register ``topics`` (``{topic: type}``) without QoS info."""
-    writer = BagWriter(path, **kwargs).open()
-    items = topics.items() if isinstance(topics, Mapping) else topics
-    for topic, type_name in items:
-        writer.add_topic(topic, type_name)
-    return writer
 
 
 def repair_bag(source: str | os.PathLike, destination: str | os.PathLike, **writer_kwargs):

@@ -19,6 +19,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from flap_ros.core.commands import COMMAND_NAMES
+from flap_ros.core.dynamics import SL
 
 __all__ = [
     "WORLD", "BODY", "WING_JOINT_NAMES", "COMMAND_NAMES", "set_time", "time_ns", "stamp_ns", "clock_msg",
@@ -82,8 +83,8 @@ def fill_state(msg: Odometry, t_ns: int, x) -> Odometry:
     p.x, p.y, p.z = float(x[0]), float(x[1]), float(x[2])
     o = msg.pose.pose.orientation
     o.w, o.x, o.y, o.z = float(x[3]), float(x[4]), float(x[5]), float(x[6])
-    _v3(msg.twist.twist.linear, x[7:10])
-    _v3(msg.twist.twist.angular, x[10:13])
+    _v3(msg.twist.twist.linear, x[SL.v])
+    _v3(msg.twist.twist.angular, x[SL.w])
     return msg
 
 
@@ -138,8 +139,8 @@ def new_wing_joints_msg() -> JointState:
 def fill_wing_joints(msg: JointState, t_ns: int, x, tau) -> JointState:
     """/flap/wing_joints: angles ``x[13:19]`` (rad), rates ``x[19:25]`` (rad/s), hinge torques (N m)."""
     set_time(msg.header.stamp, t_ns)
-    msg.position = np.asarray(x[13:19], float).tolist()
-    msg.velocity = np.asarray(x[19:25], float).tolist()
+    msg.position = np.asarray(x[SL.angles], float).tolist()
+    msg.velocity = np.asarray(x[SL.rates], float).tolist()
     msg.effort = np.asarray(tau, float).tolist()
     return msg
 

@@ -10,7 +10,7 @@ list dumped to a YAML string.
 """
 from __future__ import annotations
 
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -135,11 +135,6 @@ def rosbag2_to_qos(d: Mapping) -> QoSProfile:
             kwargs[key] = Duration() if dur.nanoseconds >= INFINITE_NS else dur
     kwargs["avoid_ros_namespace_conventions"] = bool(d.get("avoid_ros_namespace_conventions", False))
     return QoSProfile(**kwargs)
-
-
-def offered_profiles(endpoint_infos: Iterable) -> list[dict]:
-    """rosbag2 dicts of the publishers' offered QoS (``node.get_publishers_info_by_topic(topic)``)."""
-    return [qos_to_rosbag2(info.qos_profile) for info in endpoint_infos]
 
 
 def adapt_request_to_offers(offers: Sequence[QoSProfile | Mapping], depth: int = 1000) -> QoSProfile:

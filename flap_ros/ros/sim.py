@@ -19,10 +19,10 @@ What it does (:func:`run_simulation`):
    start-up, as the physics measured it), the lockstep timeouts, the rejected perturbations and the
    bag path.
 
-``--json`` prints one object with the keys ``dofs`` (as ``flap-ros analyze``), ``real_time_factor``,
-``timeouts``, ``rejected``, ``bag`` (and ``scenario``, ``strokes``, ``seed``, ``exit``, ``reason``,
-``startup_s``, ``wall_s``, ``processes``). Exit codes: 0 done; 3 the state diverged (the reason is
-printed, the bag is closed); 1 a process failed; 2 bad arguments or config.
+The report (:attr:`SimResult.report`) has the keys ``dofs`` (as ``flap-ros analyze``),
+``real_time_factor``, ``timeouts``, ``rejected``, ``bag``, ``scenario``, ``strokes``, ``seed``, ``exit``,
+``reason``, ``startup_s``, ``wall_s``, ``processes``; the exit code is one of
+:mod:`flap_ros.core.exit_codes` (0 done, 3 the state diverged, 1 a process failed).
 
 No rclpy import here: it only starts processes and reads the bag.
 """
@@ -36,16 +36,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-__all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES", "EXIT_DIVERGED"]
+from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED
+
+__all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
 
 #: start order (physics last: it owns the start barrier)
 NODES = ("recorder", "haltere", "controller", "gust_injector", "physics")
-EXIT_DIVERGED = 3
 
 
 def barrier_entries() -> list[str]:
     """``topic:publishers:subscribers`` for physics' start barrier: every endpoint of the contract."""
-    from flap_ros.ros.node_topics import NODE_TOPICS, TOPICS
+    from flap_ros.core.topics import NODE_TOPICS, TOPICS
 
     pubs: dict[str, int] = {}
     subs: dict[str, int] = {}
@@ -204,7 +205,7 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
             time.sleep(0.05)
         if phys.running:
             reason = f"physics still running after {timeout_s:.0f} s (wall-clock limit of the run)"
-            exit_code = 1
+            exit_code = EXIT_FAILED
         # the recorder closes the bag by itself once it has seen physics' final diagnostic
         rec = procs["recorder"]
         end = time.monotonic() + 15.0
@@ -218,12 +219,12 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     if phys_rc == EXIT_DIVERGED:
         exit_code = EXIT_DIVERGED
     elif phys_rc not in (0, None) and not exit_code:
-        exit_code = 1
+        exit_code = EXIT_FAILED
         reason = f"physics exited with {phys_rc}: " + _tail(logs / "physics.stderr.log")
     rec_summary = _last_json_line(logs / "recorder.stdout.log")
     if rec_summary is None and not reason:
         reason = "the recorder did not report (see " + str(logs / "recorder.stderr.log") + ")"
-        exit_code = exit_code or 1
+        exit_code = exit_code or EXIT_FAILED
     if summarize and (bag_path / "metadata.yaml").exists():
         s = summarize_bag(bag_path, scenario=sc.file)
         fin = s["finished"] or {}

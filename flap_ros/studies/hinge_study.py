@@ -528,7 +528,8 @@ def _vertical(x, wrench_B):
     """World-vertical component (n,) of the aerodynamic force, N, from body-frame wrenches (n, 6) and the
     attitude quaternion of each sample (states (n, 25))."""
     from flap_ros.core import frames
-    R = frames.quat_to_R(x[:, 3:7] / np.linalg.norm(x[:, 3:7], axis=1, keepdims=True))
+    from flap_ros.core.dynamics import SL
+    R = frames.quat_to_R(x[:, SL.q] / np.linalg.norm(x[:, SL.q], axis=1, keepdims=True))
     return np.einsum("nij,nj->ni", R, wrench_B[:, :3])[:, 2]
 
 

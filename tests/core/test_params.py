@@ -319,3 +319,14 @@ def test_yaml_1_2_exponent_floats_are_numbers(tmp_path):
     p = tmp_path / "n.yaml"
     p.write_text("a: 1e-3\nb: 2.5E+4\nc: 7\nd: -3e2\ne: word\n")
     assert load_yaml(p) == {"a": 0.001, "b": 25000.0, "c": 7, "d": -300.0, "e": "word"}
+
+
+def test_one_wingbeat_frequency(tmp_path, shipped_data):
+    """The morphology's f and the hover kinematics' f are one quantity: a file that gives two is refused,
+    naming both keys; the period every loop uses is 1/f."""
+    p = write(tmp_path, mutated(shipped_data, "hover_kinematics.frequency_hz", 140.0))
+    with pytest.raises(ConfigError) as e:
+        load_insect(p)
+    assert "hover_kinematics.frequency_hz" in str(e.value) and "morphology.flap_frequency_hz" in str(e.value)
+    ins = load_insect()
+    assert ins.period_s == 1.0 / ins.morphology.flap_frequency_hz == ins.hover().period_s

@@ -151,7 +151,7 @@ def test_installed_nodes_run_under_a_namespace_and_publish(sourced, ros_node, tm
     readings, the gust injector the clock; the recorder writes every /test/flap topic into its bag."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from flap_ros.ros.node_topics import TOPIC_TYPES
+    from flap_ros.core.topics import TOPIC_TYPES
     from flap_ros.ros.raw_recorder import message_class
 
     prefix = sourced["prefix"]

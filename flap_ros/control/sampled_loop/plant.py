@@ -9,6 +9,7 @@ import numpy as np
 import scipy.linalg
 
 from flap_ros.core import frames as F
+from flap_ros.core.dynamics import SL
 
 
 STATES = ("x", "y", "z", "theta_x", "theta_y", "theta_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")
@@ -199,25 +200,25 @@ def identified_stroke_map(insect=None, reference_stroke: int = 60, samples_per_s
     m = insect.morphology
     L, U = float(m.mean_chord_m), float(m.reference_velocity_m_s)
     Tu = L / U
-    q0 = x_ref[3:7]
+    q0 = x_ref[SL.q]
     R0 = Fr.quat_to_R(q0)
 
     def full(ds):
         x = x_ref.copy()
-        x[0:3] += ds[0:3] * L
+        x[SL.p] += ds[0:3] * L
         q = quat_mul(q0, quat_exp(ds[3:6]))
-        x[3:7] = q
-        vW = R0 @ x_ref[7:10] + ds[6:9] * U
-        x[7:10] = Fr.quat_to_R(q).T @ vW
-        x[10:13] = x_ref[10:13] + ds[9:12] / Tu
+        x[SL.q] = q
+        vW = R0 @ x_ref[SL.v] + ds[6:9] * U
+        x[SL.v] = Fr.quat_to_R(q).T @ vW
+        x[SL.w] = x_ref[SL.w] + ds[9:12] / Tu
         return x
 
     def reduced(xs, xb):
         out = np.zeros(12)
         out[0:3] = (xs[0:3] - xb[0:3]) / L
-        out[3:6] = quat_log(quat_mul(quat_conj(xb[3:7]), xs[3:7]))
-        out[6:9] = (Fr.quat_to_R(xs[3:7]) @ xs[7:10] - Fr.quat_to_R(xb[3:7]) @ xb[7:10]) / U
-        out[9:12] = (xs[10:13] - xb[10:13]) * Tu
+        out[3:6] = quat_log(quat_mul(quat_conj(xb[SL.q]), xs[SL.q]))
+        out[6:9] = (Fr.quat_to_R(xs[SL.q]) @ xs[SL.v] - Fr.quat_to_R(xb[SL.q]) @ xb[SL.v]) / U
+        out[9:12] = (xs[SL.w] - xb[SL.w]) * Tu
         return out
 
     def one_stroke(x0, u, u_prev):

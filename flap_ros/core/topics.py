@@ -1,12 +1,13 @@
-"""Topic names, types and who publishes/subscribes what (``msg_docs/README.md``); no ROS import.
+"""The topic contract: names, types and who publishes/subscribes what (``msg_docs/README.md``); no ROS import.
 
 Names are relative (``flap/state``) so that ``-r __ns:=/x`` moves a whole graph; ``/clock`` is global.
 Used by the nodes (through :mod:`flap_ros.ros.node_common`), by ``flap-ros sim`` (the start barrier)
-and by the tests (the launch file, the contract).
+by the bag analysis (the default names, :data:`flap_ros.bags.metrics.TOPICS`) and by the tests (the launch
+file, the contract).
 """
 from __future__ import annotations
 
-__all__ = ["TOPICS", "TOPIC_TYPES", "NODE_TOPICS"]
+__all__ = ["TOPICS", "TOPIC_TYPES", "NODE_TOPICS", "absolute"]
 
 #: contract topic -> relative name
 TOPICS = {
@@ -68,3 +69,13 @@ NODE_TOPICS = {
                       "sub": ["clock", "inject_velocity_kick", "inject_wind", "inject_wrench"]},
     "recorder": {"pub": [], "sub": [k for k in TOPICS]},
 }
+
+
+def absolute(key: str, namespace: str = "") -> str:
+    """The full name of contract topic ``key`` in ``namespace`` (``/clock`` stays global):
+    ``absolute("state") == "/flap/state"``, ``absolute("state", "/bee1") == "/bee1/flap/state"``."""
+    name = TOPICS[key]
+    if name.startswith("/"):
+        return name
+    ns = namespace.rstrip("/")
+    return f"{ns}/{name}" if ns else f"/{name}"
