@@ -792,9 +792,11 @@ def diagnostic_events(bag: br.Bag, topic: str = TOPICS["diagnostics"], period_s:
     -------
     dict
         ``{"timeouts", "rejected", "late_commands", "late_perturbations", "divergence": [records],
-        "run": [records of the run start/finish], "other_warnings": int}``
+        "run": [records of the run start/finish], "sensor": [the haltere's declarations of its delays],
+        "config_warnings": [design mismatches the controller noted], "other_warnings": int}``
     """
-    out = {k: [] for k in ("timeouts", "rejected", "late_commands", "late_perturbations", "divergence", "run")}
+    out = {k: [] for k in ("timeouts", "rejected", "late_commands", "late_perturbations", "divergence", "run",
+                           "sensor", "config_warnings")}
     other = 0
     for r in br.diagnostics(bag, topic):
         v = r["values"]
@@ -820,6 +822,10 @@ def diagnostic_events(bag: br.Bag, topic: str = TOPICS["diagnostics"], period_s:
                 out["divergence"].append(rec)
             elif kind == "run":
                 out["run"].append(rec)
+            elif kind == "sensor":
+                out["sensor"].append(rec)
+            elif kind == "config" and r["level"] >= 1:
+                out["config_warnings"].append(rec)
             elif r["level"] >= 1:
                 other += 1
             continue
@@ -976,8 +982,12 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
     if tp["diagnostics"] not in unusable:
         ev = diagnostic_events(bag, tp["diagnostics"], T)
         report["timeouts"], report["rejected"] = ev["timeouts"], ev["rejected"]
-        for key in ("late_commands", "late_perturbations", "divergence"):
+        for key in ("late_commands", "late_perturbations", "divergence", "config_warnings"):
             report[key] = ev[key]
+        if ev["sensor"]:
+            v = ev["sensor"][0]["values"]
+            report["sensor_delays"] = {k: float(v[k]) for k in ("rate_delay_s", "position_delay_s", "rate_delay_strokes",
+                                                                  "position_delay_strokes") if k in v}
         report["other_warnings"] = ev["other_warnings"]
     else:
         omitted["timeouts"] = omitted["rejected"] = why(tp["diagnostics"])

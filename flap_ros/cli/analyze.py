@@ -198,8 +198,12 @@ def format_analysis(r: dict) -> str:
         lines.append(f"rejected perturbations: {len(r['rejected'])}"
                      + "".join(f"\n  t={e['t_s']:.4f} s: {e['message'] or e['name']}" for e in r["rejected"][:10])
                      + ("\n  ..." if len(r["rejected"]) > 10 else ""))
+    if r.get("sensor_delays"):
+        d = r["sensor_delays"]
+        lines.append(f"sensor delays (declared by the haltere): rate {format_value(d.get('rate_delay_strokes'), '{:.4g}')}"
+                     f" strokes, position {format_value(d.get('position_delay_strokes'), '{:.4g}')} strokes")
     for key, what in (("late_commands", "late wing commands"), ("late_perturbations", "perturbations applied late"),
-                      ("divergence", "DIVERGENCE")):
+                      ("config_warnings", "design mismatches"), ("divergence", "DIVERGENCE")):
         if r.get(key):
             lines.append(f"{what}: {len(r[key])}" + "".join(f"\n  t={e['t_s']:.4f} s: {e['message'] or e['name']}"
                                                          for e in r[key][:5]))

@@ -99,15 +99,11 @@ def _with_sensor(sc, sensor: Mapping | None):
     given in strokes replaces the scenario's in seconds, and the other way round."""
     if not sensor:
         return sc
+    from flap_ros.core import durations
     from flap_ros.core.config import from_mapping
     from flap_ros.core.sensor import SensorConfig
 
-    merged = dataclasses.asdict(sc.sensor)
-    for key in sensor:
-        for a, b in (("_strokes", "_s"), ("_s", "_strokes")):
-            if key.endswith("_delay" + a):
-                merged.pop(key[: -len(a)] + b, None)
-    merged.update(sensor)
+    merged = durations.override(dataclasses.asdict(sc.sensor), sensor)
     return dataclasses.replace(sc, sensor=from_mapping(SensorConfig, merged, source="sensor overrides",
                                                        prefix="sensor"))
 

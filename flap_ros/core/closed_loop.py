@@ -12,7 +12,8 @@ The ROS nodes (``flap_ros/nodes``) only convert messages and call the classes he
 - :class:`flap_ros.core.physics_stepper.PhysicsStepper` (physics node) and
   :class:`flap_ros.core.perturbation_player.PerturbationPlayer` (gust injector).
 
-:func:`run_closed_loop` runs the same objects in the order the lockstep enforces, with times passed
+:func:`run_closed_loop` runs the same objects in the order the lockstep enforces, through the physics'
+:class:`~flap_ros.core.lockstep.LockstepGate`, with times passed
 through integer nanoseconds exactly as in the messages, so a ROS run and this function give
 bit-identical states: the determinism test compares them.
 
@@ -34,7 +35,7 @@ import numpy as np
 from flap_ros.core.commands import N_COMMAND
 from flap_ros.core.controller import ControllerOutput, HierarchicalPD, load_controller_gains
 from flap_ros.core.dynamics import SL
-from flap_ros.core.lockstep import ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
+from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
 from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, quat_conj, quat_exp, quat_log,
                                   quat_mul)
 
@@ -108,6 +109,14 @@ class LoopSensor:
         self.sensor: HaltereSensor | None = None
         self.last_ns: int | None = None
 
+    def declaration(self) -> dict:
+        """What the sensor declares at start-up (the haltere node's ``sensor`` diagnostic): the delays it
+        applies, in seconds and strokes (``rate_delay_s``, ``position_delay_s``, ``rate_delay_strokes``,
+        ``position_delay_strokes``)."""
+        rate, pos = self.config.rate_delay(self.period_s), self.config.position_delay(self.period_s)
+        return {"rate_delay_s": rate, "position_delay_s": pos, "rate_delay_strokes": rate / self.period_s,
+                "position_delay_strokes": pos / self.period_s}
+
     def on_state(self, t_ns: int, p_W, q_WB, v_B, w_B) -> WireReading | None:
         """Take one true state sample (stamp ns; position m, quaternion (w, x, y, z), body velocity
         m/s, body rate rad/s); return the reading to publish, or None.
@@ -146,21 +155,37 @@ class LoopController:
     ----------
     gains : ControllerGains
     insect : InsectParams
-    sensor_config : SensorConfig
-        Only for the delays the reading reports (the controller notes a mismatch with its design).
     enabled : bool
         False: every command is zero (the open-loop runs of a scenario with ``controller.enabled: false``).
+
+    The delays of the readings are the ones the sensor declares (:meth:`declare_sensor`, from
+    :meth:`LoopSensor.declaration`; the haltere node publishes it on ``/flap/diagnostics``): the controller
+    compares them with its gains' design delays and notes a mismatch (:meth:`new_notes`).
     """
 
-    def __init__(self, gains, insect, sensor_config: SensorConfig, enabled: bool = True):
+    def __init__(self, gains, insect, enabled: bool = True):
         self.pd = HierarchicalPD.from_insect(gains, insect)
         self.period_s = insect.period_s
-        self.rate_delay_s = sensor_config.rate_delay(self.period_s)
-        self.position_delay_s = sensor_config.position_delay(self.period_s)
+        self.rate_delay_s = math.nan
+        self.position_delay_s = math.nan
+        self.declared = False
+        self.undeclared_noted = False
         self.enabled = bool(enabled)
         self.q_WB0: np.ndarray | None = None
         self.reference_t_ns: int | None = None
         self.n_notes = 0
+
+    def declare_sensor(self, declaration) -> None:
+        """The sensor's declaration (``rate_delay_s``, ``position_delay_s``): its delays are checked against
+        the gains (once; a later declaration that differs is noted as well)."""
+        rate, pos = float(declaration["rate_delay_s"]), float(declaration["position_delay_s"])
+        if self.declared:
+            if (rate, pos) != (self.rate_delay_s, self.position_delay_s):
+                self.pd.notes.append(f"the sensor declared other delays ({rate:g} s, {pos:g} s) after "
+                                     f"({self.rate_delay_s:g} s, {self.position_delay_s:g} s)")
+            return
+        self.rate_delay_s, self.position_delay_s, self.declared = rate, pos, True
+        self.pd.check_sensor_delays(rate, pos)
 
     def reading(self, w: WireReading) -> SensorReading:
         """The controller's reading from a wire reading (the first one sets ``q_WB0`` and the reference position)."""
@@ -176,6 +201,10 @@ class LoopController:
 
     def on_reading(self, stroke: int, w: WireReading) -> ControllerOutput:
         """Command for ``stroke`` from its reading (stamped at the stroke's start)."""
+        if not self.declared and stroke >= 1 and not self.undeclared_noted:
+            self.undeclared_noted = True            # (the declaration comes with the first reading, on its own topic)
+            self.pd.notes.append("the sensor has not declared its delays: they are not checked against the "
+                                 "gains' design delays until it does")
         r = self.reading(w)
         if not self.enabled:
             z = np.zeros(N_COMMAND)
@@ -213,6 +242,9 @@ class ClosedLoopResult:
     commands_unlimited : (K, 5)
     divergence : Divergence or None
     period_s : float
+    notes : tuple of str
+        The controller's notes (a sensor delay that differs from the gains' design), as the controller node
+        publishes them on ``/flap/diagnostics``.
     """
 
     t_ns: np.ndarray
@@ -221,6 +253,7 @@ class ClosedLoopResult:
     commands_unlimited: np.ndarray
     divergence: object
     period_s: float
+    notes: tuple = ()
 
 
 def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = None, insect=None,
@@ -261,7 +294,8 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"))
     if gains is None:
         gains = load_controller_gains(scenario.gains_path())
-    ctrl = LoopController(gains, insect, scenario.sensor, scenario.controller.enabled)
+    ctrl = LoopController(gains, insect, scenario.controller.enabled)
+    ctrl.declare_sensor(sensor.declaration())           # the haltere node's start-up diagnostic
 
     def deliver(outs):
         for o in outs:
@@ -275,6 +309,7 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     def state_msg(t_ns, x):
         return sensor.on_state(t_ns, x[SL.p], x[SL.q], x[SL.v], x[SL.w])
 
+    gate = LockstepGate(T, N_COMMAND, wait_for_injector=False)     # the injector's horizon: advance() above
     t_list, x_list, cmds, cmds_u = [0], [stepper.x.copy()], [], []
     wire = state_msg(0, stepper.x)
     div = None
@@ -283,9 +318,12 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         out = ctrl.on_reading(n, wire)
         cmds.append(out.command)
         cmds_u.append(out.command_unlimited)
+        gate.offer_command(stroke_stamp_ns(n, T), out.command)
+        u, _missing = gate.take(n)
         try:
-            res = stepper.integrate_stroke(out.command)
+            res = stepper.integrate_stroke(u)
         except Divergence as exc:
+            gate.stop(exc)
             div = exc
             if exc.partial is not None:
                 for t, x in zip(exc.partial.t_s, exc.partial.x):     # stamps of a cut stroke: round(t * 1e9)
@@ -300,4 +338,4 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
             if w is not None:
                 wire = w
     return ClosedLoopResult(np.array(t_list, dtype=np.int64), np.array(x_list), np.array(cmds).reshape(-1, N_COMMAND),
-                            np.array(cmds_u).reshape(-1, N_COMMAND), div, T)
+                            np.array(cmds_u).reshape(-1, N_COMMAND), div, T, tuple(ctrl.pd.notes))

@@ -481,22 +481,30 @@ class HierarchicalPD:
         self.p_ref_W_m = p
 
     def _check_delays(self, reading) -> None:
+        self.check_sensor_delays(reading.rate_delay_s, reading.position_delay_s)
+
+    def check_sensor_delays(self, rate_delay_s: float, position_delay_s: float) -> list[str]:
+        """Compare the delays the sensor applies (s) with the ones the gains were designed for; notes a
+        mismatch (:attr:`notes`, returned too). Called once: by the first update, or before it with the
+        delays the sensor declares (the controller node's ``/flap/diagnostics``)."""
         self._checked_delays = True
+        before = len(self.notes)
         if self.period_s is None:
-            return
+            return []
         design = self.gains.direct.delay_strokes * self.period_s
-        for what, d in (("rate", reading.rate_delay_s), ("position", reading.position_delay_s)):
+        for what, d in (("rate", rate_delay_s), ("position", position_delay_s)):
             if abs(d - design) > 1e-9 * self.period_s:
                 self.notes.append(f"sensor {what} delay {d / self.period_s:.3g} strokes differs from the "
                                   f"{self.gains.direct.delay_strokes:.3g} strokes the gains were designed for")
         ind = self.gains.indirect
         if ind is not None:
-            want = INDIRECT_ATTITUDE_LATENCY_STROKES + reading.position_delay_s / self.period_s
+            want = INDIRECT_ATTITUDE_LATENCY_STROKES + position_delay_s / self.period_s
             if abs(ind.latency_strokes - want) > 1e-6:
                 self.notes.append(
                     f"indirect gains designed for a latency of {ind.latency_strokes:.3g} strokes; the loop's is "
                     f"about {INDIRECT_ATTITUDE_LATENCY_STROKES:g} (attitude response, eq. 5.30-5.31) + "
-                    f"{reading.position_delay_s / self.period_s:.3g} (vision delay) = {want:.3g} strokes")
+                    f"{position_delay_s / self.period_s:.3g} (vision delay) = {want:.3g} strokes")
+        return self.notes[before:]
 
     def _hold(self, reason: str, stroke) -> ControllerOutput:
         n = len(self.layout.states)

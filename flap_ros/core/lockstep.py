@@ -1,4 +1,4 @@
-r"""Time base of the lockstep loop and zero-order-hold signals keyed to sim time.
+r"""The lockstep loop's time base and policy: stroke stamps, held signals, the gate and the reading pairer.
 
 The ROS nodes exchange one set of messages per wing stroke (``msg_docs/``). Stroke ``n`` spans
 ``[n T, (n+1) T)``; its boundary is stamped ``round(n T * 1e9)`` nanoseconds
@@ -12,6 +12,11 @@ wrench``: the value at ``t`` is that of the sample with the largest stamp ``<= t
 the one added last), zero before the first sample. It is a callable of time, so it can be handed to
 the dynamics as a spatially uniform wind field or as an external wrench.
 
+:class:`LockstepGate` is the physics' policy (readiness of a stroke, a timeout keeps the last command, late
+and off-boundary commands refused, the run's statistics) and :class:`StrokePairer` the controller's (the
+haltere and vision readings of one stroke boundary paired): the nodes only convert messages and call them,
+and the in-process loop (:func:`flap_ros.core.closed_loop.run_closed_loop`) calls the same code.
+
 Pure Python + numpy; no ROS import.
 """
 from __future__ import annotations
@@ -21,7 +26,8 @@ import math
 
 import numpy as np
 
-__all__ = ["stroke_stamp_ns", "stroke_of_stamp", "stroke_start_s", "s_to_ns", "ns_to_s", "HeldSignal"]
+__all__ = ["stroke_stamp_ns", "stroke_of_stamp", "stroke_start_s", "s_to_ns", "ns_to_s", "HeldSignal", "LockstepGate",
+           "StrokePairer"]
 
 
 def s_to_ns(t_s: float) -> int:
@@ -126,3 +132,113 @@ class HeldSignal:
         if i > 0:
             del self._t[:i]
             del self._v[:i]
+
+
+class LockstepGate:
+    """The physics side of the lockstep: which wing command each stroke is flown with.
+
+    Stroke ``n`` is ready when the command stamped ``n T`` has arrived and, with ``wait_for_injector``,
+    the injector has promised its perturbations up to ``(n + 2) T`` (its horizon). A command stamped
+    off a stroke boundary, or for a stroke already flown (late), is refused with the reason. When the
+    wait for a stroke times out, :meth:`take` keeps the last command (the command of that stroke if it
+    came without the horizon) and counts a timeout. The physics node and the in-process loop
+    (:func:`flap_ros.core.closed_loop.run_closed_loop`) both go through this gate, so their policy
+    cannot drift apart.
+
+    Parameters
+    ----------
+    period_s : float
+        Stroke period T, s.
+    n_command : int
+        Entries of a command.
+    wait_for_injector : bool
+        Whether a stroke also waits for the injector's horizon.
+    """
+
+    def __init__(self, period_s: float, n_command: int, wait_for_injector: bool = True):
+        self.period_s = float(period_s)
+        self.wait_for_injector = bool(wait_for_injector)
+        self.commands: dict[int, np.ndarray] = {}
+        self.horizon_ns = 0
+        self.u = np.zeros(int(n_command))
+        self.next_stroke = 0
+        self.timeouts = 0
+        self.late_commands = 0
+        self.divergence = None
+
+    def offer_command(self, t_ns: int, u) -> str | None:
+        """A command stamped ``t_ns``: None when accepted, else why it is ignored."""
+        n = stroke_of_stamp(t_ns, self.period_s)
+        if n is None:
+            return f"wing_command stamp {int(t_ns)} ns is not a stroke boundary"
+        if n < self.next_stroke:
+            self.late_commands += 1
+            return f"late command for stroke {n} ignored (stroke {self.next_stroke} is next)"
+        self.commands[n] = np.asarray(u, float)
+        return None
+
+    def offer_horizon(self, t_ns: int) -> None:
+        """The injector promised every perturbation stamped before ``t_ns``."""
+        self.horizon_ns = max(self.horizon_ns, int(t_ns))
+
+    def missing(self, n: int) -> list[str]:
+        """What stroke ``n`` still waits for (``wing_command``, ``horizon``); empty when ready."""
+        out = [] if n in self.commands else ["wing_command"]
+        if self.wait_for_injector and self.horizon_ns < stroke_stamp_ns(n + 2, self.period_s):
+            out.append("horizon")
+        return out
+
+    def ready(self, n: int) -> bool:
+        return not self.missing(n)
+
+    def take(self, n: int) -> tuple[np.ndarray, list[str]]:
+        """The command stroke ``n`` is flown with, and what was missing (a timeout when not empty)."""
+        missing = self.missing(n)
+        if n in self.commands:
+            self.u = self.commands.pop(n)
+        if missing:
+            self.timeouts += 1
+        for k in [k for k in self.commands if k <= n]:
+            del self.commands[k]
+        self.next_stroke = n + 1
+        return self.u, missing
+
+    def stop(self, divergence) -> None:
+        """The run ended early (a :class:`flap_ros.core.physics_stepper.Divergence`)."""
+        self.divergence = divergence
+
+    def statistics(self) -> dict:
+        """``strokes`` flown, ``timeouts``, ``late_commands``, ``diverged``."""
+        return {"strokes": self.next_stroke, "timeouts": self.timeouts, "late_commands": self.late_commands,
+                "diverged": self.divergence is not None}
+
+
+class StrokePairer:
+    """The controller side: pair the readings of several channels (haltere, vision) by stroke boundary.
+
+    A reading stamped off a stroke boundary, or for a stroke already paired, is dropped; when every
+    channel has a reading with the same boundary stamp, :meth:`offer` returns the stroke, the stamp and
+    the readings, and everything older is forgotten.
+    """
+
+    def __init__(self, period_s: float, channels=("haltere", "vision")):
+        self.period_s = float(period_s)
+        self.channels = tuple(channels)
+        self.pending: dict[str, dict[int, object]] = {c: {} for c in self.channels}
+        self.last_stroke = -1
+
+    def offer(self, channel: str, t_ns: int, reading):
+        """``(stroke, t_ns, {channel: reading})`` once the stroke is complete, else None."""
+        n = stroke_of_stamp(t_ns, self.period_s)
+        if n is None or n <= self.last_stroke:
+            return None
+        t_ns = int(t_ns)
+        self.pending[channel][t_ns] = reading
+        if not all(t_ns in self.pending[c] for c in self.channels):
+            return None
+        got = {c: self.pending[c].pop(t_ns) for c in self.channels}
+        for d in self.pending.values():
+            for k in [k for k in d if k <= t_ns]:
+                del d[k]
+        self.last_stroke = n
+        return n, t_ns, got

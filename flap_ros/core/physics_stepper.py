@@ -246,6 +246,19 @@ class PhysicsStepper:
         par = params_from_insect(insect)          # its wind and wrench: the stepper's held signals
         return cls(par, initial_hover_state(par, insect), **kwargs)
 
+    def initial_loads(self) -> tuple[np.ndarray, np.ndarray]:
+        """Hinge torques (N m) and aerodynamic wrench (body frame, N and N m) at t = 0: one evaluation of
+        the compiled dynamics (which compiles or loads its kernels)."""
+        from flap_ros.core.dynamics_fast import DIAG_LAYOUT
+
+        _, d = self.fd.evaluate(0.0, self.x, np.zeros(N_COMMAND))
+        return d[DIAG_LAYOUT["tau"]].copy(), d[DIAG_LAYOUT["aero_wrench_B"]].copy()
+
+    def warm_up(self) -> None:
+        """Run the compiled integrator once on two steps (result unused, the state untouched), so that the
+        first stroke of a run does not pay for compilation."""
+        self.fd.integrate(self.x.copy(), 0.0, 2, [np.zeros(N_COMMAND), np.zeros(N_COMMAND)])
+
     # ------------------------------------------------------------------ inputs
     @property
     def t_s(self) -> float:

@@ -53,7 +53,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from flap_ros.core import gusts
+from flap_ros.core import durations, gusts
 from flap_ros.core.config import ConfigError, field_spec, from_mapping, load_yaml
 from flap_ros.core.paths import config_dirs
 from flap_ros.core.sensor import SensorConfig
@@ -70,19 +70,15 @@ BUMBLEBEE_PERIOD_S = 1.0 / 139.0
 Vec3 = tuple[float, float, float]
 
 
-def _pair(a_name: str, a, b_name: str, b, required: bool) -> None:
-    if a is not None and b is not None:
-        raise ConfigError("", "", f"give at most one of {a_name} and {b_name}")
-    if required and a is None and b is None:
-        raise ConfigError("", "", f"missing time: give {a_name} or {b_name}")
+def _pair(a_name: str, a, b_name: str, b, required: bool, what: str = "time") -> None:
+    try:
+        durations.check_pair(a_name, a, b_name, b, required=required, what=what)
+    except ValueError as exc:
+        raise ConfigError("", "", str(exc)) from None
 
 
 def _time(strokes, seconds, period_s: float, default: float | None = None) -> float | None:
-    if strokes is not None:
-        return float(strokes) * period_s
-    if seconds is not None:
-        return float(seconds)
-    return default
+    return durations.seconds(strokes, seconds, period_s, default_s=default)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -161,9 +157,7 @@ class StepWindEvent(_At):
 
 def _check_duration(event) -> None:
     """Exactly one of ``duration_strokes`` / ``duration_s`` (events with a duration)."""
-    if event.duration_strokes is None and event.duration_s is None:
-        raise ConfigError("", "", "missing duration: give duration_strokes or duration_s")
-    _pair("duration_strokes", event.duration_strokes, "duration_s", event.duration_s, True)
+    _pair("duration_strokes", event.duration_strokes, "duration_s", event.duration_s, True, "duration")
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Gust1CosEvent(_At):

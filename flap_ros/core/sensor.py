@@ -93,6 +93,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from flap_ros.core import durations
 from flap_ros.core.config import field_spec, load_config
 
 __all__ = [
@@ -173,14 +174,6 @@ def _vec3(name: str, v, nonnegative: bool = False) -> None:
         raise ValueError(f"{name} must be >= 0, got {list(v)}")
 
 
-def _delay(name_strokes: str, strokes, name_s: str, seconds) -> None:
-    if strokes is not None and seconds is not None:
-        raise ValueError(f"give at most one of {name_strokes} and {name_s} (got both)")
-    for n, v in ((name_strokes, strokes), (name_s, seconds)):
-        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise ValueError(f"{n} must be a finite number >= 0, got {v!r}")
-
-
 @dataclasses.dataclass(frozen=True)
 class SensorConfig:
     """Configuration of :class:`HaltereSensor` (strict YAML: :func:`load_sensor_config`).
@@ -230,8 +223,9 @@ class SensorConfig:
 
     def validate(self) -> None:
         """Raise ValueError naming the field on a negative, non-finite or doubly given value."""
-        _delay("rate_delay_strokes", self.rate_delay_strokes, "rate_delay_s", self.rate_delay_s)
-        _delay("position_delay_strokes", self.position_delay_strokes, "position_delay_s", self.position_delay_s)
+        durations.check_pair("rate_delay_strokes", self.rate_delay_strokes, "rate_delay_s", self.rate_delay_s)
+        durations.check_pair("position_delay_strokes", self.position_delay_strokes, "position_delay_s",
+                             self.position_delay_s)
         _vec3("rate_noise_sigma_rad_s", self.rate_noise_sigma_rad_s, nonnegative=True)
         _vec3("rate_bias_rad_s", self.rate_bias_rad_s)
         _vec3("rate_bias_walk_rad_s_per_sqrt_s", self.rate_bias_walk_rad_s_per_sqrt_s, nonnegative=True)
@@ -243,18 +237,12 @@ class SensorConfig:
 
     def rate_delay(self, period_s: float) -> float:
         """Rate delay in seconds for stroke period ``period_s`` (s)."""
-        if self.rate_delay_s is not None:
-            return float(self.rate_delay_s)
-        n = self.DEFAULT_RATE_DELAY_STROKES if self.rate_delay_strokes is None else self.rate_delay_strokes
-        return float(n) * float(period_s)
+        return durations.seconds(self.rate_delay_strokes, self.rate_delay_s, period_s, self.DEFAULT_RATE_DELAY_STROKES)
 
     def position_delay(self, period_s: float) -> float:
         """Position/velocity delay in seconds for stroke period ``period_s`` (s)."""
-        if self.position_delay_s is not None:
-            return float(self.position_delay_s)
-        n = (self.DEFAULT_POSITION_DELAY_STROKES if self.position_delay_strokes is None
-             else self.position_delay_strokes)
-        return float(n) * float(period_s)
+        return durations.seconds(self.position_delay_strokes, self.position_delay_s, period_s,
+                                 self.DEFAULT_POSITION_DELAY_STROKES)
 
 
 def load_sensor_config(path: str | Path, section: str | None = None) -> SensorConfig:

@@ -63,7 +63,7 @@ NODE_TOPICS = {
                 "sub": ["wing_command", "perturbation_velocity_kick", "perturbation_wind", "perturbation_wrench",
                         "perturbation_horizon"]},
     "haltere": {"pub": ["haltere", "vision", "diagnostics"], "sub": ["state"]},
-    "controller": {"pub": ["wing_command", "diagnostics"], "sub": ["haltere", "vision"]},
+    "controller": {"pub": ["wing_command", "diagnostics"], "sub": ["haltere", "vision", "diagnostics"]},
     "gust_injector": {"pub": ["perturbation_velocity_kick", "perturbation_wind", "perturbation_wrench",
                               "perturbation_horizon", "diagnostics"],
                       "sub": ["clock", "inject_velocity_kick", "inject_wind", "inject_wrench"]},

@@ -2,18 +2,20 @@
 
 ``ros2 run flap_ros controller --ros-args -p use_sim_time:=true -p scenario:=kick_wx``
 
-Subscribes to ``flap/haltere`` and ``flap/vision``; when both readings stamped ``n T`` are in, publishes
+Subscribes to ``flap/haltere`` and ``flap/vision``; when both readings stamped ``n T`` are in
+(:class:`flap_ros.core.lockstep.StrokePairer`), publishes
 the command for stroke n on ``flap/wing_command`` stamped ``n T`` (``msg_docs/wing_command.md``). The
 core is :class:`flap_ros.core.closed_loop.LoopController` around
 :class:`flap_ros.core.controller.HierarchicalPD` (direct loop on z, roll, pitch, yaw; indirect loop on
 x, y through desired pitch and roll; limits of section 5.3.3; gains from
 ``config/controller_gains.yaml`` or the scenario's ``controller.gains_file``). Diagnostics: a limit
 becoming active or released (``saturation``), an unusable reading (``reading``), delays that differ
-from the design (``config``).
+from the design (``config``): the delays are the ones the haltere declares on ``flap/diagnostics``
+(its ``sensor`` status), not the scenario's.
 
 Parameters
 ----------
-scenario : str (``hover``)       controller overrides (enabled, gains file) and sensor delays
+scenario : str (``hover``)       controller overrides (enabled, gains file)
 gains_file : str ('' = the scenario's, else the shipped one)
 insect : str ('' = shipped)
 """
@@ -29,9 +31,9 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from flap_ros.core.closed_loop import LoopController  # noqa: E402
-from flap_ros.core.lockstep import stroke_of_stamp  # noqa: E402
+from flap_ros.core.lockstep import StrokePairer, ns_to_s  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
 
 
 class ControllerNode(Node):
@@ -47,63 +49,56 @@ class ControllerNode(Node):
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         sc, insect = load_node_inputs(g("scenario"), g("insect"))
         gains = load_controller_gains(g("gains_file") or sc.gains_path() or default_gains_path())
-        self.core = LoopController(gains, insect, sc.sensor, sc.controller.enabled)
+        self.core = LoopController(gains, insect, sc.controller.enabled)
         self.T = self.core.period_s
         self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
-        self.pub_diag = self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], QOS["diagnostics"])
         self.m_cmd = JointState()
-        self.imu: dict[int, Imu] = {}
-        self.vision: dict[int, Odometry] = {}
-        self.last_stroke = -1
+        self.pairer = StrokePairer(self.T, ("haltere", "vision"))
+        self.diag = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.pairer.last_stroke,
+                                                                  "t_s": repr(ns_to_s(t_ns))})
         self.saturated = False
         self.create_subscription(Imu, TOPICS["haltere"], self.on_imu, QOS["haltere"])
         self.create_subscription(Odometry, TOPICS["vision"], self.on_vision, QOS["vision"])
+        self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
 
-    def diag(self, t_ns: int, stroke: int, what: str, level: str, message: str, **values) -> None:
-        values = {"stroke": stroke, "t_s": repr(t_ns / 1e9), **values}
-        self.pub_diag.publish(cv.diagnostic_array(t_ns, "controller", what, level, message, values))
-        if level == "ok":
-            self.get_logger().info(f"{what}: {message}")
-        else:
-            self.get_logger().warning(f"{what}: {message}")
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """The haltere's ``sensor`` declaration: the delays its readings carry (checked against the gains)."""
+        for st in cv.diagnostic_from_msg(msg):
+            if st["name"] == "flap_ros/haltere/sensor":
+                self.core.declare_sensor(st["values"])
+                for note in self.core.new_notes():
+                    self.diag(st["t_ns"], "config", "warn", note)
 
     def on_imu(self, msg: Imu) -> None:
-        self._take(self.imu, msg)
+        self._offer("haltere", msg)
 
     def on_vision(self, msg: Odometry) -> None:
-        self._take(self.vision, msg)
+        self._offer("vision", msg)
 
-    def _take(self, store: dict, msg) -> None:
-        t_ns = cv.stamp_ns(msg)
-        n = stroke_of_stamp(t_ns, self.T)
-        if n is None or n <= self.last_stroke:
-            return                      # readings between stroke boundaries, or for a stroke already commanded
-        store[t_ns] = msg
-        if t_ns in self.imu and t_ns in self.vision:
-            self.step(n, t_ns, self.imu.pop(t_ns), self.vision.pop(t_ns))
-            for d in (self.imu, self.vision):
-                for k in [k for k in d if k <= t_ns]:
-                    del d[k]
+    def _offer(self, channel: str, msg) -> None:
+        paired = self.pairer.offer(channel, cv.stamp_ns(msg), msg)
+        if paired is not None:
+            n, t_ns, got = paired
+            self.step(n, t_ns, got["haltere"], got["vision"])
 
     def step(self, n: int, t_ns: int, imu: Imu, vision: Odometry) -> None:
         first = self.core.q_WB0 is None
         out = self.core.on_reading(n, cv.wire_from_msgs(imu, vision))
-        self.last_stroke = n
         self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
         if first and t_ns != 0:
-            self.diag(t_ns, n, "config", "warn", f"reference attitude and position taken from the reading at "
+            self.diag(t_ns, "config", "warn", f"reference attitude and position taken from the reading at "
                       f"{t_ns / 1e9:.6g} s, not t = 0 (the controller started late)")
         for note in self.core.new_notes():
-            self.diag(t_ns, n, "config", "warn", note)
+            self.diag(t_ns, "config", "warn", note)
         if not out.valid:
-            self.diag(t_ns, n, "reading", "warn", f"unusable reading, last command held: {out.reason}",
+            self.diag(t_ns, "reading", "warn", f"unusable reading, last command held: {out.reason}",
                       reason=out.reason)
         if out.saturated != self.saturated:
             s = out.saturation
             flags = [k for k, v in (("amplitude_left", s.amplitude_left), ("amplitude_right", s.amplitude_right),
                                     ("mean_positional", s.mean_positional), ("mean_feathering", s.mean_feathering))
                      if v] or (["desired_attitude"] if out.saturated else [])
-            self.diag(t_ns, n, "saturation", "warn" if out.saturated else "ok",
+            self.diag(t_ns, "saturation", "warn" if out.saturated else "ok",
                       "command limit active: " + ", ".join(flags) if out.saturated else "command limits released",
                       flags=",".join(flags), consecutive=out.consecutive_saturated)
             self.saturated = out.saturated

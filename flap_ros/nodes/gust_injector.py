@@ -24,7 +24,6 @@ import sys
 
 from flap_ros.ros.node_common import run_node
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -32,7 +31,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES  # noqa: E402
 from flap_ros.core.lockstep import ns_to_s, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
 
 
 class GustInjectorNode(Node):
@@ -62,7 +61,7 @@ class GustInjectorNode(Node):
             "wrench": self.create_publisher(WrenchStamped, TOPICS["perturbation_wrench"], QOS["perturbation_wrench"]),
         }
         self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"])
-        self.pub_diag = self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], QOS["diagnostics"])
+        self.diag = Diagnostics(self, "gust_injector")
         self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"])
         self.create_subscription(TwistStamped, TOPICS["inject_velocity_kick"], self.on_inject_kick,
                                  QOS["inject_velocity_kick"])
@@ -89,20 +88,15 @@ class GustInjectorNode(Node):
     # ------------------------------------------------------------------ injected requests
     def _result(self, topic: str, t_ns: int, reason: str | None) -> None:
         now = self.player.horizon_ns
+        at = {"stroke": int(round(now / 1e9 / self.T)), "t_s": repr(ns_to_s(now)), "topic": topic,
+              "stamp_s": repr(ns_to_s(t_ns))}
         if reason is not None:
             self.rejected += 1
-            self.get_logger().warning(f"rejected perturbation on {topic}: {reason}")
-            self.pub_diag.publish(cv.diagnostic_array(
-                now, "gust_injector", "perturbation", "warn", f"rejected perturbation on {topic}: {reason}",
-                {"stroke": int(round(now / 1e9 / self.T)), "t_s": repr(ns_to_s(now)), "topic": topic,
-                 "reason": reason, "stamp_s": repr(ns_to_s(t_ns))}))
+            self.diag(now, "perturbation", "warn", f"rejected perturbation on {topic}: {reason}", **at, reason=reason)
         else:
             eff = max(t_ns, now)
-            self.get_logger().info(f"accepted perturbation on {topic}, applies from {ns_to_s(eff):.6g} s")
-            self.pub_diag.publish(cv.diagnostic_array(
-                now, "gust_injector", "perturbation", "ok", f"accepted perturbation on {topic}",
-                {"stroke": int(round(now / 1e9 / self.T)), "t_s": repr(ns_to_s(now)), "topic": topic,
-                 "stamp_s": repr(ns_to_s(t_ns)), "applies_from_s": repr(ns_to_s(eff))}))
+            self.diag(now, "perturbation", "ok", f"accepted perturbation on {topic}",
+                      **at, applies_from_s=repr(ns_to_s(eff)))
 
     def on_inject_kick(self, msg: TwistStamped) -> None:
         t_ns, frame, lin, ang = cv.twist_from_msg(msg)

@@ -20,14 +20,13 @@ import sys
 
 from flap_ros.ros.node_common import run_node
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
 from flap_ros.core.closed_loop import LoopSensor  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
 
 
 class HaltereNode(Node):
@@ -49,7 +48,8 @@ class HaltereNode(Node):
         self.sigma = cfg.rate_noise_sigma_rad_s
         self.pub_imu = self.create_publisher(Imu, TOPICS["haltere"], QOS["haltere"])
         self.pub_vision = self.create_publisher(Odometry, TOPICS["vision"], QOS["vision"])
-        self.pub_diag = self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], QOS["diagnostics"])
+        self.diag = Diagnostics(self, "haltere")
+        self.declared = False
         self.m_imu = cv.new_imu_msg()
         self.m_vision = cv.new_vision_msg(cfg.position_noise_sigma_m, cfg.velocity_noise_sigma_m_s)
         # raw: every state sample comes here; only stamp, pose and twist are read from the bytes
@@ -60,10 +60,13 @@ class HaltereNode(Node):
         try:
             wire = self.core.on_state(t_ns, p, q, v_B, w_B)
         except ValueError as exc:
-            self.get_logger().warning(f"state sample ignored: {exc}")
-            self.pub_diag.publish(cv.diagnostic_array(t_ns, "haltere", "reading", "warn",
-                                                      f"state sample ignored: {exc}", {"t_s": t_ns / 1e9}))
+            self.diag(t_ns, "reading", "warn", f"state sample ignored: {exc}", t_s=t_ns / 1e9)
             return
+        if not self.declared:           # the delays it applies, before its first reading (the controller checks them)
+            d = self.core.declaration()
+            self.diag(t_ns, "sensor", "ok", f"rate delay {d['rate_delay_strokes']:.6g} strokes, position delay "
+                      f"{d['position_delay_strokes']:.6g} strokes", **{k: repr(v) for k, v in d.items()})
+            self.declared = True
         if wire is not None:
             self.pub_imu.publish(cv.fill_imu(self.m_imu, wire, self.sigma))
             self.pub_vision.publish(cv.fill_vision(self.m_vision, wire))

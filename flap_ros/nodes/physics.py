@@ -43,7 +43,6 @@ from flap_ros.ros.node_common import run_node
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
-from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -51,21 +50,12 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from flap_ros.core.closed_loop import sample_stamps_ns  # noqa: E402
 from flap_ros.core.dynamics import SL  # noqa: E402
 from flap_ros.core.exit_codes import EXIT_DIVERGED  # noqa: E402
-from flap_ros.core.lockstep import ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
+from flap_ros.core.commands import N_COMMAND  # noqa: E402
+from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, load_node_inputs  # noqa: E402
-
-
-def parse_barrier(entries) -> list[tuple[str, int, int]]:
-    """``["topic:pubs:subs", ...]`` -> ``[(topic, pubs, subs)]`` (ValueError naming a bad entry)."""
-    out = []
-    for e in entries:
-        parts = str(e).rsplit(":", 2)
-        try:
-            out.append((parts[0], int(parts[1]), int(parts[2])))
-        except (IndexError, ValueError):
-            raise ValueError(f"start_barrier entry {e!r} is not 'topic:publishers:subscribers'") from None
-    return out
+from flap_ros.ros.node_common import (  # noqa: E402
+    QOS, TOPICS, Diagnostics, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
+)
 
 
 class PhysicsNode(Node):
@@ -99,7 +89,6 @@ class PhysicsNode(Node):
         self.timeout_s = float(g("command_timeout_s"))
         if not (self.timeout_s > 0):
             raise ValueError(f"command_timeout_s must be > 0, got {self.timeout_s}")
-        self.wait_for_injector = bool(g("wait_for_injector"))
         self.barrier = parse_barrier([e for e in (g("start_barrier") or []) if e])
         self.start_timeout_s = float(g("start_timeout_s"))
         self.start_settle_s = float(g("start_settle_s"))
@@ -108,15 +97,15 @@ class PhysicsNode(Node):
             ("clock", Clock), ("state", type(cv.new_state_msg())), ("wing_joints", JointState),
             ("aero_wrench", WrenchStamped), ("stroke_power", Vector3Stamped),
             ("applied_velocity_kick", TwistStamped), ("applied_wind", Vector3Stamped),
-            ("applied_wrench", WrenchStamped), ("diagnostics", type(cv.diagnostic_array(0, "", "", "ok", "", {}))))}
+            ("applied_wrench", WrenchStamped))}
+        self.diag = Diagnostics(self, "physics", lambda t_ns: {"stroke": self.stepper.stroke, "t_s": repr(ns_to_s(t_ns))})
         self.m_clock = Clock()
         self.enc_state = cv.state_template()
         self.enc_joints = cv.wing_joints_template()
         self.enc_wrench = cv.wrench_template()
         self.m_power = Vector3Stamped()
         # inputs
-        self.commands: dict[int, np.ndarray] = {}
-        self.horizon_ns = 0
+        self.gate = LockstepGate(self.T, N_COMMAND, wait_for_injector=bool(g("wait_for_injector")))
         self.create_subscription(JointState, TOPICS["wing_command"], self.on_command, QOS["wing_command"])
         self.create_subscription(TwistStamped, TOPICS["perturbation_velocity_kick"], self.on_kick,
                                  QOS["perturbation_velocity_kick"])
@@ -124,46 +113,29 @@ class PhysicsNode(Node):
         self.create_subscription(WrenchStamped, TOPICS["perturbation_wrench"], self.on_wrench,
                                  QOS["perturbation_wrench"])
         self.create_subscription(Clock, TOPICS["perturbation_horizon"], self.on_horizon, QOS["perturbation_horizon"])
-        self.u = np.zeros(5)
-        self.timeouts = 0
         self.rejected = 0
-        self.late_commands = 0
         self.wall_start: float | None = None
         self.wall_wait = self.wall_integrate = self.wall_publish = 0.0
         self.exit_code = 0
-        self.loads0 = self.initial_loads()          # also compiles / loads the compiled kernels
-        self.stepper.fd.integrate(self.stepper.x, 0.0, 2, [np.zeros(5), np.zeros(5)])   # warm-up, result unused
+        self.loads0 = self.stepper.initial_loads()   # also compiles / loads the compiled kernels
+        self.stepper.warm_up()
 
     # ------------------------------------------------------------------ helpers
-    def diag(self, t_ns: int, what: str, level: str, message: str, **values) -> None:
-        values.setdefault("stroke", self.stepper.stroke)
-        values.setdefault("t_s", repr(ns_to_s(t_ns)))
-        self.pub["diagnostics"].publish(cv.diagnostic_array(t_ns, "physics", what, level, message, values))
-        if level == "ok":
-            self.get_logger().info(f"{what}: {message}")
-        elif level == "warn":
-            self.get_logger().warning(f"{what}: {message}")
-        else:
-            self.get_logger().error(f"{what}: {message}")
-
     def now_ns(self) -> int:
         return stroke_stamp_ns(self.stepper.stroke, self.T)
 
     # ------------------------------------------------------------------ callbacks (convert, delegate)
     def on_command(self, msg: JointState) -> None:
         t_ns, u, reason = cv.wing_command_from_msg(msg)
-        n = stroke_of_stamp(t_ns, self.T)
-        if reason is None and n is None:
-            reason = f"wing_command stamp {t_ns} ns is not a stroke boundary"
         if reason is not None:
             self.diag(self.now_ns(), "lockstep", "warn", f"command ignored: {reason}", topic=TOPICS["wing_command"])
             return
-        if n < self.stepper.stroke:
-            self.late_commands += 1
-            self.diag(self.now_ns(), "lockstep", "warn",
-                      f"late command for stroke {n} ignored (stroke {self.stepper.stroke} is next)", late_stroke=n)
-            return
-        self.commands[n] = u
+        late = stroke_of_stamp(t_ns, self.T)
+        reason = self.gate.offer_command(t_ns, u)
+        if reason is not None and reason.startswith("late"):
+            self.diag(self.now_ns(), "lockstep", "warn", reason, late_stroke=late)
+        elif reason is not None:
+            self.diag(self.now_ns(), "lockstep", "warn", f"command ignored: {reason}", topic=TOPICS["wing_command"])
 
     def _perturbation(self, topic: str, t_ns: int, result) -> None:
         reason, late = result
@@ -197,7 +169,7 @@ class PhysicsNode(Node):
         self._perturbation(TOPICS["perturbation_wrench"], t_ns, self.stepper.set_wrench(ns_to_s(t_ns), f, m))
 
     def on_horizon(self, msg: Clock) -> None:
-        self.horizon_ns = max(self.horizon_ns, cv.time_ns(msg.clock))
+        self.gate.offer_horizon(cv.time_ns(msg.clock))
 
     # ------------------------------------------------------------------ publishing
     def publish_samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux")) -> None:
@@ -233,33 +205,8 @@ class PhysicsNode(Node):
     # ------------------------------------------------------------------ the run
     def wait_start(self, executor) -> None:
         """The start barrier (module docstring); wall time, before the loop."""
-        if not self.barrier:
-            return
-        t0 = time.monotonic()
         own = {self.resolve_topic_name(TOPICS[k]): p for k, p in self.pub.items() if k != "clock"}
-        while True:
-            short = []
-            for topic, npub, nsub in self.barrier:
-                full = self.resolve_topic_name(topic)
-                if self.count_publishers(full) < npub:
-                    short.append(f"{full}: publishers {self.count_publishers(full)} < {npub}")
-                if self.count_subscribers(full) < nsub:
-                    short.append(f"{full}: subscribers {self.count_subscribers(full)} < {nsub}")
-                if full in own and own[full].get_subscription_count() < nsub:
-                    short.append(f"{full}: matched subscriptions {own[full].get_subscription_count()} < {nsub}")
-            if not short:
-                break
-            if time.monotonic() - t0 > self.start_timeout_s:
-                self.get_logger().warning("start barrier timed out, starting anyway: " + "; ".join(short))
-                break
-            executor.spin_once(timeout_sec=0.05)
-        t1 = time.monotonic() + self.start_settle_s
-        while time.monotonic() < t1:
-            executor.spin_once(timeout_sec=max(0.0, t1 - time.monotonic()))
-
-    def _ready(self, n: int) -> bool:
-        return n in self.commands and (not self.wait_for_injector
-                                       or self.horizon_ns >= stroke_stamp_ns(n + 2, self.T))
+        wait_for_graph(self, executor, self.barrier, own, self.start_timeout_s, self.start_settle_s)
 
     def run(self, executor) -> int:
         """Steps 2-4 of the module docstring; returns the exit code."""
@@ -280,28 +227,21 @@ class PhysicsNode(Node):
                 break
             t_w = time.monotonic()
             deadline = t_w + self.timeout_s
-            while not self._ready(n):
+            while not self.gate.ready(n):
                 rem = deadline - time.monotonic()
                 if rem <= 0:
                     break
                 executor.spin_once(timeout_sec=rem)
-            if not self._ready(n):
-                missing = [m for m, ok in (("wing_command", n in self.commands),
-                                           ("horizon", not self.wait_for_injector
-                                            or self.horizon_ns >= stroke_stamp_ns(n + 2, self.T))) if not ok]
-                self.timeouts += 1
-                if n in self.commands:
-                    self.u = self.commands.pop(n)
+            u, missing = self.gate.take(n)
+            if missing:
                 self.diag(stroke_stamp_ns(n, self.T), "lockstep", "warn",
                           f"timeout: no {' and no '.join(missing)} for stroke {n} within {self.timeout_s:g} s; "
                           f"keeping the last command", missing=",".join(missing), waited_s=self.timeout_s,
-                          kept_command=",".join(repr(float(v)) for v in self.u), stroke=n)
-            else:
-                self.u = self.commands.pop(n)
+                          kept_command=",".join(repr(float(v)) for v in u), stroke=n)
             t_i = time.monotonic()
             self.wall_wait += t_i - t_w
             try:
-                res = sp.integrate_stroke(self.u)
+                res = sp.integrate_stroke(u)
             except Divergence as exc:
                 if exc.partial is not None and len(exc.partial.t_s):
                     p = exc.partial
@@ -309,6 +249,7 @@ class PhysicsNode(Node):
                                          stamps=[s_to_ns(t) for t in p.t_s])
                 self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
                           quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
+                self.gate.stop(exc)
                 self.exit_code = EXIT_DIVERGED
                 break
             t_p = time.monotonic()
@@ -321,40 +262,17 @@ class PhysicsNode(Node):
             self.pub["stroke_power"].publish(cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
                                                                   res.power_aero_mean_W, res.power_positive_mean_W))
             self.publish_applied(res)
-            for k in [k for k in self.commands if k <= n]:
-                del self.commands[k]
             self.wall_publish += time.monotonic() - t_p
         wall = time.monotonic() - self.wall_start
         sim = sp.stroke * self.T
         self.diag(self.now_ns(), "run", "ok" if self.exit_code == 0 else "error",
                   "finished" if self.exit_code == 0 else "stopped after divergence",
                   strokes=sp.stroke, wall_s=repr(wall), real_time_factor=repr(sim / wall if wall > 0 else math.inf),
-                  timeouts=self.timeouts, rejected=self.rejected, late_commands=self.late_commands,
+                  timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
                   wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),
                   wall_publish_s=repr(self.wall_publish))
-        self.flush()
+        wait_all_acked([p for k, p in self.pub.items() if k != "clock"] + [self.diag.pub])
         return self.exit_code
-
-    def initial_loads(self):
-        """Hinge torques and aerodynamic wrench at t = 0 (one evaluation of the compiled dynamics)."""
-        from flap_ros.core.dynamics_fast import DIAG_LAYOUT
-
-        _, d = self.stepper.fd.evaluate(0.0, self.stepper.x, np.zeros(5))
-        return d[DIAG_LAYOUT["tau"]].copy(), d[DIAG_LAYOUT["aero_wrench_B"]].copy()
-
-    def flush(self, timeout_s: float = 5.0) -> None:
-        """Wait (wall time) until every reliable publisher's messages are acknowledged."""
-        end = time.monotonic() + timeout_s
-        for k, p in self.pub.items():
-            if k == "clock":
-                continue
-            rem = end - time.monotonic()
-            if rem <= 0:
-                break
-            try:
-                p.wait_for_all_acked(Duration(nanoseconds=int(rem * 1e9)))
-            except Exception:  # noqa: BLE001 - shutting down
-                break
 
 
 def main(args=None) -> int:

@@ -19,11 +19,13 @@ import sys
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from flap_ros.core.exit_codes import EXIT_USAGE
 from flap_ros.core.topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
 __all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort",
-           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs"]
+           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier",
+           "wait_for_graph", "Diagnostics", "wait_all_acked"]
 
 def reliable(depth: int) -> QoSProfile:
     """Reliable, volatile, keep-last ``depth``."""
@@ -166,7 +168,7 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
         code = on_interrupt(node) if (on_interrupt is not None and node is not None) else 0
     except Exception as exc:  # noqa: BLE001 - a bad config must say what and exit non-zero
         sys.stderr.write(f"{label}: {type(exc).__name__}: {exc}\n")
-        code = 2
+        code = EXIT_USAGE
     finally:
         if node is not None:
             if finish is not None:
@@ -175,3 +177,92 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
         if rclpy.ok():
             rclpy.shutdown()
     return int(code or 0)
+
+
+def parse_barrier(entries) -> list[tuple[str, int, int]]:
+    """``["topic:pubs:subs", ...]`` -> ``[(topic, pubs, subs)]`` (ValueError naming a bad entry)."""
+    out = []
+    for e in entries:
+        parts = str(e).rsplit(":", 2)
+        try:
+            out.append((parts[0], int(parts[1]), int(parts[2])))
+        except (IndexError, ValueError):
+            raise ValueError(f"start_barrier entry {e!r} is not 'topic:publishers:subscribers'") from None
+    return out
+
+
+def wait_for_graph(node, executor, barrier, own_publishers, timeout_s: float, settle_s: float) -> bool:
+    """Spin until the graph shows every ``(topic, publishers, subscribers)`` of ``barrier`` and the node's own
+    publishers (``{full topic name: publisher}``) are matched by that many subscriptions, then ``settle_s``
+    more (wall time). After ``timeout_s`` it starts anyway, with a warning; returns whether the barrier held."""
+    import time
+
+    if not barrier:
+        return True
+    t0 = time.monotonic()
+    held = True
+    while True:
+        short = []
+        for topic, npub, nsub in barrier:
+            full = node.resolve_topic_name(topic)
+            if node.count_publishers(full) < npub:
+                short.append(f"{full}: publishers {node.count_publishers(full)} < {npub}")
+            if node.count_subscribers(full) < nsub:
+                short.append(f"{full}: subscribers {node.count_subscribers(full)} < {nsub}")
+            if full in own_publishers and own_publishers[full].get_subscription_count() < nsub:
+                short.append(f"{full}: matched subscriptions {own_publishers[full].get_subscription_count()} < {nsub}")
+        if not short:
+            break
+        if time.monotonic() - t0 > timeout_s:
+            node.get_logger().warning("start barrier timed out, starting anyway: " + "; ".join(short))
+            held = False
+            break
+        executor.spin_once(timeout_sec=0.05)
+    t1 = time.monotonic() + settle_s
+    while time.monotonic() < t1:
+        executor.spin_once(timeout_sec=max(0.0, t1 - time.monotonic()))
+    return held
+
+
+class Diagnostics:
+    """A node's ``/flap/diagnostics``: each call publishes one status (``level`` ok, warn or error, with its
+    ``values``) stamped in sim time and logs the same line at the matching level.
+
+    ``defaults`` is called at each publication for values every status of this node carries (e.g. the
+    stroke); the caller's values win."""
+
+    def __init__(self, node, name: str, defaults=None):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from flap_ros.ros.conversions import diagnostic_array
+
+        self._array = diagnostic_array
+        self.node = node
+        self.name = name
+        self.defaults = defaults
+        self.pub = node.create_publisher(DiagnosticArray, TOPICS["diagnostics"], QOS["diagnostics"])
+
+    def __call__(self, t_ns: int, what: str, level: str, message: str, **values) -> None:
+        if self.defaults is not None:
+            values = {**self.defaults(t_ns), **values}
+        self.pub.publish(self._array(t_ns, self.name, what, level, message, values))
+        log = self.node.get_logger()
+        (log.info if level == "ok" else log.warning if level == "warn" else log.error)(f"{what}: {message}")
+
+
+def wait_all_acked(publishers, timeout_s: float = 5.0) -> None:
+    """Wait (wall time, at most ``timeout_s`` in all) until every reliable publisher's messages are
+    acknowledged by its subscribers, so that the last messages are not lost when the process exits."""
+    import time
+
+    from rclpy.duration import Duration
+
+    end = time.monotonic() + timeout_s
+    for p in publishers:
+        rem = end - time.monotonic()
+        if rem <= 0:
+            break
+        try:
+            p.wait_for_all_acked(Duration(nanoseconds=int(rem * 1e9)))
+        except Exception:  # noqa: BLE001 - shutting down
+            break

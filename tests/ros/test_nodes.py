@@ -282,3 +282,26 @@ def test_diagnostics_reach_a_recorder_that_matches_late():
         sub_node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_the_controller_checks_the_delay_the_sensor_declares(tmp_path):
+    """The haltere declares the delays it applies on /flap/diagnostics (recorded); the controller compares them
+    with its gains' design delay (not the scenario file) and warns of a mismatch; analyze reports both."""
+    from flap_ros.bags.metrics import analyze_bag
+
+    sc = write_scenario(tmp_path / "slow_sensor.yaml", "slow_sensor", 6, [],
+                        sensor={"rate_delay_strokes": 2.0, "position_delay_strokes": 1.0})
+    r = run_simulation(str(sc), bag=tmp_path / "bag", domain_id=DOMAIN)
+    assert r.exit_code == 0, r.report["reason"]
+    diags = diagnostics(tmp_path / "bag")
+    declared = [d for d in diags if d["name"] == "flap_ros/haltere/sensor"]
+    assert len(declared) == 1 and float(declared[0]["values"]["rate_delay_strokes"]) == 2.0
+    assert float(declared[0]["values"]["rate_delay_s"]) == 2.0 * T
+    warned = [d for d in diags if d["name"] == "flap_ros/controller/config"]
+    assert any("sensor rate delay 2 strokes differs from the 1 strokes" in d["message"] for d in warned), warned
+    assert not any("position delay" in d["message"] for d in warned)
+    rep = analyze_bag(tmp_path / "bag").report
+    assert rep["sensor_delays"]["rate_delay_strokes"] == 2.0 and rep["sensor_delays"]["position_delay_strokes"] == 1.0
+    assert [e["message"] for e in rep["config_warnings"]] == [d["message"] for d in warned]
+    # the in-process loop notes the same, from the same declaration
+    assert list(run_closed_loop(sc, strokes=2).notes) == [d["message"] for d in warned]
