@@ -74,6 +74,16 @@ def _siso_before(obj: dict) -> dict:
     return obj
 
 
+def _renamed_back(obj):
+    """The object with the delay keys renamed to what they were before the delays had one name
+    (``rate_delay_strokes`` was ``delay_strokes`` in the design reports)."""
+    if isinstance(obj, dict):
+        return {("delay_strokes" if k == "rate_delay_strokes" else k): _renamed_back(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_renamed_back(v) for v in obj]
+    return obj
+
+
 def bag_hashes(scenario: str, work: Path) -> dict:
     from rosbags.highlevel import AnyReader
 
@@ -114,7 +124,7 @@ def json_hashes(work: Path) -> dict:
     matrices.write_text(json.dumps({"D": six["D"], "W": six["W"]}))
     modal = ["design", "modal", "--damping-matrix", str(matrices), "--frequency", "139",
              "--chord", str(units["length_m"]), "--uref", str(units["velocity_m_s"]), "--json"]
-    out["design modal"] = _json_hash(_run(modal))
+    out["design modal"] = _json_hash(_run(modal), _renamed_back)
     return out
 
 

@@ -53,8 +53,10 @@ def register(subparsers) -> None:
     m.add_argument("--frequency", type=float, required=True, metavar="HZ", help="flapping frequency f (Hz)")
     m.add_argument("--chord", type=float, required=True, metavar="M", help="mean chord c_m (m)")
     m.add_argument("--uref", type=float, required=True, metavar="MPS", help="reference velocity U_ref (m/s)")
-    m.add_argument("--delay-strokes", type=float, default=1.0, metavar="N",
-                   help="feedback delay of the direct loop in strokes (default 1)")
+    m.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
+                   type=float, default=1.0, metavar="N",
+                   help="feedback delay of the direct loop in strokes (default 1)"
+                        "; --delay-strokes: deprecated alias")
     m.add_argument("--indirect-latency-strokes", type=float, default=2.0, metavar="N",
                    help="latency of the indirect x/y loop in strokes (default 2)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
@@ -69,9 +71,13 @@ def register(subparsers) -> None:
                                                  "config/controller_gains.yaml is this with --loop sampled, "
                                                  "then `design tune`)")
     d.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
-    d.add_argument("--delay-strokes", type=float, default=1.0, help="sensor delay of the direct loop (strokes)")
-    d.add_argument("--vision-delay-strokes", type=float, default=1.0,
-                   help="delay of the position channel (strokes); the indirect loop is designed for 2 + this")
+    d.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
+                   type=float, default=1.0,
+                   help="sensor delay of the direct loop (strokes); --delay-strokes: deprecated alias")
+    d.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
+                   type=float, default=1.0,
+                   help="delay of the position channel (strokes); the indirect loop is designed for 2 + this"
+                        "; --vision-delay-strokes: deprecated alias")
     d.add_argument("--criterion", choices=("restoring", "closed_loop"), default="restoring",
                    help="per-mode optimum: restoring time (section 4.5.3, default) or closed-loop time (4.3)")
     d.add_argument("--samples", type=int, default=256, help="time samples per wingbeat (default 256)")
@@ -117,11 +123,14 @@ def register(subparsers) -> None:
                    help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
                         "kick_wz)")
     t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
-    t.add_argument("--delay-strokes", type=float, default=None,
-                   help="haltere delay (strokes) in every run, recorded as the gains' direct.delay_strokes "
-                        "(default: the scenarios' sensor, one stroke)")
-    t.add_argument("--vision-delay-strokes", type=float, default=None,
-                   help="vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
+    t.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
+                   type=float, default=None,
+                   help="haltere delay (strokes) in every run, recorded as the gains' direct.rate_delay_strokes "
+                        "(default: the scenarios' sensor, one stroke); --delay-strokes: deprecated alias")
+    t.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
+                   type=float, default=None,
+                   help="vision (position) delay in strokes in every run (default: the scenarios', one stroke)"
+                        "; --vision-delay-strokes: deprecated alias")
     t.add_argument("--workers", type=int, default=2, help="processes flying the runs (default 2)")
     t.add_argument("--out", metavar="FILE", help="gains file to write (default: none)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
@@ -144,8 +153,12 @@ def register(subparsers) -> None:
                         "state of the stroke before (the thesis' eq. 5.27 timing, a delay of exactly one stroke) "
                         "or the predicted present state (delay compensated); the last two from the reading and "
                         "the commands already sent, through the plant's own map; one-stroke delays only")
-    b.add_argument("--delay-strokes", type=int, default=1, help="haltere delay, whole strokes (default 1)")
-    b.add_argument("--vision-delay-strokes", type=int, default=1, help="vision delay, whole strokes (default 1)")
+    b.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
+                   type=int, default=1,
+                   help="haltere delay, whole strokes (default 1); --delay-strokes: deprecated alias")
+    b.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
+                   type=int, default=1,
+                   help="vision delay, whole strokes (default 1); --vision-delay-strokes: deprecated alias")
     b.add_argument("--evaluations", type=int, default=3000, help="CMA-ES evaluations per run (default 3000)")
     b.add_argument("--restarts", type=int, default=3, help="CMA-ES runs per block (default 3)")
     b.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
@@ -164,10 +177,13 @@ def register(subparsers) -> None:
                    help="per_stroke: the command of each stroke from the readings at its start, held over the "
                         "stroke (the nodes' loop, default); continuous: the command follows the delayed state at "
                         "every instant (the thesis' eq. 5.27-5.28 design loop)")
-    c.add_argument("--delay-strokes", type=float, default=1,
-                   help="attitude (haltere) delay in strokes, a multiple of 1/--substeps (default 1)")
-    c.add_argument("--vision-delay-strokes", type=float, default=1,
-                   help="position (vision) delay in strokes, a multiple of 1/--substeps (default 1)")
+    c.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes", type=float, default=1,
+                   help="attitude (haltere) delay in strokes, a multiple of 1/--substeps (default 1)"
+                        "; --delay-strokes: deprecated alias")
+    c.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
+                   type=float, default=1,
+                   help="position (vision) delay in strokes, a multiple of 1/--substeps (default 1)"
+                        "; --vision-delay-strokes: deprecated alias")
     c.add_argument("--attitude-damping", type=float, default=None, metavar="C",
                    help="c_a in 1/stroke (default 0; chapter 4's c+)")
     c.add_argument("--position-damping", type=float, default=None, metavar="C", help="c_p in 1/stroke (default 0)")
@@ -285,7 +301,7 @@ def _siso(args) -> int:
 
 
 def _human_modal(r: dict) -> str:
-    lines = [f"modal PD design: stroke = {r['t_stroke']:.5g} c_m/U_ref, delay = {r['delay_strokes']:g} "
+    lines = [f"modal PD design: stroke = {r['t_stroke']:.5g} c_m/U_ref, delay = {r['rate_delay_strokes']:g} "
              f"stroke(s); times in c_m/U_ref"]
     lines.append(f"{'mode':>4s} {'lambda':>12s} {'k':>12s} {'tau':>10s} {'t_CL':>9s}  poles")
     for i, m in enumerate(r["modes"]):
@@ -310,10 +326,10 @@ def _human_modal(r: dict) -> str:
 def _modal(args) -> int:
     from flap_ros.cli.output import emit, fail
 
-    bad = _finite_args(args, ["frequency", "chord", "uref", "delay_strokes", "indirect_latency_strokes"])
+    bad = _finite_args(args, ["frequency", "chord", "uref", "rate_delay_strokes", "indirect_latency_strokes"])
     if bad:
         return fail(bad)
-    for name in ("delay_strokes", "indirect_latency_strokes"):
+    for name in ("rate_delay_strokes", "indirect_latency_strokes"):
         if getattr(args, name) <= 0:
             return fail(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
 
@@ -323,7 +339,7 @@ def _modal(args) -> int:
     try:
         D, W, indirect = md.load_modal_inputs(args.damping_matrix, args.effect_matrix)
         res = md.modal_design(D, W, frequency_hz=args.frequency, chord_m=args.chord, u_ref_m_s=args.uref,
-                              delay_strokes=args.delay_strokes, indirect=indirect,
+                              rate_delay_strokes=args.rate_delay_strokes, indirect=indirect,
                               indirect_latency_strokes=args.indirect_latency_strokes)
     except ConfigError as exc:
         return fail(str(exc))
@@ -412,11 +428,12 @@ def _pd(args) -> int:
     from flap_ros.core.config import ConfigError
     from flap_ros.core.params import load_insect
 
-    bad = _finite_args(args, ["delay_strokes", "vision_delay_strokes", "desired_attitude_max_deg"])
+    bad = _finite_args(args, ["rate_delay_strokes", "position_delay_strokes", "desired_attitude_max_deg"])
     if bad:
         return fail(bad)
-    if args.vision_delay_strokes < 0 or args.delay_strokes < 0 or (args.delay_strokes == 0 and args.loop != "sampled"):
-        return fail("--delay-strokes must be > 0 (>= 0 with --loop sampled) and --vision-delay-strokes >= 0")
+    if (args.position_delay_strokes < 0 or args.rate_delay_strokes < 0
+            or (args.rate_delay_strokes == 0 and args.loop != "sampled")):
+        return fail("--rate-delay-strokes must be > 0 (>= 0 with --loop sampled) and --position-delay-strokes >= 0")
     if not 0 <= args.desired_attitude_max_deg <= 90:
         return fail(f"--desired-attitude-max-deg must be in [0, 90] (0 = unbounded), got {args.desired_attitude_max_deg}")
     try:
@@ -424,18 +441,19 @@ def _pd(args) -> int:
         if args.loop == "sampled":
             from flap_ros.control.design_pd import design_pd_sampled
 
-            if not (float(args.delay_strokes).is_integer() and float(args.vision_delay_strokes).is_integer()):
-                return fail("--loop sampled needs whole-stroke --delay-strokes and --vision-delay-strokes")
+            if not (float(args.rate_delay_strokes).is_integer() and float(args.position_delay_strokes).is_integer()):
+                return fail("--loop sampled needs whole-stroke --rate-delay-strokes and --position-delay-strokes")
             if args.evaluations < 1:
                 return fail(f"--evaluations must be >= 1, got {args.evaluations}")
             if args.design_band is not None and not 0 < args.design_band < 1:
                 return fail(f"--design-band must be a fraction in (0, 1), got {args.design_band}")
-            res = design_pd_sampled(av, int(args.delay_strokes), int(args.vision_delay_strokes),
+            res = design_pd_sampled(av, int(args.rate_delay_strokes), int(args.position_delay_strokes),
                                     objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                     desired_attitude_max_deg=args.desired_attitude_max_deg or None,
                                     plant=args.plant, structure=args.structure, design_band=args.design_band)
         else:
-            res = design_pd(av, delay_strokes=args.delay_strokes, vision_delay_strokes=args.vision_delay_strokes,
+            res = design_pd(av, rate_delay_strokes=args.rate_delay_strokes,
+                            position_delay_strokes=args.position_delay_strokes,
                             criterion=args.criterion,
                             desired_attitude_max_deg=args.desired_attitude_max_deg or None)
     except (ConfigError, ValueError, OSError) as exc:
@@ -525,11 +543,11 @@ def _tune(args) -> int:
     for name in ("evaluations", "workers"):
         if getattr(args, name) < 1:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
-    bad = _finite_args(args, ["delay_strokes", "vision_delay_strokes"])
+    bad = _finite_args(args, ["rate_delay_strokes", "position_delay_strokes"])
     if bad:
         return fail(bad)
-    sensor = {k: v for k, v in (("rate_delay_strokes", args.delay_strokes),
-                                ("position_delay_strokes", args.vision_delay_strokes)) if v is not None}
+    sensor = {k: v for k, v in (("rate_delay_strokes", args.rate_delay_strokes),
+                                ("position_delay_strokes", args.position_delay_strokes)) if v is not None}
     start_path = args.gains or str(default_gains_path())
     try:
         load_controller_gains(start_path)                    # strict: the file must be one the controller takes
@@ -556,9 +574,9 @@ def _tune(args) -> int:
     cmd = ("flap-ros design tune" + (f" --gains {args.gains}" if args.gains else "")
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else "")
-           + (f" --delay-strokes {args.delay_strokes:g}" if args.delay_strokes is not None else "")
-           + (f" --vision-delay-strokes {args.vision_delay_strokes:g}"
-              if args.vision_delay_strokes is not None else ""))
+           + (f" --rate-delay-strokes {args.rate_delay_strokes:g}" if args.rate_delay_strokes is not None else "")
+           + (f" --position-delay-strokes {args.position_delay_strokes:g}"
+              if args.position_delay_strokes is not None else ""))
     gains["source"] = (f"{cmd} ({stamp}): the modal (k, tau) and indirect gains of [{start.get('source', start_path)}] "
                        f"tuned by CMA-ES ({res.evaluations} evaluations) on the restoring times of the nodes' loop "
                        f"flown in one process (control/flown_tuning.py); flown worst restoring time z/roll/pitch/yaw "
@@ -598,15 +616,15 @@ def _bound(args) -> int:
     from flap_ros.core.controller import load_controller_gains
     from flap_ros.core.params import load_insect
 
-    for name in ("delay_strokes", "vision_delay_strokes"):
+    for name in ("rate_delay_strokes", "position_delay_strokes"):
         if getattr(args, name) < 0:
             return fail(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     for name in ("evaluations", "restarts"):
         if getattr(args, name) < 1:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
-    if args.feedback != "reading" and (args.delay_strokes, args.vision_delay_strokes) != (1, 1):
-        return fail(f"--feedback {args.feedback} predicts over one stroke: it needs --delay-strokes 1 and "
-                    f"--vision-delay-strokes 1, got {args.delay_strokes} and {args.vision_delay_strokes}")
+    if args.feedback != "reading" and (args.rate_delay_strokes, args.position_delay_strokes) != (1, 1):
+        return fail(f"--feedback {args.feedback} predicts over one stroke: it needs --rate-delay-strokes 1 and "
+                    f"--position-delay-strokes 1, got {args.rate_delay_strokes} and {args.position_delay_strokes}")
     try:
         insect = load_insect(args.config)
         g = load_controller_gains(args.gains)
@@ -621,8 +639,8 @@ def _bound(args) -> int:
         Kp, Kd = g.matrices()
         Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
         res = sl.static_feedback_bound(model, Gp, Ga, objective=args.objective,
-                                       rate_delay_strokes=args.delay_strokes,
-                                       position_delay_strokes=args.vision_delay_strokes, seed=args.seed,
+                                       rate_delay_strokes=args.rate_delay_strokes,
+                                       position_delay_strokes=args.position_delay_strokes, seed=args.seed,
                                        maxfevals=args.evaluations, restarts=args.restarts,
                                        feedback=args.feedback)
     except (ConfigError, ValueError, OSError) as exc:
@@ -641,7 +659,7 @@ def _human_cascade(r: dict) -> str:
     loops = "attitude PD alone" if st["direct_only"] else "attitude PD under a position PD"
     if "axis" in r:
         loops += f" with the damping of {r['axis']['species']}'s {r['axis']['axis']}"
-    lines = [f"canonical {loops}; {timing}; delays {st['attitude_delay_strokes']}/{st['position_delay_strokes']} "
+    lines = [f"canonical {loops}; {timing}; delays {st['rate_delay_strokes']}/{st['position_delay_strokes']} "
              f"stroke(s); damping {st['attitude_damping']:.4g}/{st['position_damping']:.4g} per stroke; "
              f"{st['restarts']} x {st['evaluations']} CMA-ES evaluations (seed {st['seed']}), {r['evaluations']} in all",
              f"  best found: attitude restored in {format_strokes(r['worst_attitude_strokes'])}"
@@ -658,11 +676,11 @@ def _human_cascade(r: dict) -> str:
 def _cascade(args) -> int:
     from flap_ros.cli.output import emit, fail
 
-    bad = _finite_args(args, ["attitude_damping", "position_damping", "slow_target", "delay_strokes",
-                              "vision_delay_strokes"])
+    bad = _finite_args(args, ["attitude_damping", "position_damping", "slow_target", "rate_delay_strokes",
+                              "position_delay_strokes"])
     if bad:
         return fail(bad)
-    for name, low in (("delay_strokes", 0), ("vision_delay_strokes", 0), ("substeps", 1), ("evaluations", 1),
+    for name, low in (("rate_delay_strokes", 0), ("position_delay_strokes", 0), ("substeps", 1), ("evaluations", 1),
                       ("restarts", 1)):
         if getattr(args, name) < low:
             return fail(f"--{name.replace('_', '-')} must be >= {low}, got {getattr(args, name)}")
@@ -682,7 +700,7 @@ def _cascade(args) -> int:
             axis = insect_axis(args.axis, args.config)
             c_a, c_p = axis["attitude_damping"], axis["position_damping"] or 0.0
             direct_only = direct_only or axis["direct_only"]
-        loop = CascadeLoop(args.timing, args.delay_strokes, args.vision_delay_strokes, c_a, c_p,
+        loop = CascadeLoop(args.timing, args.rate_delay_strokes, args.position_delay_strokes, c_a, c_p,
                            substeps=args.substeps)
         res = cascade_bound(loop, direct_only=direct_only, slow_target_strokes=args.slow_target,
                             evaluations=args.evaluations, restarts=args.restarts, seed=args.seed)

@@ -14,7 +14,7 @@ integrates the attitude's force tilt twice:
 
     u = -k [ (theta_r - theta_d) + tau theta_r' ],     theta_d = -k_p (p_r + tau_p p_r'),
 
-with ``theta_r``, ``p_r`` the readings (the state ``attitude_delay_strokes`` and
+with ``theta_r``, ``p_r`` the readings (the state ``rate_delay_strokes`` and
 ``position_delay_strokes`` earlier). Time is in strokes, so the gains are in strokes too (``k`` in
 1/stroke^2, ``tau`` and ``tau_p`` in strokes, ``k_p`` in 1/stroke^2 per unit ``g``). The attitude's
 control effectiveness is absorbed in ``u`` and the coupling ``g`` in ``k_p``: with ``c_a = c_p = 0``
@@ -34,7 +34,7 @@ Timings (:data:`TIMINGS`)
   grows (a test compares with :func:`delayed_pd.integrate_linear_dde`).
 
 Delays are whole multiples of ``1 / substeps`` of a stroke, fractions included (``design cascade
---delay-strokes 0.5``), as the haltere node takes them. The per-stroke loop with half-stroke readings
+--rate-delay-strokes 0.5``), as the haltere node takes them. The per-stroke loop with half-stroke readings
 is the continuous loop with one-stroke delays, because the hold adds half a stroke on average: its
 optimum has the continuous optimum's gains within 3 % and restores in 10.2 strokes against 10.0
 (a test checks it).
@@ -156,7 +156,7 @@ class CascadeLoop:
     Parameters
     ----------
     timing : {'per_stroke', 'continuous'}
-    attitude_delay_strokes, position_delay_strokes : float
+    rate_delay_strokes, position_delay_strokes : float
         Delays of the haltere-like attitude reading and of the vision-like position reading (strokes,
         >= 0, whole multiples of ``1 / substeps``). In the per-stroke timing a fractional delay reads
         inside a held stroke, ``s((n - a) T + r T / m) = Phi_r s_{n-a} + Gam_r u_{n-a}``, so the commands
@@ -170,7 +170,7 @@ class CascadeLoop:
         Samples per stroke (and, for ``'continuous'``, command updates per stroke).
     """
 
-    def __init__(self, timing: str = "per_stroke", attitude_delay_strokes: float = 1, position_delay_strokes: float = 1,
+    def __init__(self, timing: str = "per_stroke", rate_delay_strokes: float = 1, position_delay_strokes: float = 1,
                  attitude_damping: float = 0.0, position_damping: float = 0.0, coupling: float = 1.0,
                  substeps: int = 10):
         if timing not in TIMINGS:
@@ -178,7 +178,7 @@ class CascadeLoop:
         self.timing = timing
         self.substeps = _whole("substeps", substeps, 1)
         m = self.substeps
-        self.d_att = _delay("attitude_delay_strokes", attitude_delay_strokes, m)
+        self.d_rate = _delay("rate_delay_strokes", rate_delay_strokes, m)
         self.d_pos = _delay("position_delay_strokes", position_delay_strokes, m)
         self.c_att = finite("attitude_damping", attitude_damping)
         self.c_pos = finite("position_damping", position_damping)
@@ -192,7 +192,7 @@ class CascadeLoop:
         # each reading as (a, r): the state a update periods back, advanced r samples into that period
         # (r > 0 only for a fractional delay in the per-stroke timing: inside a held stroke)
         self._reads = []
-        for d in (self.d_att, self.d_pos):
+        for d in (self.d_rate, self.d_pos):
             n_sub = round(d * m)
             a = -(-n_sub // q)
             self._reads.append((a, a * q - n_sub))
@@ -408,7 +408,7 @@ def cascade_bound(loop: CascadeLoop, *, direct_only: bool = False, strokes: int 
             "gains": dict(zip(("k", "tau", "k_p", "tau_p"), (float(v) for v in gains))),
             "spectral_radius": loop.spectral_radius(gains, attitude_only=direct_only), "objective": float(best),
             "start_objective": float(start_objective), "evaluations": count,
-            "settings": {"timing": loop.timing, "attitude_delay_strokes": loop.d_att,
+            "settings": {"timing": loop.timing, "rate_delay_strokes": loop.d_rate,
                          "position_delay_strokes": loop.d_pos, "attitude_damping": loop.c_att,
                          "position_damping": loop.c_pos, "substeps": loop.substeps, "direct_only": bool(direct_only),
                          "strokes": strokes, "slow_target_strokes": slow, "evaluations": evaluations,

@@ -8,9 +8,9 @@ z, roll, pitch, yaw (eq. 5.24-5.29) and of the indirect x/y loop (eq. 5.30-5.32,
 (``config/controller_gains.yaml``, schema of :mod:`flap_ros.core.controller`) with their provenance.
 
 Latencies: the direct loop is designed for the sensor delay (one stroke by default, eq. 5.27). The
-indirect loop sees the position through the vision-like channel (delay ``vision_delay_strokes``,
+indirect loop sees the position through the vision-like channel (delay ``position_delay_strokes``,
 default one stroke) and acts through an attitude that takes about two strokes to follow (eq. 5.30-5.31),
-so it is designed for ``2 + vision_delay_strokes`` strokes.
+so it is designed for ``2 + position_delay_strokes`` strokes.
 
 Criterion: each mode's gains minimise its restoring time on the three-equal-real-parts family
 (section 4.5.3, ``criterion="restoring"``, default) or its closed-loop time constant (section 4.3, as
@@ -46,7 +46,7 @@ def indirect_tuple(gains: dict) -> tuple[float, float, float, float]:
     return i["x"]["k"], i["x"]["tau"], i["y"]["k"], i["y"]["tau"]
 
 
-def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_strokes: float = 1.0,
+def design_pd(averager: CycleAverager, rate_delay_strokes: float = 1.0, position_delay_strokes: float = 1.0,
               attitude_latency_strokes: float = 2.0, criterion: str = "restoring",
               desired_attitude_max_deg: float | None = DESIRED_ATTITUDE_MAX_DEG,
               sampled_report: bool = True) -> dict:
@@ -82,10 +82,10 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
     m = ins.morphology
     hover = ins.hover()
     xy = L["xy"]
-    indirect_latency = attitude_latency_strokes + vision_delay_strokes
+    indirect_latency = attitude_latency_strokes + position_delay_strokes
     design = md.modal_design(L["six_dof"]["D"], L["six_dof"]["W"], frequency_hz=hover.frequency_hz,
                              chord_m=m.mean_chord_m, u_ref_m_s=m.reference_velocity_m_s,
-                             delay_strokes=delay_strokes,
+                             rate_delay_strokes=rate_delay_strokes,
                              indirect={"x": (xy["dax_dvx"], xy["dax_dpitch"]), "y": (xy["day_dvy"], xy["day_droll"])},
                              indirect_latency_strokes=indirect_latency, criterion=criterion)
     unstable = [i for i, mo in enumerate(design.modes) if np.any(np.real(mo.poles) >= 0)]
@@ -97,14 +97,14 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
               f"|M|/(W R) {fresh.residual['moment_rel']:.1e}; six-DoF linearization of the cycle-averaged "
               f"CDAM ({ins.cdam.variant}) at the trimmed hover, {averager.n_samples} samples/wingbeat, step "
               f"study converged; modal design by the {criterion} criterion, direct delay "
-              f"{delay_strokes:g} stroke(s), indirect latency {indirect_latency:g} strokes")
+              f"{rate_delay_strokes:g} stroke(s), indirect latency {indirect_latency:g} strokes")
     gains = {
         "layout": "six_dof",
         "state_convention": "body_flu",
         "units": "thesis_nondimensional",
         "source": source,
         "direct": {"K_position": design.K_position.tolist(), "K_rate": design.K_rate.tolist(),
-                   "delay_strokes": float(delay_strokes)},
+                   "rate_delay_strokes": float(rate_delay_strokes)},
         "indirect": {"x": {"k": design.indirect["x"].k, "tau": design.indirect["x"].tau},
                      "y": {"k": design.indirect["y"].k, "tau": design.indirect["y"].tau},
                      "latency_strokes": float(indirect_latency)},
@@ -122,12 +122,12 @@ def design_pd(averager: CycleAverager, delay_strokes: float = 1.0, vision_delay_
         "D": L["six_dof"]["D"], "W": L["six_dof"]["W"], "xy": xy,
         "hover_trim": fresh.as_dict(),
     }
-    if sampled_report and float(delay_strokes).is_integer() and float(vision_delay_strokes).is_integer():
+    if sampled_report and float(rate_delay_strokes).is_integer() and float(position_delay_strokes).is_integer():
         from flap_ros.control import sampled_loop as sl
         model = sl.linear_hover_model(averager)
         report["sampled_loop"] = sl.predict(model, design.K_position, design.K_rate, indirect_tuple(gains),
-                                            rate_delay_strokes=int(delay_strokes),
-                                            position_delay_strokes=int(vision_delay_strokes))
+                                            rate_delay_strokes=int(rate_delay_strokes),
+                                            position_delay_strokes=int(position_delay_strokes))
     return {"gains": gains, "report": report}
 
 
@@ -148,13 +148,12 @@ def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
     lateral restoring times. Neither has the second-order couplings of the nonlinear loop (z and pitch
     after a lateral kick). The shipped gains use ``identified`` (docs/validation.md)."""
     from flap_ros.control import sampled_loop as sl
-    from flap_ros.core.config import from_mapping
-    from flap_ros.core.controller import ControllerGains
+    from flap_ros.core.controller import gains_from_mapping
 
     if plant == "averaged":
         return sl.linear_hover_model(averager), ()
     if plant in ("identified", "both"):
-        g = from_mapping(ControllerGains, start_gains, source="start gains")
+        g = gains_from_mapping(start_gains, source="start gains")
         ident = sl.identified_stroke_map(averager.insect, gains=g)
         return ident, ((sl.linear_hover_model(averager),) if plant == "both" else ())
     raise ValueError(f"plant must be one of {PLANTS}, got {plant!r}")
@@ -186,8 +185,8 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
     """
     from flap_ros.control import sampled_loop as sl
 
-    base = design_pd(averager, delay_strokes=float(rate_delay_strokes) or 1.0,
-                     vision_delay_strokes=float(position_delay_strokes),
+    base = design_pd(averager, rate_delay_strokes=float(rate_delay_strokes) or 1.0,
+                     position_delay_strokes=float(position_delay_strokes),
                      desired_attitude_max_deg=desired_attitude_max_deg, sampled_report=False)
     rep, g = base["report"], base["gains"]
     W, P = modal_structure(rep)
@@ -217,7 +216,7 @@ def design_pd_sampled(averager: CycleAverager, rate_delay_strokes: int = 1, posi
         + "); predicted worst restoring time "
         f"z/roll/pitch/yaw {format_strokes(pr['worst_fast_strokes'])}, x/y {format_strokes(pr['worst_slow_strokes'])}")
     gains["direct"] = {"K_position": res.K_position.tolist(), "K_rate": res.K_rate.tolist(),
-                       "delay_strokes": float(rate_delay_strokes)}
+                       "rate_delay_strokes": float(rate_delay_strokes)}
     gains["indirect"] = {"x": {"k": kx, "tau": tx}, "y": {"k": ky, "tau": ty},
                          "latency_strokes": g["indirect"]["latency_strokes"]}
     report = dict(rep)

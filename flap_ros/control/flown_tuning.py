@@ -128,12 +128,11 @@ def _fly(args):
     """Worker: ``(PoseSeries, period_s, diverged)`` of one run (top level: picklable)."""
     from flap_ros.bags.metrics import pose_arrays
     from flap_ros.core.closed_loop import run_closed_loop
-    from flap_ros.core.config import from_mapping
-    from flap_ros.core.controller import ControllerGains
+    from flap_ros.core.controller import gains_from_mapping
     from flap_ros.core.dynamics import SL
 
     scenario, gains, strokes, insect = args
-    g = from_mapping(ControllerGains, gains, source="tuned gains")
+    g = gains_from_mapping(gains, source="tuned gains")
     r = run_closed_loop(scenario, gains=g, strokes=strokes, insect=insect)
     # the conversion the bags' state gets (a kick's pre/post pair is 1 ns apart there too)
     return pose_arrays(r.t_ns / 1e9, r.x[:, SL.p], r.x[:, SL.q]), r.period_s, r.divergence is not None
@@ -204,7 +203,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
     ``insect``: the insect YAML path the runs load (None: the shipped one; an ``InsectParams`` only
     with ``workers=1``, since it does not cross process boundaries); ``sensor``: sensor fields replaced
     in every run (:func:`flown_restoring`), e.g. other haltere and vision delays, whose
-    ``rate_delay_strokes`` the result's ``direct.delay_strokes`` then records (the delay the gains are
+    ``rate_delay_strokes`` the result's ``direct.rate_delay_strokes`` then records (the delay the gains are
     designed for). Seeded: the same arguments give the same gains. The best of the search and the
     start is returned; the start is flown and returned as given (its round trip through ``(k, tau)``
     is exact only to rounding, which would move its flown restoring times in the last digits).
@@ -283,7 +282,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
                 "after_strokes": None if after_strokes is None else int(after_strokes),
                 "sensor": None if not sensor else dict(sensor)}
     if sensor and sensor.get("rate_delay_strokes") is not None:
-        gains["direct"]["delay_strokes"] = float(sensor["rate_delay_strokes"])
+        gains["direct"]["rate_delay_strokes"] = float(sensor["rate_delay_strokes"])
     return FlownTuning(gains=gains, k=k, tau=tau, indirect=tuple(ind),
                        restoring=table, start_restoring=start_table, objective=float(best),
                        start_objective=float(start_score), evaluations=n_eval, settings=settings)

@@ -165,7 +165,7 @@ class ModeDesign:
         Pade closed-loop poles (1/time), dominant (triple) first.
     t_cl : float
         Closed-loop time constant (time).
-    c_plus, kp_plus, lam_plus, t_cl_strokes, delay_strokes : float
+    c_plus, kp_plus, lam_plus, t_cl_strokes, rate_delay_strokes : float
         The same loop in stroke units (chapter 4).
     """
 
@@ -179,14 +179,14 @@ class ModeDesign:
     kp_plus: float
     lam_plus: float
     t_cl_strokes: float
-    delay_strokes: float
+    rate_delay_strokes: float
 
     def to_dict(self) -> dict:
         return {"lambda": self.eigenvalue, "k": self.k, "tau": self.tau, "poles": dpd.pole_pairs(self.poles),
                 "t_cl": self.t_cl}
 
 
-def design_mode(eigenvalue: float, t_stroke: float, delay_strokes: float = 1.0, index: int = 0,
+def design_mode(eigenvalue: float, t_stroke: float, rate_delay_strokes: float = 1.0, index: int = 0,
                 method: str = "triple_pole", criterion: str = "closed_loop") -> ModeDesign:
     """Optimal gains of ``xi'' = lambda xi' - k [xi(t - N T) + tau xi'(t - N T)]``.
 
@@ -201,7 +201,7 @@ def design_mode(eigenvalue: float, t_stroke: float, delay_strokes: float = 1.0, 
         ``lambda_i`` (1/time, time unit ``c_m/U_ref``).
     t_stroke : float
         Stroke period in time units (``T+`` of :func:`stroke_time`).
-    delay_strokes : float
+    rate_delay_strokes : float
         Feedback delay ``N`` in strokes (> 0).
     method : {"triple_pole", "numeric"}
         Passed to :func:`flap_ros.control.delayed_pd.closed_loop_optimum`.
@@ -210,7 +210,7 @@ def design_mode(eigenvalue: float, t_stroke: float, delay_strokes: float = 1.0, 
     T = dpd.finite("t_stroke", t_stroke)
     if T <= 0:
         raise ValueError("t_stroke must be > 0")
-    N = dpd.positive_delay("delay_strokes", delay_strokes)
+    N = dpd.positive_delay("rate_delay_strokes", rate_delay_strokes)
     c_plus = -lam * T
     if criterion == "restoring":
         opt = dpd.restoring_optimum_constrained(c_plus, N)
@@ -222,7 +222,7 @@ def design_mode(eigenvalue: float, t_stroke: float, delay_strokes: float = 1.0, 
         raise ValueError(f"mode {index} (lambda={lam!r}): no stabilising PD gains found")
     return ModeDesign(index=index, eigenvalue=lam, k=opt.kp / T ** 2, tau=opt.lam * T, poles=opt.poles / T,
                       t_cl=opt.t_cl * T, c_plus=c_plus, kp_plus=opt.kp, lam_plus=opt.lam,
-                      t_cl_strokes=opt.t_cl, delay_strokes=N)
+                      t_cl_strokes=opt.t_cl, rate_delay_strokes=N)
 
 
 @dataclass(frozen=True)
@@ -274,7 +274,7 @@ def design_indirect_axis(axis: str, damping: float, effect: float, t_stroke: flo
         raise ValueError(f"indirect.{axis}.effect is zero: the attitude has no effect on this axis")
     m = design_mode(d, t_stroke, latency_strokes, method=method, criterion=criterion)
     return IndirectAxisDesign(axis=axis, damping=d, effect=e, k=m.k / e, tau=m.tau, poles=m.poles,
-                              t_cl=m.t_cl, latency_strokes=m.delay_strokes)
+                              t_cl=m.t_cl, latency_strokes=m.rate_delay_strokes)
 
 
 @dataclass(frozen=True)
@@ -291,7 +291,7 @@ class ModalDesign:
     modes : tuple of ModeDesign
     t_stroke : float
         Stroke period in ``c_m/U_ref``.
-    delay_strokes : float
+    rate_delay_strokes : float
     K_position, K_rate : numpy.ndarray, shape (n, n) or None
         ``u = -(K_position q + K_rate q')`` (eq. 5.15 / 5.29); None without ``W``.
     indirect : dict axis -> IndirectAxisDesign
@@ -303,7 +303,7 @@ class ModalDesign:
     P: np.ndarray
     modes: tuple
     t_stroke: float
-    delay_strokes: float
+    rate_delay_strokes: float
     K_position: np.ndarray | None
     K_rate: np.ndarray | None
     indirect: Mapping[str, IndirectAxisDesign]
@@ -327,7 +327,7 @@ class ModalDesign:
         out = {
             "units": "time c_m/U_ref, length c_m, angles rad",
             "t_stroke": self.t_stroke,
-            "delay_strokes": self.delay_strokes,
+            "rate_delay_strokes": self.rate_delay_strokes,
             "eigenvalues": self.eigenvalues.tolist(),
             "P": self.P.tolist(),
             "modes": [m.to_dict() for m in self.modes],
@@ -345,7 +345,7 @@ class ModalDesign:
 
 
 def modal_design(D, W=None, *, frequency_hz: float, chord_m: float, u_ref_m_s: float,
-                 delay_strokes: float = 1.0, indirect: Mapping[str, tuple[float, float]] | None = None,
+                 rate_delay_strokes: float = 1.0, indirect: Mapping[str, tuple[float, float]] | None = None,
                  indirect_latency_strokes: float = 2.0, method: str = "triple_pole",
                  criterion: str = "closed_loop") -> ModalDesign:
     """Chapter-5 modal PD design (see the module docstring for the equations).
@@ -358,7 +358,7 @@ def modal_design(D, W=None, *, frequency_hz: float, chord_m: float, u_ref_m_s: f
         Effect matrix (acceleration per rad of wing kinematics); needed for the explicit controller.
     frequency_hz, chord_m, u_ref_m_s : float
         ``f`` (Hz), ``c_m`` (m), ``U_ref`` (m/s): one stroke is ``T+ = U_ref/(f c_m)`` time units.
-    delay_strokes : float
+    rate_delay_strokes : float
         Feedback delay of the direct loop in strokes (default 1, eq. 5.13).
     indirect : mapping {"x": (dFx/dvx, dFx/dchi), "y": (dFy/dvy, dFy/drho)}, optional
         Derivatives of eq. 5.30-5.31 for the indirect loop.
@@ -381,7 +381,7 @@ def modal_design(D, W=None, *, frequency_hz: float, chord_m: float, u_ref_m_s: f
         _check_nonsingular("W", Wm, "the wing kinematics cannot produce every modal input (W^-1 needed)")
     T = stroke_time(frequency_hz, chord_m, u_ref_m_s)
     lam, P = diagonalise(D)
-    modes = tuple(design_mode(l, T, delay_strokes, i, method, criterion) for i, l in enumerate(lam))
+    modes = tuple(design_mode(l, T, rate_delay_strokes, i, method, criterion) for i, l in enumerate(lam))
     Kp = Kd = None
     if Wm is not None:
         K = np.diag([m.k for m in modes])
@@ -396,7 +396,7 @@ def modal_design(D, W=None, *, frequency_hz: float, chord_m: float, u_ref_m_s: f
         dmp, eff = pair
         ind[axis] = design_indirect_axis(axis, dmp, eff, T, indirect_latency_strokes, method, criterion)
     return ModalDesign(D=D, W=Wm, eigenvalues=lam, P=P, modes=modes, t_stroke=T,
-                       delay_strokes=float(delay_strokes), K_position=Kp, K_rate=Kd, indirect=ind)
+                       rate_delay_strokes=float(rate_delay_strokes), K_position=Kp, K_rate=Kd, indirect=ind)
 
 
 # --------------------------------------------------------------------------------------------------

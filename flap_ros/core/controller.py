@@ -60,7 +60,7 @@ Conventions
   toward the tail). The thesis' eq. 5.23 has ``dM_y/d dphi_mean = -7.36e-4`` with ``M_y`` nose-up
   positive (eq. 5.3), so its positional angle is positive toward the tail, consistent with its x axis.
 
-Delays. The direct gains are designed for the feedback delay ``direct.delay_strokes`` (eq. 5.27:
+Delays. The direct gains are designed for the feedback delay ``direct.rate_delay_strokes`` (eq. 5.27:
 one stroke) and the indirect ones for ``indirect.latency_strokes``; the thesis takes 2 strokes, the
 time the attitude loop needs to follow its reference (eq. 5.30-5.31). With the vision-like position
 delayed as well, the indirect loop's latency is 2 + that delay, and the indirect gains should be
@@ -84,7 +84,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal, Mapping, NamedTuple
 
 import numpy as np
 
@@ -149,13 +149,13 @@ class ModalGains:
 @dataclasses.dataclass(frozen=True)
 class DirectGains:
     """Direct loop: either ``K_position`` and ``K_rate`` (n x n, rows = inputs, columns = states), or
-    ``modal``. ``delay_strokes`` is the feedback delay the gains were designed for (informative: the
+    ``modal``. ``rate_delay_strokes`` is the feedback delay the gains were designed for (informative: the
     controller reports a sensor delay that differs)."""
 
     K_position: Matrix | None = None
     K_rate: Matrix | None = None
     modal: Any = None              # ModalGains or None (see _optional)
-    delay_strokes: float = field_spec(1.0, nonnegative=True)
+    rate_delay_strokes: float = field_spec(1.0, nonnegative=True)
 
     def __post_init__(self):
         object.__setattr__(self, "modal", _optional(ModalGains, self.modal, "direct.modal"))
@@ -334,6 +334,30 @@ def default_gains_path() -> Path:
             from None
 
 
+#: keys of gains files written before the delays had one name: old dotted key -> new key in that section
+DEPRECATED_GAINS_KEYS = {"direct.delay_strokes": "rate_delay_strokes"}
+
+
+def gains_from_mapping(data, source: str = "gains") -> ControllerGains:
+    """:class:`ControllerGains` from a mapping, strictly (:func:`flap_ros.core.config.from_mapping`); a key of
+    :data:`DEPRECATED_GAINS_KEYS` is read under its new name, with a DeprecationWarning naming both."""
+    import copy
+    import warnings
+
+    if isinstance(data, Mapping):
+        data = copy.deepcopy(dict(data))
+        for old, new in DEPRECATED_GAINS_KEYS.items():
+            section, key = old.split(".")
+            sec = data.get(section)
+            if isinstance(sec, dict) and key in sec:
+                if new in sec:
+                    raise ConfigError(source, old, f"give {section}.{new} only ({key} is its deprecated name)")
+                warnings.warn(f"{source}: {old} is deprecated, read as {section}.{new}", DeprecationWarning,
+                              stacklevel=2)
+                sec[new] = sec.pop(key)
+    return from_mapping(ControllerGains, data, source=source)
+
+
 def load_controller_gains(path: str | Path | None = None) -> ControllerGains:
     """Strictly load a gains file (default :func:`default_gains_path`).
 
@@ -346,7 +370,7 @@ def load_controller_gains(path: str | Path | None = None) -> ControllerGains:
     path = Path(path) if path is not None else default_gains_path()
     data = load_yaml(path)
     try:
-        return from_mapping(ControllerGains, data, source=str(path))
+        return gains_from_mapping(data, source=str(path))
     except ConfigError as exc:
         if exc.source == "":
             raise ConfigError(str(path), exc.key, str(exc).split(": ", 2)[-1]) from None
@@ -491,11 +515,11 @@ class HierarchicalPD:
         before = len(self.notes)
         if self.period_s is None:
             return []
-        design = self.gains.direct.delay_strokes * self.period_s
+        design = self.gains.direct.rate_delay_strokes * self.period_s
         for what, d in (("rate", rate_delay_s), ("position", position_delay_s)):
             if abs(d - design) > 1e-9 * self.period_s:
                 self.notes.append(f"sensor {what} delay {d / self.period_s:.3g} strokes differs from the "
-                                  f"{self.gains.direct.delay_strokes:.3g} strokes the gains were designed for")
+                                  f"{self.gains.direct.rate_delay_strokes:.3g} strokes the gains were designed for")
         ind = self.gains.indirect
         if ind is not None:
             want = INDIRECT_ATTITUDE_LATENCY_STROKES + position_delay_s / self.period_s

@@ -120,11 +120,20 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+#: modules of flap_ros before its reorganisation into rooms -> where they are now (old sweep commands and
+#: stored sweeps keep working)
+MOVED_MODULES = {
+    "flap_ros.analysis.sweep_points": "flap_ros.studies.sweep_points",
+    "flap_ros.analysis.hinge_study": "flap_ros.studies.hinge_study",
+}
+
+
 def resolve_function(path: str) -> Callable[..., Mapping[str, Any]]:
-    """Import ``"package.module:function"``."""
+    """Import ``"package.module:function"`` (a module of :data:`MOVED_MODULES` by its new name)."""
     if ":" not in path:
         raise SweepError(f"point function must be 'module:function', got {path!r}")
     mod, name = path.split(":", 1)
+    mod = MOVED_MODULES.get(mod, mod)
     try:
         fn = getattr(importlib.import_module(mod), name)
     except (ImportError, AttributeError) as exc:

@@ -34,21 +34,26 @@ def restoring_optimum_point(damping: float, delay: float) -> dict:
             "t_rt_exact": float(dpd.restoring_time_from_samples(t, x))}
 
 
-def cascade_point(delay: float, vision_delay: float | None = None, timing: str = "per_stroke",
-                  attitude_damping: float = 0.0, position_damping: float = 0.0, slow_target: float = 100.0,
-                  evaluations: int = 1500, restarts: int = 12, seed: int = 1) -> dict:
+def cascade_point(rate_delay_strokes: float | None = None, position_delay_strokes: float | None = None,
+                  timing: str = "per_stroke", attitude_damping: float = 0.0, position_damping: float = 0.0,
+                  slow_target: float = 100.0, evaluations: int = 1500, restarts: int = 12, seed: int = 1,
+                  delay: float | None = None, vision_delay: float | None = None) -> dict:
     """Best restoring times of the delayed PD cascade (:mod:`flap_ros.control.cascade_bound`) at one
     haltere delay (strokes; the vision delay the same unless given): ``flap-ros design cascade`` as a
-    sweep over the delay, the cascade's analogue of thesis Fig. 4.8c.
+    sweep over the delay, the cascade's analogue of thesis Fig. 4.8c. ``delay`` and ``vision_delay`` are
+    the deprecated names of ``rate_delay_strokes`` and ``position_delay_strokes``.
 
     Returns the worst attitude and position restoring times (strokes) and the gains found.
     """
     from flap_ros.control.cascade_bound import CascadeLoop, cascade_bound
 
-    loop = CascadeLoop(timing, delay, delay if vision_delay is None else vision_delay,
-                       attitude_damping, position_damping)
+    rate = rate_delay_strokes if rate_delay_strokes is not None else delay
+    if rate is None:
+        raise ValueError("cascade_point needs rate_delay_strokes")
+    pos = position_delay_strokes if position_delay_strokes is not None else vision_delay
+    loop = CascadeLoop(timing, rate, rate if pos is None else pos, attitude_damping, position_damping)
     r = cascade_bound(loop, slow_target_strokes=slow_target, evaluations=evaluations, restarts=restarts, seed=seed)
     if r["worst_attitude_strokes"] is None:
-        raise ValueError(f"no PD cascade found that restores the attitude at delay {delay} strokes")
+        raise ValueError(f"no PD cascade found that restores the attitude at a rate delay of {rate} strokes")
     return {"attitude_strokes": r["worst_attitude_strokes"], "position_strokes": r["worst_position_strokes"],
             **r["gains"], "spectral_radius": r["spectral_radius"]}

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -111,7 +112,7 @@ def test_modal_separate_files_and_errors(capsys, tmp_path):
     code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(d), "--effect-matrix", str(w),
                                    *BEE_ARGS, "--delay-strokes", "2", "--json"])
     assert code == 0, err
-    assert json.loads(out)["delay_strokes"] == 2.0
+    assert json.loads(out)["rate_delay_strokes"] == 2.0
     bad = tmp_path / "bad.yaml"
     bad.write_text("D: [[-1.0e-4, 0.0, 0.0], [0.0, -2.0e-4, 0.0]]\n")
     code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(bad), *BEE_ARGS, "--json"])
@@ -145,11 +146,11 @@ def test_entry_point_prints_exactly_one_json_object():
 
 
 @pytest.mark.parametrize("argv,msg", [
-    (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
+    (["--rate-delay-strokes", "-1"], "--rate-delay-strokes must be >= 0"),
     (["--evaluations", "0"], "--evaluations must be >= 1"),
     (["--restarts", "0"], "--restarts must be >= 1"),
     (["--gains", "/nonexistent/gains.yaml"], "gains.yaml"),
-    (["--feedback", "predicted", "--delay-strokes", "2"], "--feedback predicted predicts over one stroke"),
+    (["--feedback", "predicted", "--rate-delay-strokes", "2"], "--feedback predicted predicts over one stroke"),
 ], ids=["negative-delay", "no-evaluations", "no-restarts", "missing-gains", "predictor-needs-one-stroke"])
 def test_bound_bad_input(capsys, argv, msg):
     code, out, err = _run(capsys, ["design", "bound", "--plant", "averaged", *argv, "--json"])
@@ -169,8 +170,8 @@ def test_bound_json_contract(capsys):
 
 
 @pytest.mark.parametrize("argv,msg", [
-    (["--delay-strokes", "-1"], "--delay-strokes must be >= 0"),
-    (["--vision-delay-strokes", "-2"], "--vision-delay-strokes must be >= 0"),
+    (["--rate-delay-strokes", "-1"], "--rate-delay-strokes must be >= 0"),
+    (["--vision-delay-strokes", "-2"], "--position-delay-strokes must be >= 0"),
     (["--attitude-damping", "nan"], "--attitude-damping must be finite"),
     (["--axis", "roll", "--attitude-damping", "0.1"], "give it or --attitude-damping/--position-damping"),
     (["--config", "config/bumblebee.yaml"], "--config is the insect of --axis"),
@@ -178,9 +179,9 @@ def test_bound_json_contract(capsys):
     (["--slow-target", "0"], "--slow-target must be > 0"),
     (["--evaluations", "0"], "--evaluations must be >= 1"),
     (["--substeps", "0"], "--substeps must be >= 1"),
-    (["--delay-strokes", "0.25"], "attitude_delay_strokes must be >= 0 strokes and a whole multiple of 1/substeps"),
+    (["--delay-strokes", "0.25"], "rate_delay_strokes must be >= 0 strokes and a whole multiple of 1/substeps"),
     (["--vision-delay-strokes", "0.5", "--substeps", "3"], "a whole multiple of 1/substeps = 1/3"),
-    (["--delay-strokes", "inf"], "--delay-strokes must be finite"),
+    (["--delay-strokes", "inf"], "--rate-delay-strokes must be finite"),
 ], ids=["negative-delay", "negative-vision-delay", "nan-damping", "axis-and-damping", "config-without-axis",
                       "missing-insect", "no-slow-target",
         "no-evaluations", "no-substeps", "delay-off-the-samples", "vision-delay-off-the-samples", "infinite-delay"])
@@ -206,7 +207,7 @@ def test_cascade_json_contract_and_human_output(capsys):
     assert set(r["restoring_strokes"]) == {"attitude_rate", "position_velocity"}
     assert all(set(v) == {"attitude", "position"} for v in r["restoring_strokes"].values())
     assert r["settings"]["timing"] == "per_stroke" and r["settings"]["seed"] == 2
-    assert r["settings"]["attitude_delay_strokes"] == 1 and isinstance(r["settings"]["attitude_delay_strokes"], int)
+    assert r["settings"]["rate_delay_strokes"] == 1 and isinstance(r["settings"]["rate_delay_strokes"], int)
     assert r["objective"] <= r["start_objective"] and r["spectral_radius"] < 1
     code, out, err = _run(capsys, [*argv, "--direct-only", "--timing", "continuous"])
     assert code == 0, err
@@ -232,3 +233,22 @@ def test_cascade_axis_takes_the_insects_damping(capsys):
     code, out, err = _run(capsys, ["design", "cascade", "--axis", "yaw", "--evaluations", "20", "--restarts", "1"])
     assert code == 0, err
     assert "attitude PD alone with the damping of Bombus ignitus's yaw" in out
+
+
+def test_old_delay_flags_are_deprecated_aliases_of_the_one_name(capsys, tmp_path):
+    """--delay-strokes / --vision-delay-strokes still work, mean --rate-delay-strokes /
+    --position-delay-strokes, and say so in --help."""
+    f = tmp_path / "long.yaml"
+    f.write_text("D: " + json.dumps(D_LONG) + "\nW: " + json.dumps(W_LONG) + "\n")
+    outs = []
+    for flag in ("--rate-delay-strokes", "--delay-strokes"):
+        code, out, err = _run(capsys, ["design", "modal", "--damping-matrix", str(f), *BEE_ARGS, flag, "2", "--json"])
+        assert code == 0, err
+        outs.append(json.loads(out))
+    assert outs[0] == outs[1] and outs[0]["rate_delay_strokes"] == 2.0
+    for sub in ("pd", "tune", "bound", "cascade"):
+        with pytest.raises(SystemExit):
+            cli.main(["design", sub, "--help"])
+        text = re.sub(r"-\s+", "-", " ".join(capsys.readouterr().out.split()))    # argparse wraps at hyphens
+        assert "--rate-delay-strokes RATE_DELAY_STROKES, --delay-strokes RATE_DELAY_STROKES" in text, sub
+        assert "--delay-strokes: deprecated alias" in text and "--vision-delay-strokes: deprecated alias" in text, sub

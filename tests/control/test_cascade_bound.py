@@ -189,10 +189,10 @@ def test_the_nodes_timing_costs_restoring_time():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"timing": "half_stroke"}, "timing must be one of"),
-    ({"attitude_delay_strokes": -1}, "attitude_delay_strokes must be >= 0 strokes and a whole multiple of 1/sub"),
+    ({"rate_delay_strokes": -1}, "rate_delay_strokes must be >= 0 strokes and a whole multiple of 1/sub"),
     ({"position_delay_strokes": 0.55}, "position_delay_strokes must be >= 0 strokes and a whole multiple of 1/sub"),
-    ({"attitude_delay_strokes": 0.5, "substeps": 3}, "a whole multiple of 1/substeps = 1/3"),
-    ({"attitude_delay_strokes": float("nan")}, "attitude_delay_strokes must be >= 0"),
+    ({"rate_delay_strokes": 0.5, "substeps": 3}, "a whole multiple of 1/substeps = 1/3"),
+    ({"rate_delay_strokes": float("nan")}, "rate_delay_strokes must be >= 0"),
     ({"position_delay_strokes": True}, "position_delay_strokes must be >= 0"),
     ({"attitude_damping": float("nan")}, "attitude_damping must be finite"),
     ({"position_damping": float("inf")}, "position_damping must be finite"),
@@ -225,7 +225,7 @@ def test_bad_gains_kicks_and_search_settings_are_rejected():
 #: the optima `flap-ros design cascade` found with its defaults (docs/validation.md), (k, tau, k_p, tau_p)
 PER_STROKE_OPTIMUM = (0.13266772761513174, 3.7354590914085652, 0.003597217765681007, 37.47834858791961)
 CONTINUOUS_OPTIMUM = (0.27432864343966135, 2.6654491671938834, 0.005468718528435075, 36.11217858956787)
-#: ... with `--delay-strokes 0.5 --vision-delay-strokes 0.5` (per-stroke timing)
+#: ... with `--rate-delay-strokes 0.5 --position-delay-strokes 0.5` (per-stroke timing)
 HALF_STROKE_OPTIMUM = (0.2805342805776253, 2.6772785094249123, 0.005470850528142835, 36.141753508191286)
 
 

@@ -34,7 +34,7 @@ def test_shifted_kicks_measure_what_the_shipped_scenarios_measure():
 
 
 def test_sensor_overrides_fly_what_a_scenario_file_with_that_sensor_flies(tmp_path):
-    """`design tune --delay-strokes 0.5 --vision-delay-strokes 0.5`: every run, the hover's too, with
+    """`design tune --rate-delay-strokes 0.5 --position-delay-strokes 0.5`: every run, the hover's too, with
     half-stroke readings, the same restoring times as scenario files whose `sensor:` says so (flown
     here through the scenario loader and run_closed_loop), and not those of the one-stroke sensor."""
     from flap_ros.bags.metrics import dof_metrics, pose_arrays
@@ -113,10 +113,10 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew(modal_sta
     again = ft.flown_restoring(a.gains, ("kick_wy",), hover_strokes=30, after_strokes=60)
     assert again == a.restoring
     assert a.start_restoring == ft.flown_restoring(SHIPPED, ("kick_wy",), hover_strokes=30, after_strokes=60)
-    assert a.gains["direct"]["delay_strokes"] == 1.0 and a.settings["sensor"] is None
+    assert a.gains["direct"]["rate_delay_strokes"] == 1.0 and a.settings["sensor"] is None
     half = {"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}
     c = ft.tune_flown(SHIPPED, W, P, **dict(kw, evaluations=1, popsize=2), sensor=half)
-    assert c.gains["direct"]["delay_strokes"] == 0.5 and c.settings["sensor"] == half      # what it is designed for
+    assert c.gains["direct"]["rate_delay_strokes"] == 0.5 and c.settings["sensor"] == half      # what it is designed for
     assert c.start_restoring == ft.flown_restoring(SHIPPED, ("kick_wy",), hover_strokes=30, after_strokes=60,
                                                    sensor=half)
 
@@ -153,7 +153,7 @@ def test_cli_writes_tuned_gains_the_controller_accepts(tmp_path):
 
     assert load_controller_gains(out).layout == "six_dof"
     p = subprocess.run(exe + ["--delay-strokes", "nan"], capture_output=True, text=True, timeout=120, cwd=REPO)
-    assert p.returncode == 2 and "--delay-strokes must be finite" in p.stderr
+    assert p.returncode == 2 and "--rate-delay-strokes must be finite" in p.stderr
     p = subprocess.run(exe + ["--vision-delay-strokes", "-1", "--evaluations", "1"], capture_output=True, text=True,
                        timeout=120, cwd=REPO)
     assert p.returncode == 2 and "position_delay_strokes" in p.stderr

@@ -111,7 +111,7 @@ def test_indirect_loop_with_two_stroke_latency():
 
 def test_delay_is_configurable_in_strokes():
     one = md.modal_design(D_LONG, W_LONG, **BEE)
-    two = md.modal_design(D_LONG, W_LONG, **BEE, delay_strokes=2.0)
+    two = md.modal_design(D_LONG, W_LONG, **BEE, rate_delay_strokes=2.0)
     for a, b in zip(one.modes, two.modes):
         assert b.t_cl > a.t_cl and b.k < a.k  # longer delay: slower loop, smaller gain (Fig. 5.4)
         p = dpd.poles(-b.eigenvalue, 2 * two.t_stroke, b.k, b.tau)
@@ -145,7 +145,7 @@ def test_bad_effect_matrix_and_scales_are_rejected():
     with pytest.raises(ValueError, match="frequency"):
         md.modal_design(D_LONG, W_LONG, frequency_hz=-139.0, chord_m=4.1e-3, u_ref_m_s=10.05)
     with pytest.raises(ValueError, match="delay"):
-        md.modal_design(D_LONG, W_LONG, **BEE, delay_strokes=-1.0)
+        md.modal_design(D_LONG, W_LONG, **BEE, rate_delay_strokes=-1.0)
 
 
 def test_input_files(tmp_path):

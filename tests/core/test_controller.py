@@ -381,3 +381,23 @@ def test_feathering_difference_limit_from_the_gains_file(tmp_path):
     d["limits"] = {"feathering_rl_max_deg": -1.0}
     with pytest.raises(ConfigError, match="feathering_rl_max_deg"):
         load_controller_gains(_write(tmp_path, d, "bad.yaml"))
+
+
+def test_a_gains_file_with_the_old_delay_key_still_loads_with_a_deprecation_warning(tmp_path):
+    import warnings
+
+    from flap_ros.core.controller import default_gains_path
+
+    data = yaml.safe_load(default_gains_path().read_text())
+    old = dict(data, direct=dict(data["direct"]))
+    old["direct"]["delay_strokes"] = old["direct"].pop("rate_delay_strokes")
+    (tmp_path / "old.yaml").write_text(yaml.safe_dump(old))
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        g = load_controller_gains(tmp_path / "old.yaml")
+    assert any(issubclass(x.category, DeprecationWarning) and "direct.delay_strokes" in str(x.message) for x in w)
+    assert g.direct == load_controller_gains().direct
+    both = dict(data, direct=dict(data["direct"], delay_strokes=1.0))
+    (tmp_path / "both.yaml").write_text(yaml.safe_dump(both))
+    with pytest.raises(ConfigError, match="direct.delay_strokes"):
+        load_controller_gains(tmp_path / "both.yaml")
