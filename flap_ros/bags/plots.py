@@ -24,6 +24,19 @@ def format_value(v, fmt: str = "{:.3g}", none: str = "-") -> str:
     return fmt.format(v)
 
 
+def _save(fig, title: str, path) -> Path:
+    """Title, lay out, write (PNG, folders made) and close a figure; its path."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
 def _stroke_axis(series: dict):
     """(function t_s -> axis values, axis label)."""
     T = series.get("stroke_period_s")
@@ -167,13 +180,7 @@ def plot_analysis(result, path) -> Path:
         title += f" (stroke {t_p / T:.1f}), T = {T * 1e3:.3f} ms"
     if rep.get("recovery"):
         title += f"\nRECOVERED BAG: {rep['recovery']['messages']} messages readable"
-    fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, title, path)
 
 
 def _joint_parts(name: str) -> tuple[str, str]:
@@ -262,10 +269,4 @@ def plot_compare(results, labels, path) -> Path:
     axes[0].annotate("perturbation", xy=(0.0, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -12),
                      textcoords="offset points", color="crimson", fontsize=9)
     axes[-1].set_xlabel("time after the perturbation " + ("[stroke cycles]" if unit_T else "[s]"))
-    fig.suptitle(f"{labels[0]} (solid) vs {labels[1]} (dashed)", fontsize=11)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, f"{labels[0]} (solid) vs {labels[1]} (dashed)", path)

@@ -7,9 +7,9 @@ bracketing samples. The bag analysis (:mod:`flap_ros.bags.metrics`), the delayed
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from flap_ros.core.config import finite_number
 
 __all__ = ["RESTORING_FRACTION", "check_fraction", "crossing_time", "last_exceedance", "restoring_time_from_samples"]
 
@@ -19,12 +19,7 @@ RESTORING_FRACTION = 0.05
 
 def check_fraction(fraction) -> float:
     """``fraction`` as a float in (0, 1), else ValueError."""
-    try:
-        f = float(fraction)
-    except (TypeError, ValueError):
-        raise ValueError(f"fraction must be a real number, got {fraction!r}") from None
-    if not math.isfinite(f):
-        raise ValueError(f"fraction must be finite, got {fraction!r}")
+    f = finite_number("fraction", fraction)
     if not 0 < f < 1:
         raise ValueError(f"fraction must be in (0, 1), got {f!r}")
     return f

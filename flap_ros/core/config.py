@@ -42,6 +42,17 @@ class ConfigError(ValueError):
         super().__init__(f"{self.source}: {key or '<root>'}: {message}")
 
 
+def finite_number(name: str, value: Any, error: type[Exception] = ValueError) -> float:
+    """``value`` as a finite float, else ``error`` naming ``name`` (the one check of a numeric argument)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise error(f"{name} must be finite, got {value!r}")
+    return v
+
+
 def field_spec(default: Any = dataclasses.MISSING, *, positive: bool = False,
                nonnegative: bool = False, minimum: float | None = None,
                maximum: float | None = None, doc: str = "", default_factory: Any = dataclasses.MISSING,

@@ -130,25 +130,23 @@ def _stamp_reason(t_s, limits: gusts.PerturbationLimits) -> str | None:
     return None
 
 
+def _prefixed(kind: str, reason: str | None) -> str | None:
+    return f"{kind}: {reason}" if reason else None
+
+
 def kick_reason(t_s, delta_v, delta_w, frame: str,
                 limits: gusts.PerturbationLimits = gusts.PerturbationLimits()) -> str | None:
     """Why a kick message is not acceptable (None if it is): frame, finiteness, range, not zero."""
     if frame not in ("world", "body"):
         return f"velocity_kick: frame_id must be 'world' or 'body', got {frame!r}"
-    dv, r = _finite3("delta_v (twist.linear)", delta_v)
-    if r:
-        return f"velocity_kick: {r}"
-    dw, r = _finite3("delta_w (twist.angular)", delta_w)
-    if r:
-        return f"velocity_kick: {r}"
-    r = _stamp_reason(t_s, limits)
-    if r:
-        return f"velocity_kick: {r}"
-    if not (np.any(dv) or np.any(dw)):
-        return "velocity_kick: the kick is zero (twist.linear and twist.angular are both 0)"
-    r = gusts.validate_perturbation(gusts.VelocityKick(float(t_s), tuple(dv), frame), limits)
+    dv, r_v = _finite3("delta_v (twist.linear)", delta_v)
+    dw, r_w = _finite3("delta_w (twist.angular)", delta_w)
+    r = r_v or r_w or _stamp_reason(t_s, limits)
+    if not r and not (np.any(dv) or np.any(dw)):
+        r = "the kick is zero (twist.linear and twist.angular are both 0)"
+    r = r or gusts.validate_perturbation(gusts.VelocityKick(float(t_s), tuple(dv), frame), limits)
     r = r or gusts.validate_perturbation(gusts.AngularVelocityKick(float(t_s), tuple(dw)), limits)
-    return f"velocity_kick: {r}" if r else None
+    return _prefixed("velocity_kick", r)
 
 
 def wind_reason(t_s, v_W, frame: str = "world",
@@ -157,13 +155,8 @@ def wind_reason(t_s, v_W, frame: str = "world",
     if frame != "world":
         return f"wind: frame_id must be 'world', got {frame!r}"
     v, r = _finite3("wind (vector)", v_W)
-    if r:
-        return f"wind: {r}"
-    r = _stamp_reason(t_s, limits)
-    if r:
-        return f"wind: {r}"
-    r = gusts.validate_perturbation(gusts.SteadyWind(tuple(v)), limits)
-    return f"wind: {r}" if r else None
+    r = r or _stamp_reason(t_s, limits) or gusts.validate_perturbation(gusts.SteadyWind(tuple(v)), limits)
+    return _prefixed("wind", r)
 
 
 def wrench_reason(t_s, force_B, torque_B, frame: str = "body",
@@ -171,17 +164,11 @@ def wrench_reason(t_s, force_B, torque_B, frame: str = "body",
     """Why an external-wrench sample is not acceptable (None if it is)."""
     if frame != "body":
         return f"wrench: frame_id must be 'body', got {frame!r}"
-    f, r = _finite3("force", force_B)
-    if r:
-        return f"wrench: {r}"
-    m, r = _finite3("torque", torque_B)
-    if r:
-        return f"wrench: {r}"
-    r = _stamp_reason(t_s, limits)
-    if r:
-        return f"wrench: {r}"
-    r = gusts.validate_perturbation(gusts.WrenchPulse(float(t_s), 1.0, tuple(f), tuple(m)), limits)
-    return f"wrench: {r}" if r else None
+    f, r_f = _finite3("force", force_B)
+    m, r_m = _finite3("torque", torque_B)
+    r = r_f or r_m or _stamp_reason(t_s, limits)
+    r = r or gusts.validate_perturbation(gusts.WrenchPulse(float(t_s), 1.0, tuple(f), tuple(m)), limits)
+    return _prefixed("wrench", r)
 
 
 def initial_hover_state(params: DynamicsParams, insect) -> np.ndarray:

@@ -88,7 +88,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from flap_ros.core.config import field_spec, load_config
+from flap_ros.core.config import field_spec, finite_number, load_config
 from flap_ros.core.hinges import K0_N_M, HingeJoint, WingHinges
 
 __all__ = [
@@ -376,12 +376,7 @@ class HingeRun:
 
 
 def _check_positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise HingeStudyError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise HingeStudyError(f"{name} must be finite, got {v!r}")
+    v = finite_number(name, value, HingeStudyError)
     if v <= 0:
         raise HingeStudyError(f"{name} must be > 0 (a passive hinge needs a restoring spring), got {v!r}")
     return v

@@ -1,23 +1,17 @@
 """Argument checks and the types shared by the delayed-PD modules (nondimensional units of section 4.2)."""
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 from flap_ros.bags.signals import check_fraction
+from flap_ros.core.config import finite_number
 
 InitialCondition = Literal["rate", "angle"]
 History = Literal["constant", "inactive"]
 
 
-def finite(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
+#: ``value`` as a finite float, else ValueError naming ``name``
+finite = finite_number
 
 
 def nonnegative_delay(name: str, value) -> float:
