@@ -2,10 +2,10 @@ r"""What a delayed hierarchical PD can do at all: the canonical cascade, scale-f
 
 Why this exists
 ---------------
-Issue 5 asks for z, roll, pitch and yaw restored within 10 strokes of a small kick while x and y,
-steered through the desired pitch and roll (eq. 5.32), return within 100. The bumblebee's loop gets
-to about 18 strokes on its linearised plant whatever the static gains (:mod:`sampled_loop`,
-``flap-ros design bound``). This module asks the question without the bumblebee: for the loop timing
+The thesis' bumblebee restores z, roll, pitch and yaw within 10 strokes of a small kick while x and
+y, steered through the desired pitch and roll (eq. 5.32), return much later. How close the
+bumblebee's loop gets on its linearised plant, whatever the static gains, is
+``flap-ros design bound`` (:mod:`sampled_loop`). This module asks the question without the bumblebee: for the loop timing
 alone, what is the best restoring time of the attitude of *any* PD cascade? The plant is reduced to
 what every hovering flapper shares, an attitude that integrates the torque twice and a position that
 integrates the attitude's force tilt twice:
@@ -35,9 +35,8 @@ Timings (:data:`TIMINGS`)
 
 Delays are whole multiples of ``1 / substeps`` of a stroke, fractions included (``design cascade
 --rate-delay-strokes 0.5``), as the haltere node takes them. The per-stroke loop with half-stroke readings
-is the continuous loop with one-stroke delays, because the hold adds half a stroke on average: its
-optimum has the continuous optimum's gains within 3 % and restores in 10.2 strokes against 10.0
-(a test checks it).
+is the continuous loop with one-stroke delays, because the hold adds half a stroke on average (a test
+checks that the two optima agree; docs/validation.md has the restoring times against the delay).
 
 Both are exact zero-order-hold recursions of the linear plant over their update period, sampled
 ``substeps`` times per stroke; restoring times are :func:`delayed_pd.restoring_time_from_samples`

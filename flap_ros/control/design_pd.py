@@ -14,9 +14,8 @@ so it is designed for ``2 + position_delay_strokes`` strokes.
 
 Criterion: each mode's gains minimise its restoring time on the three-equal-real-parts family
 (section 4.5.3, ``criterion="restoring"``, default) or its closed-loop time constant (section 4.3, as
-chapter 5 does, ``"closed_loop"``). Measured on our linearized hover with the exact delay equation,
-the closed-loop optimum restores a rate kick to 5 % in 9.8-12.7 strokes, the restoring optimum in
-7.9-9.6 strokes (the thesis reports z, roll, pitch and yaw restored within 10 strokes).
+chapter 5 does, ``"closed_loop"``). The restoring times both reach on the linearized hover, and the
+thesis' own figures, are in docs/validation.md with the commands that measure them.
 """
 from __future__ import annotations
 
@@ -55,9 +54,8 @@ def design_pd(averager: CycleAverager, rate_delay_strokes: float = 1.0, position
     ``desired_attitude_max_deg`` bounds the indirect loop's desired pitch and roll change (not in the
     thesis; ``None``: unbounded). The linear design does not see it (small perturbations never reach
     it); in the nonlinear loop, a large velocity kick otherwise asks for a desired attitude of tens of
-    degrees and the insect tumbles: measured with the gains of the default design, the 10x kicks
-    ``kick_vx_large``, ``kick_vy_large``, ``kick_wx_large``, ``kick_wy_large`` recover with 15 deg and
-    diverge without (``kick_vz_large`` recovers either way, ``kick_wz_large`` diverges either way).
+    degrees and the insect tumbles (which 10x kicks recover with and without the bound:
+    docs/validation.md).
 
     The report's ``sampled_loop`` block (``sampled_report``, whole-stroke delays) predicts the gains
     in the loop as the nodes run it (per-stroke command held over the stroke, readings one sensor
@@ -143,10 +141,10 @@ def sampled_plant(averager: CycleAverager, plant: str, start_gains: dict):
     Returns ``(model, also_models)``.
 
     The identified one also has the wing inertia, the forces within the stroke and the command
-    blending: it predicts the kick responses of the nonlinear loop stroke by stroke within 5-8 % of
-    their peaks (tests/control/test_sampled_loop.py), the averaged one is 5-10 strokes short on the
-    lateral restoring times. Neither has the second-order couplings of the nonlinear loop (z and pitch
-    after a lateral kick). The shipped gains use ``identified`` (docs/validation.md)."""
+    blending, and predicts the kick responses of the nonlinear loop closer than the averaged one
+    (tests/control/test_sampled_loop.py checks both against the flown loop; docs/validation.md has the
+    figures). Neither has the second-order couplings of the nonlinear loop (z and pitch after a
+    lateral kick). The shipped gains use ``identified`` (docs/validation.md)."""
     from flap_ros.control import sampled_loop as sl
     from flap_ros.core.controller import gains_from_mapping
 

@@ -3,12 +3,11 @@ r"""Controller gains tuned on the nodes' nonlinear loop itself (``flap-ros desig
 Why this exists
 ---------------
 :mod:`flap_ros.control.sampled_loop` designs the gains on a linear plant of the loop the nodes run.
-The identified plant predicts the restoring time of the DoF each small kick hits within a few per
-cent, but no linear plant has the second-order couplings of the nonlinear loop (z and pitch after a
-lateral kick; zero at hover by symmetry). Those set the worst flown restoring times of the
-linear designs: 28-35 strokes, where the same gains restore the kicked DoF in 18-20 (issue 5,
-docs/validation.md). This module keeps the thesis' structure and searches its twelve numbers on
-the flown loop instead.
+The identified plant predicts the restoring time of the DoF each small kick hits closely, but no
+linear plant has the second-order couplings of the nonlinear loop (z and pitch after a lateral kick;
+zero at hover by symmetry). Those set the worst flown restoring times of the linear designs, well above
+those of the kicked DoF (docs/validation.md). This module keeps the thesis' structure and searches its
+twelve numbers on the flown loop instead.
 
 What it searches
 ----------------
@@ -20,7 +19,7 @@ that structure (:func:`modal_parameters` checks it).
 
 What it minimises
 -----------------
-The objective of :func:`flap_ros.control.sampled_loop.evaluate_gains` (:func:`~flap_ros.analysis.
+The objective of :func:`flap_ros.control.sampled_loop.evaluate_gains` (:func:`~flap_ros.control.
 sampled_loop.restoring_score`: the worst restoring time of z, roll, pitch and yaw over the small
 kicks against 10 strokes, x and y against 100), with the restoring times measured where the bags
 measure them: :func:`flap_ros.core.closed_loop.run_closed_loop` (the nodes' cores in one process,

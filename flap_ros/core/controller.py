@@ -64,10 +64,10 @@ Delays. The direct gains are designed for the feedback delay ``direct.rate_delay
 one stroke) and the indirect ones for ``indirect.latency_strokes``; the thesis takes 2 strokes, the
 time the attitude loop needs to follow its reference (eq. 5.30-5.31). With the vision-like position
 delayed as well, the indirect loop's latency is 2 + that delay, and the indirect gains should be
-designed for it (on the linearised hover model, a 0.03 m/s forward kick with a 1-stroke vision delay
-is restored in ~56 strokes with gains for latency 3, but still oscillates after 300 strokes with gains
-for latency 2). The first update notes (:attr:`HierarchicalPD.notes`) any delay that differs from
-the design.
+designed for it (docs/validation.md compares the two latencies on the linearised hover). The delays
+the sensor applies are checked once (:meth:`HierarchicalPD.check_sensor_delays`, from the sensor's
+declaration or the first reading) and any that differs from the design is noted
+(:attr:`HierarchicalPD.notes`).
 
 Limits (section 5.3.3) via :func:`flap_ros.core.commands.apply_limits`: each wing's amplitude within
 ``[0.1, 1.2]`` of hover, ``|dphi_mean| <= 20 deg``; every output says what saturated.

@@ -59,8 +59,8 @@ except Exception:  # pragma: no cover - other numba versions
 def _fast_njit(fn):
     """njit for functions that allocate nothing: without NRT reference counting when numba offers it.
 
-    Array views and namedtuple members in a large function otherwise cost atomic incref/decref pairs;
-    measured here 4.3 -> 2.5 us per right-hand-side evaluation. ``_nrt`` is a private numba option: when
+    Array views and namedtuple members in a large function otherwise cost atomic incref/decref pairs
+    (``bench/dynamics.py`` measures the integrator). ``_nrt`` is a private numba option: when
     a numba version lacks it, plain ``njit`` is used (same results, slower).
     """
     if _HAS_NRT_FLAG:

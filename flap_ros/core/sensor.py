@@ -40,11 +40,10 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
      gets ``q_WB``), and only the rate *error* (bias + noise, trapezoidal) is integrated from the
      samples: ``q_k = q_{k-1} (x) dq_true (x) exp(e_mid dt / 2)``. The insect integrates a continuous
      signal; the trapezoid over the 10 samples per stroke the physics publishes aliases the flapping
-     harmonics of the body rate into a drift. Measured at the controlled hover: a pitch-estimate
-     drift of 1.25e-5 rad per stroke with ``quaternion`` at 10 samples per stroke (5.1e-7 at 20),
-     which moves x by about 0.6 um per stroke and, after the lateral kicks, leaves x a few per cent
-     of its (few-micrometre) peak away for good; none with ``increment`` and no noise or bias. With
-     noise and bias the estimate errs by exactly their integral, the error of section 5.3.3.
+     harmonics of the body rate into a drift of the pitch estimate at the controlled hover (less with
+     more samples per stroke; tests/core/test_sensor.py measures it), which moves x slowly; none with
+     ``increment`` and no noise or bias. With noise and bias the estimate errs by exactly their
+     integral, the error of section 5.3.3.
 
    ``theta_B`` and ``q_WB`` are always reported (``q_WB`` is the ``increment`` or the ``quaternion``
    integral, whichever is configured; with ``per_axis`` the quaternion one);
@@ -62,10 +61,9 @@ What :class:`HaltereSensor` does at every physics sample ``t_k`` (per stroke or 
    ``xi_1`` contains ``z``, and ``z`` comes from this channel). The indirect loop's 2-stroke latency of
    eq. 5.30-5.31 is the time the *attitude* needs to follow its reference, a property of the loop
    the indirect gains are designed for, not a sensing delay; adding the vision delay to it gives the
-   latency to design the indirect gains for (:mod:`flap_ros.core.controller`, "Delays"). Measured on
-   the linearised hover model (``flap-ros linearize`` + ``flap-ros design modal``): with a 2-stroke
-   position delay the z loop designed for 1 stroke no longer settles after a 0.03 m/s vertical kick
-   (restored in 9 strokes with the 1-stroke default).
+   latency to design the indirect gains for (:mod:`flap_ros.core.controller`, "Delays"). A position delay
+   longer than the one the z loop was designed for can keep it from settling (``flap-ros linearize`` +
+   ``flap-ros design modal`` show it on the linearised hover).
 
 Delay handling (:class:`DelayLine`): the value at ``t - d`` is linearly interpolated between the two
 bracketing stored samples; a query within ``SNAP_RTOL * period`` (7 ps for the bumblebee) of a stored sample time

@@ -107,7 +107,7 @@ def state_from_cdr(data: bytes):
     """:func:`state_from_odometry` straight from the CDR bytes of a nav_msgs/Odometry (raw subscription).
 
     Reads only the stamp, pose and twist (little-endian XCDR1, the rmw's encoding), skipping the
-    Python message object (the haltere takes every state sample: about 40 us saved per message).
+    Python message object (the haltere takes every state sample, so this is its hot path).
     Falls back to ``deserialize_message`` for anything but a little-endian plain-CDR payload.
     Returns ``(t_ns, p_WB_W, q_WB (w, x, y, z), v_B, w_WB_B)``.
     """

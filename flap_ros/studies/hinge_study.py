@@ -33,7 +33,8 @@ measures). ``stroke_change_deg`` is the largest ``delta`` within the analysed st
 
 Damping. Defaults are zero, as the single-spring model of section 3.3 (the k_0 of Kolomenskiy et al.
 2019 was fitted without damping, Fig. 3.3b). In air the aerodynamic damping of pitch and deviation
-makes the motion periodic (measured: ``delta`` below 1e-9 deg within 20-30 strokes at 50-1000 k_0).
+makes the motion periodic (``delta`` falls below the tolerance within a few tens of strokes;
+docs/hinge_study.md).
 In vacuum a feathering damping makes it periodic, e.g. the thesis' own ``C_eta = 8.51e-10 N m s`` of
 eq. 3.2 (damping ratio about 0.2 with k_0), but then the free oscillation decays and only harmonics of
 the flapping frequency remain; the default keeps vacuum undamped.
@@ -46,7 +47,7 @@ kg m^2 for Table 2.1's wing; the thesis' ``k_theta* = 64 pi^2 f^2 I_zz`` at 190 
 the stroke-plane normal at ``phi'``, Lagrange's equation of the elevation at eta = 90 deg reads
 ``I_theta theta'' = -k_theta theta + phi'^2 ((I_yy - I_xx) sin theta cos theta + I_xy cos 2 theta)``
 (hinge inertias, wing frame), so the stiffness seen by a small deviation is
-``k_theta + (I_xx - I_yy) <phi'^2>`` (about 18 k_0 for our hover) and
+``k_theta + (I_xx - I_yy) <phi'^2>`` (docs/hinge_study.md gives it for our hover) and
 ``f_theta,stiffened = (1/2 pi) sqrt((k_theta + (I_xx - I_yy) <phi'^2>) / I_theta)``; the ``I_xy phi'^2``
 term forces the deviation at twice the flapping frequency. The feathering's natural frequency is
 ``(1/2 pi) sqrt(k_eta / I_yy)`` (Fig. 3.5b).

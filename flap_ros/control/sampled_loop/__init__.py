@@ -7,11 +7,10 @@ The thesis designs its gains for the time-continuous loop ``p(t) = -k [xi(t - T)
 flap_ros loop is discrete by construction (``flap_ros.core.closed_loop``): at ``n T`` the haltere
 reading carries the state of ``(n - 1) T`` (one-stroke sensor delay), the controller turns it into
 the command of stroke ``n``, and that command is held over ``[n T, (n + 1) T)``. The command thus
-acts on average 1.5 strokes after the state it came from, not 1. On the linearised hover, gains
-designed for the continuous 1-stroke delay (``flap-ros design pd --loop continuous``) restore a rate
-kick of the decoupled modes in 23-42 strokes in this sampled loop instead of the 8-10 they were
-designed for, which is what the recorded bags show (issue 5). This module models the sampled loop
-exactly (for the linearised cycle-averaged dynamics) and designs the gains for it.
+acts on average 1.5 strokes after the state it came from, not 1, and gains designed for the continuous
+1-stroke delay (``flap-ros design pd --loop continuous``) restore much more slowly in this sampled
+loop than they were designed for, as the recorded bags show (docs/validation.md). This module models
+the sampled loop exactly (for the linearised cycle-averaged dynamics) and designs the gains for it.
 
 Model (nondimensional: length ``c_m``, velocity ``U_ref``, time ``c_m/U_ref``; thesis eq. 5.1-5.3 /
 5.17 with the cycle-averaged CDAM, wing inertia neglected, as :mod:`flap_ros.flight.linearize`)
@@ -41,9 +40,9 @@ The plant can also be identified from the nonlinear simulation itself (:func:`id
 integrator at the controlled hover by central differences, with the wing inertia, the forces within
 the stroke and the blending of each command from the previous one over 0.1 T, which the
 cycle-averaged model leaves out. It predicts the kick responses of the recorded runs stroke by stroke
-within 5-8 % of their peaks (the haltere reads the state at a kick's time as the kicked one, as
-:class:`SampledLoop` does), where the averaged model is 5-10 strokes short on the lateral restoring
-times; neither has the second-order couplings of the nonlinear loop (z and pitch after a lateral kick).
+(the haltere reads the state at a kick's time as the kicked one, as :class:`SampledLoop` does) closer
+than the averaged model, which falls short on the lateral restoring times (docs/validation.md);
+neither has the second-order couplings of the nonlinear loop (z and pitch after a lateral kick).
 
 Closed loop on ``(s_n, s_{n-1}, ..., s_{n-d}, u_{n-1})``: its spectral radius ``rho`` (< 1 stable; the
 equivalent closed-loop time constant is ``-1 / ln rho`` strokes) and the responses to the scenario
