@@ -70,7 +70,7 @@ from flap_ros.bags.signals import RESTORING_FRACTION, restoring_time_from_sample
 from flap_ros.control.delayed_pd.checks import finite
 from flap_ros.control.sampled_loop.plant import zoh
 
-__all__ = ["TIMINGS", "KICKS", "AXES", "CascadeLoop", "CascadeResponse", "cascade_bound", "insect_axis"]
+__all__ = ["TIMINGS", "KICKS", "AXES", "CascadeLoop", "CascadeResponse", "cascade_bound", "cascade_score", "insect_axis"]
 
 #: how the command follows the readings (module docstring)
 TIMINGS = ("per_stroke", "continuous")
@@ -310,7 +310,8 @@ class CascadeLoop:
         return CascadeResponse(t, X[:, 0], X[:, 2], U, times, stable)
 
 
-def _score(loop: CascadeLoop, gains, kicks: Sequence[str], strokes: int, slow_target: float | None) -> tuple[float, dict]:
+def cascade_score(loop: CascadeLoop, gains, kicks: Sequence[str], strokes: int,
+                  slow_target: float | None) -> tuple[float, dict]:
     """Worst attitude restoring time over ``kicks`` (strokes), plus ``0.01`` x the worst position time
     (a tie-breaker), plus ``1000`` if the position is not back within ``slow_target``; an unstable or
     unsettled loop scores ``1e4 + rho``. ``slow_target=None``: the position is not controlled and
@@ -370,7 +371,7 @@ def cascade_bound(loop: CascadeLoop, *, direct_only: bool = False, strokes: int 
         count += 1
         if not np.all(np.isfinite(z)) or np.max(np.abs(z)) > 30:
             return 1e5
-        return _score(loop, gains_of(z), kicks, strokes, None if direct_only else slow)[0]
+        return cascade_score(loop, gains_of(z), kicks, strokes, None if direct_only else slow)[0]
 
     if start is not None:
         g0 = CascadeLoop._check_gains(start)
@@ -397,7 +398,7 @@ def cascade_bound(loop: CascadeLoop, *, direct_only: bool = False, strokes: int 
         if es.result.fbest < best:
             best_z, best = np.array(es.result.xbest), float(es.result.fbest)
     gains = gains_of(best_z)
-    _, table = _score(loop, gains, kicks, strokes, None if direct_only else slow)
+    _, table = cascade_score(loop, gains, kicks, strokes, None if direct_only else slow)
     att = [r["attitude"] for r in table.values()]
     pos = [r.get("position") for r in table.values()]
     return {"worst_attitude_strokes": None if not att or any(v is None for v in att) else float(max(att)),

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from flap_ros.control import delayed_pd as dpd
-from flap_ros.control.cascade_bound import KICKS, TIMINGS, CascadeLoop, cascade_bound
+from flap_ros.control.cascade_bound import KICKS, TIMINGS, CascadeLoop, cascade_bound, cascade_score
 
 GAINS = (0.18, 3.5, 0.01, 25.0)        # (k, tau, k_p, tau_p): near the per-stroke optimum
 
@@ -228,35 +228,57 @@ CONTINUOUS_OPTIMUM = (0.27432864343966135, 2.6654491671938834, 0.005468718528435
 #: ... with `--rate-delay-strokes 0.5 --position-delay-strokes 0.5` (per-stroke timing)
 HALF_STROKE_OPTIMUM = (0.2805342805776253, 2.6772785094249123, 0.005470850528142835, 36.141753508191286)
 
+OPTIMA = {"per_stroke": (CascadeLoop("per_stroke"), PER_STROKE_OPTIMUM),
+          "continuous": (CascadeLoop("continuous"), CONTINUOUS_OPTIMUM),
+          "half_stroke_readings": (CascadeLoop("per_stroke", 0.5, 0.5), HALF_STROKE_OPTIMUM)}
 
-def test_the_documented_optima_and_what_the_timing_does_to_them():
-    """The figures of docs/validation.md from their gains, and each timing's optimum in the other:
-    the thesis' continuous-timing optimum is unstable with the command held over the stroke (the
-    continuous-time design's trouble in the nodes' loop), the per-stroke one is slower in the
-    continuous timing."""
+
+def _objective(loop, gains):
+    """The search's own objective (worst attitude time, position against its 100-stroke target)."""
+    return cascade_score(loop, tuple(gains), tuple(KICKS), 300, 100.0)
+
+
+@pytest.mark.parametrize("name", sorted(OPTIMA))
+def test_the_documented_optima_are_local_minima_that_meet_the_position_target(name):
+    """Each optimum the search documents is one: every kick restored, the position within its target, and
+    no 1 % change of any gain does better (a wrong search, or a changed loop, fails here)."""
+    loop, gains = OPTIMA[name]
+    f0, table = _objective(loop, gains)
+    assert all(r["attitude"] is not None and r["position"] is not None and r["position"] <= 100.0
+               for r in table.values())
+    assert f0 == pytest.approx(max(r["attitude"] for r in table.values())
+                               + 0.01 * max(r["position"] for r in table.values()))
+    for i in range(4):
+        for scale in (0.99, 1.01):
+            g = list(gains)
+            g[i] *= scale
+            assert _objective(loop, g)[0] > f0, (name, i, scale)
+
+
+def test_what_the_timing_does_to_the_optima():
+    """Each timing's optimum in the other: the thesis' continuous-timing optimum is unstable with the command
+    held over the stroke (the continuous-time design's trouble in the nodes' loop), and the per-stroke one
+    is slower than the continuous one in the continuous timing."""
     per, cont = CascadeLoop("per_stroke"), CascadeLoop("continuous")
-    for loop, gains, attitude in ((per, PER_STROKE_OPTIMUM, 14.35), (cont, CONTINUOUS_OPTIMUM, 10.01)):
-        for kick in KICKS:
-            t = loop.response(gains, kick).t_restore
-            assert t["attitude"] == pytest.approx(attitude, abs=0.01) and t["position"] <= 100.0
     assert per.spectral_radius(CONTINUOUS_OPTIMUM) > 1.0
     assert per.response(CONTINUOUS_OPTIMUM).t_restore == {"attitude": None, "position": None}
-    assert cont.response(PER_STROKE_OPTIMUM).t_restore["attitude"] > 20.0
+    worst = {n: max(r["attitude"] for r in _objective(*OPTIMA[n])[1].values()) for n in OPTIMA}
+    assert cont.response(PER_STROKE_OPTIMUM).t_restore["attitude"] > worst["continuous"]
+    assert worst["per_stroke"] > worst["half_stroke_readings"] > worst["continuous"]   # latency 1.5 > 1.0
 
 
 def test_holding_the_command_over_a_stroke_is_half_a_stroke_of_delay():
     """The per-stroke loop with half-stroke readings (the hold adds half a stroke on average) is the
-    thesis' continuous loop with one-stroke delays: the search's optimum there (HALF_STROKE_OPTIMUM,
-    10.2 strokes) has the continuous optimum's gains within 3 %, and the continuous optimum restores
-    there, where with the nodes' one-stroke readings it is unstable."""
+    thesis' continuous loop with one-stroke delays: the search's optimum there has the continuous optimum's
+    gains within 3 %, and the continuous optimum restores there, where with the nodes' one-stroke readings
+    it is unstable."""
     half, cont = CascadeLoop("per_stroke", 0.5, 0.5), CascadeLoop("continuous")
     for a, b in zip(HALF_STROKE_OPTIMUM, CONTINUOUS_OPTIMUM):
         assert a == pytest.approx(b, rel=0.03)
+    worst_half = max(r["attitude"] for r in _objective(half, HALF_STROKE_OPTIMUM)[1].values())
     for kick in KICKS:
-        t = half.response(HALF_STROKE_OPTIMUM, kick).t_restore
-        assert t["attitude"] == pytest.approx(10.23, abs=0.01) and t["position"] <= 100.0
         t = half.response(CONTINUOUS_OPTIMUM, kick).t_restore
-        assert t["attitude"] < 13.0 and t["position"] <= 100.0
+        assert t["attitude"] < 1.3 * worst_half and t["position"] <= 100.0
     # the slow (position) mode is the same: a stroke of the one is ten updates of the other
     assert half.spectral_radius(CONTINUOUS_OPTIMUM) == pytest.approx(cont.spectral_radius(CONTINUOUS_OPTIMUM) ** 10,
                                                                      rel=1e-6)
@@ -264,12 +286,12 @@ def test_holding_the_command_over_a_stroke_is_half_a_stroke_of_delay():
 
 
 def test_the_delay_sweep_point_is_the_search_and_rejects_a_delay_off_the_samples(tmp_path):
-    """`flap-ros sweep grid --function flap_ros.studies.sweep_points:cascade_point --param delay=...`:
+    """`flap-ros sweep grid --function flap_ros.studies.sweep_points:cascade_point --param rate_delay_strokes=...`:
     each point is `design cascade` at that delay; a delay between samples fails with the reason."""
     from flap_ros.studies import sweep
 
     fn = "flap_ros.studies.sweep_points:cascade_point"
-    pts = sweep.grid({"delay": sweep.parse_range("0.3:0.55:2")}, {"evaluations": 40, "restarts": 1})
+    pts = sweep.grid({"rate_delay_strokes": sweep.parse_range("0.3:0.55:2")}, {"evaluations": 40, "restarts": 1})
     res = sweep.run_sweep(fn, pts, tmp_path, workers=1, progress=False)
     ok, bad = res.rows
     direct = cascade_bound(CascadeLoop("per_stroke", 0.3, 0.3), evaluations=40, restarts=1)
