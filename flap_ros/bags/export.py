@@ -40,14 +40,14 @@ def write_csv(bag, result, out_dir) -> list[Path]:
             s = br.odometry(bag, topic)
             rpy = quat_to_euler_rpy(s.quat_xyzw[:, [3, 0, 1, 2]]) if len(s) else np.zeros((0, 3))
             write(name, tcols + ["x_m", "y_m", "z_m", "qx", "qy", "qz", "qw", "roll_rad", "pitch_rad", "yaw_rad",
-                                 "vx_body_mps", "vy_body_mps", "vz_body_mps",
-                                 "wx_body_radps", "wy_body_radps", "wz_body_radps"],
-                  _rows(s, s.position_m, s.quat_xyzw, rpy, s.linear_mps, s.angular_radps))
+                                 "vx_body_m_s", "vy_body_m_s", "vz_body_m_s",
+                                 "wx_body_rad_s", "wy_body_rad_s", "wz_body_rad_s"],
+                  _rows(s, s.position_m, s.quat_xyzw, rpy, s.linear_m_s, s.angular_rad_s))
         elif t == "sensor_msgs/msg/Imu":
             s = br.imu(bag, topic)
-            write(name, tcols + ["qx", "qy", "qz", "qw", "wx_radps", "wy_radps", "wz_radps",
-                                 "ax_mps2", "ay_mps2", "az_mps2"],
-                  _rows(s, s.quat_xyzw, s.angular_velocity_radps, s.linear_acceleration_mps2))
+            write(name, tcols + ["qx", "qy", "qz", "qw", "wx_rad_s", "wy_rad_s", "wz_rad_s",
+                                 "ax_m_s2", "ay_m_s2", "az_m_s2"],
+                  _rows(s, s.quat_xyzw, s.angular_velocity_rad_s, s.linear_acceleration_m_s2))
         elif t == "sensor_msgs/msg/JointState":
             s = br.joint_state(bag, topic)
             rows = ([float(s.t_s[i]), int(s.stamp_ns[i]), int(s.log_time_ns[i]), n,
@@ -56,14 +56,14 @@ def write_csv(bag, result, out_dir) -> list[Path]:
             write(name, tcols + ["name", "position", "velocity", "effort"], rows)
         elif t == "geometry_msgs/msg/WrenchStamped":
             s = br.wrench_stamped(bag, topic)
-            write(name, tcols + ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"], _rows(s, s.force_n, s.torque_nm))
+            write(name, tcols + ["fx_N", "fy_N", "fz_N", "tx_N_m", "ty_N_m", "tz_N_m"], _rows(s, s.force_N, s.torque_N_m))
         elif t == "geometry_msgs/msg/Vector3Stamped":
             s = br.vector3_stamped(bag, topic)
             write(name, tcols + ["x", "y", "z"], _rows(s, s.vector))
         elif t == "geometry_msgs/msg/TwistStamped":
             s = br.twist_stamped(bag, topic)
-            write(name, tcols + ["vx_mps", "vy_mps", "vz_mps", "wx_radps", "wy_radps", "wz_radps"],
-                  _rows(s, s.linear_mps, s.angular_radps))
+            write(name, tcols + ["vx_m_s", "vy_m_s", "vz_m_s", "wx_rad_s", "wy_rad_s", "wz_rad_s"],
+                  _rows(s, s.linear_m_s, s.angular_rad_s))
         elif t == "rosgraph_msgs/msg/Clock":
             s = br.clock(bag, topic)
             write(name, ["clock_s", "clock_ns", "log_time_ns"], _rows(s))

@@ -577,13 +577,13 @@ def _nonzero_times(bag: br.Bag, topic: str) -> tuple[np.ndarray, str]:
     t = bag.type_of(topic)
     if t == "geometry_msgs/msg/TwistStamped":
         s = br.twist_stamped(bag, topic)
-        mag = np.abs(np.hstack([s.linear_mps, s.angular_radps])).max(axis=1)
+        mag = np.abs(np.hstack([s.linear_m_s, s.angular_rad_s])).max(axis=1)
     elif t == "geometry_msgs/msg/Vector3Stamped":
         s = br.vector3_stamped(bag, topic)
         mag = np.abs(s.vector).max(axis=1)
     elif t == "geometry_msgs/msg/WrenchStamped":
         s = br.wrench_stamped(bag, topic)
-        mag = np.abs(np.hstack([s.force_n, s.torque_nm])).max(axis=1)
+        mag = np.abs(np.hstack([s.force_N, s.torque_N_m])).max(axis=1)
     else:
         times = np.array([br._stamp_ns(m.message.header.stamp) * 1e-9 if hasattr(m.message, "header")
                           else m.log_time_ns * 1e-9 for m in bag.messages(topic)])

@@ -841,16 +841,16 @@ class OdometrySeries(StampedSeries):
     ----------
     position_m : (N, 3) position of ``child_frame_id``'s origin in ``frame_id`` [m]
     quat_xyzw : (N, 4) orientation of ``child_frame_id`` relative to ``frame_id`` (x, y, z, w)
-    linear_mps : (N, 3) linear velocity expressed in ``child_frame_id`` [m/s]
-    angular_radps : (N, 3) angular velocity expressed in ``child_frame_id`` [rad/s]
+    linear_m_s : (N, 3) linear velocity expressed in ``child_frame_id`` [m/s]
+    angular_rad_s : (N, 3) angular velocity expressed in ``child_frame_id`` [rad/s]
     """
 
     frame_id: str = ""
     child_frame_id: str = ""
     position_m: np.ndarray = None
     quat_xyzw: np.ndarray = None
-    linear_mps: np.ndarray = None
-    angular_radps: np.ndarray = None
+    linear_m_s: np.ndarray = None
+    angular_rad_s: np.ndarray = None
     notes: tuple = ()
 
 
@@ -863,8 +863,8 @@ def odometry(bag: Bag, topic: str) -> OdometrySeries:
         **_times(topic, msgs), frame_id=fid, child_frame_id=cid,
         position_m=_arr([_xyz(m.message.pose.pose.position) for m in msgs], 3),
         quat_xyzw=_arr([_xyzw(m.message.pose.pose.orientation) for m in msgs], 4),
-        linear_mps=_arr([_xyz(m.message.twist.twist.linear) for m in msgs], 3),
-        angular_radps=_arr([_xyz(m.message.twist.twist.angular) for m in msgs], 3),
+        linear_m_s=_arr([_xyz(m.message.twist.twist.linear) for m in msgs], 3),
+        angular_rad_s=_arr([_xyz(m.message.twist.twist.angular) for m in msgs], 3),
         notes=n1 + n2)
 
 
@@ -875,14 +875,14 @@ class ImuSeries(StampedSeries):
     Attributes
     ----------
     quat_xyzw : (N, 4) orientation estimate (x, y, z, w); NaN rows when covariance[0] == -1
-    angular_velocity_radps : (N, 3) [rad/s]
-    linear_acceleration_mps2 : (N, 3) [m/s^2]
+    angular_velocity_rad_s : (N, 3) [rad/s]
+    linear_acceleration_m_s2 : (N, 3) [m/s^2]
     """
 
     frame_id: str = ""
     quat_xyzw: np.ndarray = None
-    angular_velocity_radps: np.ndarray = None
-    linear_acceleration_mps2: np.ndarray = None
+    angular_velocity_rad_s: np.ndarray = None
+    linear_acceleration_m_s2: np.ndarray = None
     notes: tuple = ()
 
 
@@ -896,8 +896,8 @@ def imu(bag: Bag, topic: str) -> ImuSeries:
         quat[unknown] = np.nan
     return ImuSeries(
         **_times(topic, msgs), frame_id=fid, quat_xyzw=quat,
-        angular_velocity_radps=_arr([_xyz(m.message.angular_velocity) for m in msgs], 3),
-        linear_acceleration_mps2=_arr([_xyz(m.message.linear_acceleration) for m in msgs], 3),
+        angular_velocity_rad_s=_arr([_xyz(m.message.angular_velocity) for m in msgs], 3),
+        linear_acceleration_m_s2=_arr([_xyz(m.message.linear_acceleration) for m in msgs], 3),
         notes=notes)
 
 
@@ -941,21 +941,26 @@ def joint_state(bag: Bag, topic: str) -> JointStateSeries:
 
 @dataclass(frozen=True)
 class WrenchSeries(StampedSeries):
-    """geometry_msgs/WrenchStamped: ``force_n`` (N, 3) [N], ``torque_nm`` (N, 3) [N m] in ``frame_id``."""
+    """geometry_msgs/WrenchStamped: ``force_N`` (N, 3) [N], ``torque_N_m`` (N, 3) [N m] in ``frame_id``."""
 
     frame_id: str = ""
-    force_n: np.ndarray = None
-    torque_nm: np.ndarray = None
+    force_N: np.ndarray = None
+    torque_N_m: np.ndarray = None
     notes: tuple = ()
+
+
+def _stamped_vectors(bag: Bag, topic: str, cls, type_name: str, **fields):
+    """A ``cls`` series of a stamped topic whose vectors are ``fields`` (``name=getter(message) -> xyz``)."""
+    msgs = _collect(bag, topic, (type_name,))
+    fid, notes = _first_and_notes([m.message.header.frame_id for m in msgs], "frame_id")
+    arrays = {name: _arr([_xyz(get(m.message)) for m in msgs], 3) for name, get in fields.items()}
+    return cls(**_times(topic, msgs), frame_id=fid, notes=notes, **arrays)
 
 
 def wrench_stamped(bag: Bag, topic: str) -> WrenchSeries:
     """Arrays of a geometry_msgs/WrenchStamped topic."""
-    msgs = _collect(bag, topic, ("geometry_msgs/msg/WrenchStamped",))
-    fid, notes = _first_and_notes([m.message.header.frame_id for m in msgs], "frame_id")
-    return WrenchSeries(**_times(topic, msgs), frame_id=fid,
-                        force_n=_arr([_xyz(m.message.wrench.force) for m in msgs], 3),
-                        torque_nm=_arr([_xyz(m.message.wrench.torque) for m in msgs], 3), notes=notes)
+    return _stamped_vectors(bag, topic, WrenchSeries, "geometry_msgs/msg/WrenchStamped",
+                            force_N=lambda m: m.wrench.force, torque_N_m=lambda m: m.wrench.torque)
 
 
 @dataclass(frozen=True)
@@ -969,30 +974,23 @@ class Vector3Series(StampedSeries):
 
 def vector3_stamped(bag: Bag, topic: str) -> Vector3Series:
     """Arrays of a geometry_msgs/Vector3Stamped topic."""
-    msgs = _collect(bag, topic, ("geometry_msgs/msg/Vector3Stamped",))
-    fid, notes = _first_and_notes([m.message.header.frame_id for m in msgs], "frame_id")
-    return Vector3Series(**_times(topic, msgs), frame_id=fid,
-                         vector=_arr([_xyz(m.message.vector) for m in msgs], 3), notes=notes)
+    return _stamped_vectors(bag, topic, Vector3Series, "geometry_msgs/msg/Vector3Stamped", vector=lambda m: m.vector)
 
 
 @dataclass(frozen=True)
 class TwistSeries(StampedSeries):
-    """geometry_msgs/TwistStamped: ``linear_mps``, ``angular_radps`` (N, 3) in ``frame_id``."""
+    """geometry_msgs/TwistStamped: ``linear_m_s``, ``angular_rad_s`` (N, 3) in ``frame_id``."""
 
     frame_id: str = ""
-    linear_mps: np.ndarray = None
-    angular_radps: np.ndarray = None
+    linear_m_s: np.ndarray = None
+    angular_rad_s: np.ndarray = None
     notes: tuple = ()
 
 
 def twist_stamped(bag: Bag, topic: str) -> TwistSeries:
     """Arrays of a geometry_msgs/TwistStamped topic."""
-    msgs = _collect(bag, topic, ("geometry_msgs/msg/TwistStamped",))
-    fid, notes = _first_and_notes([m.message.header.frame_id for m in msgs], "frame_id")
-    return TwistSeries(**_times(topic, msgs), frame_id=fid,
-                       linear_mps=_arr([_xyz(m.message.twist.linear) for m in msgs], 3),
-                       angular_radps=_arr([_xyz(m.message.twist.angular) for m in msgs], 3),
-                       notes=notes)
+    return _stamped_vectors(bag, topic, TwistSeries, "geometry_msgs/msg/TwistStamped",
+                            linear_m_s=lambda m: m.twist.linear, angular_rad_s=lambda m: m.twist.angular)
 
 
 def clock(bag: Bag, topic: str = "/clock") -> StampedSeries:

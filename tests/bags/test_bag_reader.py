@@ -144,8 +144,8 @@ def test_odometry_arrays(ref_bag):
     exp = [expected_odometry(i) for i in range(N)]
     np.testing.assert_allclose(o.position_m, [e["position"] for e in exp])
     np.testing.assert_allclose(o.quat_xyzw, [e["quat"] for e in exp])
-    np.testing.assert_allclose(o.linear_mps, [e["linear"] for e in exp])
-    np.testing.assert_allclose(o.angular_radps, [e["angular"] for e in exp])
+    np.testing.assert_allclose(o.linear_m_s, [e["linear"] for e in exp])
+    np.testing.assert_allclose(o.angular_rad_s, [e["angular"] for e in exp])
     np.testing.assert_array_equal(o.stamp_ns, np.arange(N) * 1_000_000)
     np.testing.assert_allclose(o.t_s, np.arange(N) * 1e-3)
     assert o.log_time_ns.dtype == np.int64 and o.log_time_ns[0] == 1_000_000_000
@@ -162,7 +162,7 @@ def test_imu_joint_wrench_vector_twist_clock_diagnostics(ref_bag):
         diag = br.diagnostics(bag)
         assert isinstance(br.extract(bag, "/flap/state"), br.OdometrySeries)
     i = np.arange(N)
-    np.testing.assert_allclose(imu.angular_velocity_radps, np.c_[i, -i, 0.5 * i])
+    np.testing.assert_allclose(imu.angular_velocity_rad_s, np.c_[i, -i, 0.5 * i])
     assert np.isnan(imu.quat_xyzw[1::2]).all() and (imu.quat_xyzw[::2, 3] == 1.0).all()
     assert imu.frame_id == "body"
     assert js.names == tuple(JOINTS) and js.position.shape == (N, 6)
@@ -172,11 +172,11 @@ def test_imu_joint_wrench_vector_twist_clock_diagnostics(ref_bag):
     assert js.column("eta_L") == 5
     with pytest.raises(KeyError, match="phi_X"):
         js.column("phi_X")
-    np.testing.assert_allclose(wr.force_n[:, 2], 1e-3 * i)
-    np.testing.assert_allclose(wr.torque_nm[:, 0], 1e-6 * i)
+    np.testing.assert_allclose(wr.force_N[:, 2], 1e-3 * i)
+    np.testing.assert_allclose(wr.torque_N_m[:, 0], 1e-6 * i)
     np.testing.assert_allclose(wind.vector[:, 0], 0.1 * i)
     assert wind.frame_id == "world" and kick.frame_id == "body"
-    np.testing.assert_allclose(kick.angular_radps, np.tile([0, 5.0, 0], (N, 1)))
+    np.testing.assert_allclose(kick.angular_rad_s, np.tile([0, 5.0, 0], (N, 1)))
     np.testing.assert_array_equal(clk.stamp_ns, i * 1_000_000)
     assert len(diag) == 2 * N
     bad = [d for d in diag if d["level"] != 0]

@@ -64,7 +64,7 @@ def state_arrays(bag_path) -> dict:
     with br.open_bag(bag_path) as bag:
         s = br.odometry(bag, "/flap/state")
         return {"stamp_ns": np.asarray(s.stamp_ns), "p": np.asarray(s.position_m), "q": np.asarray(s.quat_xyzw),
-                "v": np.asarray(s.linear_mps), "w": np.asarray(s.angular_radps), "complete": bag.recovery.complete}
+                "v": np.asarray(s.linear_m_s), "w": np.asarray(s.angular_rad_s), "complete": bag.recovery.complete}
 
 
 def diagnostics(bag_path) -> list[dict]:
