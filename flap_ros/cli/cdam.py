@@ -1,4 +1,10 @@
-"""``flap-ros cdam ...``: fit the CDAM to CFD data and report its quality."""
+"""``flap-ros cdam ...``: fit the CDAM to CFD data and report its quality.
+
+The default CFD case of ``cdam fit`` is ``$FLAP_ROS_CFD_CASE`` when set, else
+``../shared/data/cfd_bumblebee_forward_wabbit`` (from the working directory): the public tethered-bumblebee
+forward-flight case computed with the WABBIT solver, published in adaptive-cfd/QSM-insects
+(``example_CFD_data/``), which the shipped coefficients were fitted to.
+"""
 from __future__ import annotations
 
 import argparse
@@ -8,6 +14,15 @@ import tempfile
 from pathlib import Path
 
 
+#: the default case, relative to the working directory (module docstring)
+DEFAULT_CFD_CASE = "../shared/data/cfd_bumblebee_forward_wabbit"
+
+
+def default_cfd_cases() -> list[str]:
+    """The CFD case(s) ``cdam fit`` uses without ``--cfd``."""
+    return [os.environ.get("FLAP_ROS_CFD_CASE") or DEFAULT_CFD_CASE]
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("cdam", help="CFD data-driven aerodynamic model tools")
     sub = p.add_subparsers(dest="cdam_command", metavar="SUBCOMMAND")
@@ -15,7 +30,10 @@ def register(subparsers) -> None:
     f = sub.add_parser("fit", help="least-squares fit of the CDAM to CFD case(s) (eq. 2.33-2.34)",
                        description="Fit both CDAM variants (thesis, extended) to one or more WABBIT/FLUSI "
                                    "case directories and validate them on held-out wingbeats.")
-    f.add_argument("--cfd", required=True, nargs="+", metavar="DIR", help="CFD case director(y/ies)")
+    f.add_argument("--cfd", nargs="+", metavar="DIR", default=None,
+                   help="CFD case director(y/ies) in the WABBIT/FLUSI layout (default: $FLAP_ROS_CFD_CASE, else "
+                        f"{DEFAULT_CFD_CASE}: the public bumblebee case of adaptive-cfd/QSM-insects, "
+                        "example_CFD_data/)")
     f.add_argument("--out", metavar="FILE", help="write the fitted coefficients (+ provenance) as YAML")
     f.add_argument("--train-wingbeat", type=int, nargs="+", default=[2], metavar="K")
     f.add_argument("--test-wingbeat", type=int, nargs="+", default=[3], metavar="K")
@@ -58,6 +76,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
     if args.elements < 5:
         return fail(f"--elements must be >= 5, got {args.elements}")
+    if args.cfd is None:
+        args.cfd = default_cfd_cases()
+        if not Path(args.cfd[0]).is_dir():
+            return fail(f"no CFD case at {args.cfd[0]} (the default, or $FLAP_ROS_CFD_CASE): give --cfd DIR; the "
+                        "public bumblebee case is example_CFD_data/ of adaptive-cfd/QSM-insects")
     try:
         res = fit_cases(args.cfd, train_wingbeats=tuple(args.train_wingbeat),
                         test_wingbeats=tuple(args.test_wingbeat),

@@ -233,6 +233,17 @@ def chordwise_force_basis(geom, kin: ElementKinematics, rho: float) -> np.ndarra
                      -rho * (c ** 3 * dr) * (kin.w_y * kin.w_y) * np.sign(kin.v_x)])
 
 
+def added_mass_factors(geom, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-element factors of the added-mass force (eq. 2.17) per unit ``A_1`` and per unit ``A_2``, (N,) each:
+    ``dF_am = f_A A_1 a_z + f_B A_2 wdot_y`` with ``f_A = -pi rho/4 c^2 dr`` and ``f_B = pi rho/8 (f_l + f_t) c^2 dr``
+    (the CDAM's loads and the compiled integrator's added-mass matrix both take them from here)."""
+    c = np.asarray(geom.chord_m, float)
+    dr = np.asarray(geom.dr_m, float)
+    fl = np.asarray(geom.x_le_m, float)
+    ft = np.asarray(geom.x_te_m, float)
+    return -(np.pi * rho / 4.0) * c * c * dr, (np.pi * rho / 8.0) * (fl + ft) * c * c * dr
+
+
 def _geometry_factors(geom, coeffs: WingCoefficients, rho: float):
     """Per-element factors k_j (1, N) with dF_N = sum_j k_j g_j(kinematics) (cached per geometry)."""
     key = (id(geom), coeffs, rho)
@@ -243,13 +254,14 @@ def _geometry_factors(geom, coeffs: WingCoefficients, rho: float):
     dr = np.asarray(geom.dr_m, float)
     fl = np.asarray(geom.x_le_m, float)
     ft = np.asarray(geom.x_te_m, float)
+    f_A, f_B = added_mass_factors(geom, rho)
     k = np.stack([
         -rho * c * dr * coeffs.C_T,
         -0.5 * rho * c * c * dr * coeffs.C_R,
         -0.5 * rho * c * dr * coeffs.C_D,
         (rho / 6.0) * (fl ** 3 + ft ** 3) * dr * coeffs.C_rd,
-        -(np.pi * rho / 4.0) * c * c * dr * coeffs.A_1,
-        (np.pi * rho / 8.0) * (fl + ft) * c * c * dr * coeffs.A_2,
+        f_A * coeffs.A_1,
+        f_B * coeffs.A_2,
     ])[:, None, :]
     r = np.asarray(geom.r_m, float)[None, :]
     _geometry_factors._cache = (key, (k, r, geom))

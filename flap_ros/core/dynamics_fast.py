@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
-from flap_ros.core import cdam_fast, frames
+from flap_ros.core import cdam, cdam_fast, frames
 from flap_ros.core.dynamics import N_STATE, SL, DynamicsParams, wing_mass_properties
 from flap_ros.core.hinges import pack_hinges
 from flap_ros.core.integrator import IntegrationError, Trajectory, check_integration_args, prepare_commands
@@ -850,11 +850,11 @@ class FastDynamics:
             self.aero_on = True
             gm = aero.geometry
             geom_arrays = tuple(np.array(a, dtype=float) for a in (gm.r_m, gm.dr_m, gm.chord_m, gm.x_le_m, gm.x_te_m))
-            r, dr, c, fl, ft = geom_arrays
             rho = float(aero.rho_kg_m3)
             co = np.stack([cdam_fast.coefficient_vector(aero.coeffs(s)) for s in frames.SIDES])
-            amA = np.stack([-(math.pi * rho / 4.0) * c * c * dr * aero.coeffs(s).A_1 for s in frames.SIDES])
-            amB = np.stack([(math.pi * rho / 8.0) * (fl + ft) * c * c * dr * aero.coeffs(s).A_2 for s in frames.SIDES])
+            f_A, f_B = cdam.added_mass_factors(gm, rho)
+            amA = np.stack([f_A * aero.coeffs(s).A_1 for s in frames.SIDES])
+            amB = np.stack([f_B * aero.coeffs(s).A_2 for s in frames.SIDES])
             b = aero.body_coeffs if aero.body else None
             bc = (np.array([b.c_lift, b.c_drag_0, b.c_drag_90, b.x_p_hat, b.z_p_hat]) if b is not None
                   else np.zeros(0))

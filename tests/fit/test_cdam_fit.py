@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -138,3 +139,21 @@ def test_cases_at_two_flight_velocities_get_a_kriging_model(tmp_path):
     # the same case twice is one velocity group, fitted jointly
     res2 = cdam_fit.fit_cases([src, src], n_elements=12)
     assert len(res2["groups"]) == 1 and len(res2["groups"][0]["cases"]) == 2
+
+
+def test_the_default_cfd_case_is_documented_and_missing_is_a_clear_error(tmp_path):
+    """Without --cfd the fit reads $FLAP_ROS_CFD_CASE (here the public case, as --cfd would) and says where the
+    public case comes from when there is none."""
+    from tests.conftest import CFD_CASE, require_shared
+
+    exe = [sys.executable, "-m", "flap_ros.cli.main", "cdam", "fit", "--elements", "12", "--json"]
+    env = {k: v for k, v in os.environ.items() if k != "FLAP_ROS_CFD_CASE"}
+    p = subprocess.run(exe, capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    assert p.returncode == 2 and p.stdout == ""
+    assert "no CFD case at ../shared/data/cfd_bumblebee_forward_wabbit" in p.stderr and "QSM-insects" in p.stderr
+    src = require_shared(CFD_CASE)
+    by_env = subprocess.run(exe, capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                            env=dict(env, FLAP_ROS_CFD_CASE=str(src)))
+    given = subprocess.run(exe + ["--cfd", str(src)], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300)
+    assert by_env.returncode == 0 and given.returncode == 0, by_env.stderr + given.stderr
+    assert json.loads(by_env.stdout)["models"] == json.loads(given.stdout)["models"]
