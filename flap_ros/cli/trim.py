@@ -102,7 +102,8 @@ def cmd_trim(args: argparse.Namespace) -> int:
     from flap_ros.core.params import load_insect
 
     try:
-        insect = load_insect(args.config)
+        # --hover --write computes the trim anew: a stale one must not stop it
+        insect = load_insect(args.config, stale_trim="ignore" if (args.hover and args.write) else "error")
         av = CycleAverager.from_insect(insect, n_samples=args.samples)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))

@@ -524,13 +524,16 @@ def _resolve(base: Path, p: str) -> Path:
     return q if q.is_absolute() else (base / q)
 
 
-def load_insect(path: str | Path | None = None) -> InsectParams:
+def load_insect(path: str | Path | None = None, *, stale_trim: str = "error") -> InsectParams:
     """Load an insect YAML file strictly (unknown, missing, mistyped or non-physical values rejected).
 
     Parameters
     ----------
     path : str or Path, optional
         YAML file; default :func:`default_insect_path` (the shipped bumblebee).
+    stale_trim : {'error', 'ignore'}
+        A hover trim file computed for other inputs (kinematics, CDAM coefficients) is an error, or (for
+        ``flap-ros trim --hover --write``, which computes it anew) left unloaded.
 
     Returns
     -------
@@ -544,6 +547,8 @@ def load_insect(path: str | Path | None = None) -> InsectParams:
         Naming the file and the dotted key, e.g. ``morphology.body_mass_kg``; also when the planform
         file of ``kind: fourier_file`` does not exist (key ``planform.path``).
     """
+    if stale_trim not in ("error", "ignore"):
+        raise ValueError(f"stale_trim must be 'error' or 'ignore', got {stale_trim!r}")
     path = Path(path) if path is not None else default_insect_path()
     params = load_config(InsectParams, path)
     base = path.resolve().parent
@@ -564,6 +569,8 @@ def load_insect(path: str | Path | None = None) -> InsectParams:
             got = dataclasses.asdict(trim.base)
             stale = [k for k, v in expected.items()
                      if (got[k] != v if isinstance(v, str) else not math.isclose(got[k], v, rel_tol=1e-12, abs_tol=1e-12))]
+            if stale and stale_trim == "ignore":
+                return params
             if stale:
                 raise ConfigError(str(trim_path), f"base.{stale[0]}",
                                   f"the hover trim was computed for {stale[0]} = {got[stale[0]]!r} but "

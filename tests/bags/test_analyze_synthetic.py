@@ -1,6 +1,6 @@
 """A synthetic recorded flight with a known analytic response, written by flap_ros' BagWriter.
 
-Not a test module: the bag builder and the analytic references shared by tests/analysis/test_analyze*.py
+Not a test module: the bag builder and the analytic references shared by tests/bags/test_analyze*.py
 and tests/ros/test_play.py. Messages are serialized with rclpy's serializer (the tests importing
 this skip without rclpy); the analysis under test reads them without rclpy.
 

@@ -112,3 +112,23 @@ def test_cli_json(tmp_path):
     assert set(d["residual"]) >= {"force_rel", "moment_rel"}
     p = subprocess.run(exe + ["--speed", "nan", "--json"], capture_output=True, text=True, timeout=60)
     assert p.returncode != 0 and p.stdout == "" and "speed" in p.stderr
+
+
+def test_trim_hover_write_recomputes_a_stale_trim(tmp_path):
+    """A trim file made stale (here: the CDAM coefficients file changed) stops every tool with the reason,
+    but not `flap-ros trim --hover --write`, which computes it anew (and the insect loads again)."""
+    import shutil
+
+    from flap_ros.cli.main import main
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.params import load_insect
+
+    cfg = tmp_path / "config"
+    shutil.copytree(REPO / "config", cfg)
+    coeffs = cfg / "cdam_coefficients.yaml"
+    coeffs.write_text(coeffs.read_text() + "# edited\n")
+    with pytest.raises(ConfigError, match="re-run `flap-ros trim --hover --write`"):
+        load_insect(cfg / "bumblebee.yaml")
+    assert main(["trim", "--hover", "--write", "--config", str(cfg / "bumblebee.yaml"), "--samples", "64",
+                 "--json"]) == 0
+    assert load_insect(cfg / "bumblebee.yaml").hover_trim is not None
