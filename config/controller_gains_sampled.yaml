@@ -1,7 +1,7 @@
 # Controller gains (thesis eq. 5.29, 5.32) written by `flap-ros design pd`; loaded by the
 # controller node (flap_ros/core/controller.py). Regenerate, do not edit.
 # `flap-ros design pd --loop sampled --plant identified --objective all --structure modal --design-band 0.04 --evaluations 3000 --seed 1`: gains for the loop the
-# nodes run (control/sampled_loop.py). Predicted there for the six small kicks: worst restoring time
+# nodes run (control/sampled_loop/). Predicted there for the six small kicks: worst restoring time
 # of z/roll/pitch/yaw 20.5 strokes, of x/y 33.4 strokes (the continuous-time design: 58.5 strokes, 47.3 strokes).
 layout: six_dof
 state_convention: body_flu

@@ -84,7 +84,7 @@ def register(subparsers) -> None:
     d.add_argument("--loop", choices=("continuous", "sampled"), default="continuous",
                    help="design for the thesis' time-continuous delayed loop (eq. 5.27, default) or re-design the "
                         "modal gains for the sampled loop the nodes run (per-stroke command, readings one sensor "
-                        "delay old; control/sampled_loop.py; whole-stroke delays only)")
+                        "delay old; control/sampled_loop/; whole-stroke delays only)")
     d.add_argument("--objective", choices=("all", "kicked"), default="all",
                    help="--loop sampled: minimise the worst restoring time of z/roll/pitch/yaw over every DoF of "
                         "the six small kicks (all) or of the DoF each kick perturbs (kicked); x/y <= 100 strokes")
@@ -140,7 +140,7 @@ def register(subparsers) -> None:
         "bound", help="best restoring times of any static feedback in the sampled loop (search)",
         description="CMA-ES over every entry of the feedback of the delayed readings to the wing inputs, "
                     "per longitudinal/lateral block, on the sampled loop the nodes run "
-                    "(control/sampled_loop.py static_feedback_bound): what this loop timing allows, whatever "
+                    "(control/sampled_loop/ static_feedback_bound): what this loop timing allows, whatever "
                     "the structure of the gains. A search: an upper bound on the best restoring time.")
     b.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
     b.add_argument("--gains", metavar="FILE", help="start (and reference-hover) gains (default: the shipped ones)")
@@ -471,7 +471,7 @@ def _pd(args) -> int:
                        + ("" if band is None else f" --design-band {band:g}")
                        + f" --evaluations {sm['settings']['maxfevals']} --seed "
                        f"{sm['settings']['seed']}`: gains for the loop the",
-                       "# nodes run (control/sampled_loop.py). Predicted there for the six small kicks: worst restoring time",
+                       "# nodes run (control/sampled_loop/). Predicted there for the six small kicks: worst restoring time",
                        f"# of z/roll/pitch/yaw {format_strokes(sm['worst_fast_strokes'])}, of x/y "
                        f"{format_strokes(sm['worst_slow_strokes'])} (the continuous-time design: "
                        f"{format_strokes(rep['continuous']['worst_fast_strokes'])}, "

@@ -172,6 +172,7 @@ def human_hinge(res: dict) -> str:
 
 def cmd_hinge(args: argparse.Namespace) -> int:
     from flap_ros.studies import hinge_study as hs
+    from flap_ros.studies.plots import plot_hinge_study
     from flap_ros.studies import sweep
     from flap_ros.cli.output import emit, fail
 
@@ -204,7 +205,7 @@ def cmd_hinge(args: argparse.Namespace) -> int:
             return fail(f"three-spring comparison: {exc}")
     if args.plot:
         try:
-            out["plot"] = hs.plot_hinge_study(res.rows, args.plot)
+            out["plot"] = plot_hinge_study(res.rows, args.plot)
         except (hs.HingeStudyError, OSError) as exc:
             return fail(f"--plot: {exc}")
     emit(out, args.json, human_hinge)
