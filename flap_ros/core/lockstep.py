@@ -127,8 +127,10 @@ class HeldSignal:
         return out
 
     def prune(self, before_s: float) -> None:
-        """Forget samples no query at ``t >= before_s`` can need (keeps the one held at ``before_s``)."""
-        i = bisect.bisect_right(self._t, float(before_s)) - 1
+        """Forget samples no query at ``t >= before_s`` and no :meth:`changes` from ``before_s`` on can need:
+        it keeps the sample held just before ``before_s`` (the value a change at ``before_s`` is compared
+        with) and everything after."""
+        i = bisect.bisect_left(self._t, float(before_s)) - 1
         if i > 0:
             del self._t[:i]
             del self._v[:i]

@@ -330,3 +330,25 @@ def test_delayed_reading_carries_the_whole_kick_one_stroke_later():
     common = [t for t in kicked if t in base and t > t_read]
     added = max(float(np.linalg.norm(kicked[t] - base[t])) for t in common[:10])
     assert added < 3e-4, added
+
+
+def test_a_change_to_zero_exactly_on_a_stroke_boundary_is_reported_as_applied():
+    """The wind changed to zero exactly at a stroke start (an injection stamped 1.0 s = stroke 139) is what
+    the integration uses from there on, and what the stroke reports as applied (it reported nothing: the
+    held signal forgot the value before the boundary, so the change looked like zero to zero)."""
+    from flap_ros.core.physics_stepper import PhysicsStepper
+
+    sp = PhysicsStepper.from_insect(samples_per_stroke=2)
+    T = sp.period_s
+    n0 = 137
+    sp.stroke = n0                                      # the state is irrelevant here: two strokes of hover
+    t_wind, t_zero = stroke_start_s(n0, T), stroke_start_s(n0 + 2, T)
+    assert t_zero == 1.0                                # 139 strokes of 1/139 s
+    assert sp.set_wind(t_wind, [0.2, 0.0, 0.0]) == (None, False)
+    assert sp.set_wind(t_zero, [0.0, 0.0, 0.0]) == (None, False)
+    first = sp.integrate_stroke(np.zeros(5))
+    assert [(t, list(v)) for t, v in first.wind_changes] == [(t_wind, [0.2, 0.0, 0.0])]
+    sp.integrate_stroke(np.zeros(5))
+    third = sp.integrate_stroke(np.zeros(5))
+    assert [(t, list(v)) for t, v in third.wind_changes] == [(t_zero, [0.0, 0.0, 0.0])]
+    assert np.array_equal(sp.wind(t_zero), np.zeros(3))                 # what the integration used
