@@ -6,8 +6,10 @@ STAMP   = $(VENV)/.flap_ros_installed
 PROFILE = $(CURDIR)/config/dds/localhost_fastdds.xml
 # localhost-only DDS for every process started from here (see config/dds/)
 DDS_ENV = FASTDDS_DEFAULT_PROFILES_FILE=$(PROFILE) FASTRTPS_DEFAULT_PROFILES_FILE=$(PROFILE) \
-          ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT ROS_DOMAIN_ID=47 RMW_IMPLEMENTATION=rmw_fastrtps_cpp
+          ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT ROS_DOMAIN_ID=$(DOMAIN) RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 CFD    ?= ../shared/data/cfd_bumblebee_forward_wabbit
+# the ROS_DOMAIN_ID of every process started from here (`make demo DOMAIN=52`: one per concurrent run)
+DOMAIN ?= 47
 
 .PHONY: install test demo bench clean
 

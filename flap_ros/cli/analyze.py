@@ -28,17 +28,31 @@ from flap_ros.bags.export import write_csv
 from flap_ros.bags.plots import DOF_DISPLAY, format_value, plot_analysis, plot_compare
 from flap_ros.core.exit_codes import EXIT_FAILED
 
+#: ``--plot`` without a file name: a name made from the bag (:func:`_plot_path`)
+_DEFAULT_PLOT = ""
+
+
+def _plot_path(requested: str, *bags: str) -> Path:
+    """The figure's path: as requested, else ``BAG.png`` (one bag) or ``BAG_A_vs_BAG_B.png`` beside the first."""
+    if requested:
+        return Path(requested)
+    first = Path(bags[0].rstrip("/"))
+    stem = "_vs_".join(Path(b.rstrip("/")).name.removesuffix(".mcap") for b in bags)
+    return first.parent / f"{stem}.png"
+
+
 def register(subparsers) -> None:
     """Add ``analyze`` and ``compare`` to the ``flap-ros`` parser."""
     a = subparsers.add_parser(
         "analyze", help="metrics, figure and CSV of a recorded run (bag directory or .mcap)",
-        description="Per-DoF response to the perturbation (restoring time, 5 %% criterion of section 4.5.3, "
+        description="Per-DoF response to the perturbation (restoring time, 5 % criterion of section 4.5.3, "
                     "in seconds and strokes; peak; overshoot; fitted closed-loop time constant), per-stroke "
                     "aerodynamic power, wing commands and saturation, lockstep timeouts and rejected "
                     "perturbations. A damaged bag is read up to its last intact record.")
     a.add_argument("bag", metavar="BAG", help="rosbag2 bag directory (metadata.yaml + .mcap) or a .mcap file")
     a.add_argument("--json", action="store_true", help="print one JSON object")
-    a.add_argument("--plot", metavar="FILE.png", help="write the multi-panel figure (thesis Fig. 5.8 style)")
+    a.add_argument("--plot", metavar="FILE.png", nargs="?", const=_DEFAULT_PLOT,
+                   help="write the multi-panel figure (thesis Fig. 5.8 style); without FILE: BAG.png beside the bag")
     a.add_argument("--csv", metavar="DIR", help="write tidy per-topic CSV files (and strokes.csv, dofs.csv) to DIR")
     _common(a)
     a.set_defaults(func=cmd_analyze)
@@ -50,7 +64,8 @@ def register(subparsers) -> None:
     c.add_argument("bag_a", metavar="BAG_A", help="first bag (directory or .mcap)")
     c.add_argument("bag_b", metavar="BAG_B", help="second bag")
     c.add_argument("--json", action="store_true", help="print one JSON object")
-    c.add_argument("--plot", metavar="FILE.png", help="write the overlay figure")
+    c.add_argument("--plot", metavar="FILE.png", nargs="?", const=_DEFAULT_PLOT,
+                   help="write the overlay figure; without FILE: BAG_A_vs_BAG_B.png beside BAG_A")
     c.add_argument("--labels", nargs=2, metavar=("A", "B"), help="names of the runs in the table and figure "
                                                                  "(default: the bag names)")
     _common(c)
@@ -132,11 +147,12 @@ def cmd_analyze(args) -> int:
     try:
         report = result.report
         _say_recovery(report)
-        if args.plot:
+        if args.plot is not None:
+            figure = _plot_path(args.plot, args.bag)
             try:
-                report["plot"] = str(plot_analysis(result, args.plot))
+                report["plot"] = str(plot_analysis(result, figure))
             except OSError as exc:
-                return fail(f"cannot write the figure {args.plot}: {exc}")
+                return fail(f"cannot write the figure {figure}: {exc}")
         if args.csv:
             try:
                 report["csv"] = [str(p) for p in write_csv(bag, result, args.csv)]
@@ -245,11 +261,12 @@ def cmd_compare(args) -> int:
     out = compare_reports(results[0].report, results[1].report)
     out["labels"] = labels
     out["a"], out["b"] = results[0].report, results[1].report
-    if args.plot:
+    if args.plot is not None:
+        figure = _plot_path(args.plot, args.bag_a, args.bag_b)
         try:
-            out["plot"] = str(plot_compare(results, labels, args.plot))
+            out["plot"] = str(plot_compare(results, labels, figure))
         except OSError as exc:
-            return fail(f"cannot write the figure {args.plot}: {exc}")
+            return fail(f"cannot write the figure {figure}: {exc}")
     emit(out, args.json, format_compare)
     return 0
 

@@ -409,3 +409,24 @@ def test_analyze_against_a_baseline_bag(flight, tmp_path, capsys):
     assert rc != 0 and "--baseline" in err and "nope" in err
     rc, out, err = run_cli(capsys, "analyze", str(flight.path), "--baseline", str(flight.path))
     assert rc == 0 and "deviations from the baseline flight" in out
+
+
+def test_plot_without_a_file_name_writes_beside_the_bag_and_goes_with_csv(flight, tmp_path, capsys):
+    """`analyze BAG --plot --csv DIR` (it failed: --plot took --csv as its file) writes BAG.png; compare's
+    --plot without a name writes A_vs_B.png; --help says 5 %, not 5 %%."""
+    import shutil
+
+    bag = tmp_path / "run"
+    shutil.copytree(flight.path, bag)
+    rc, out, err = run_cli(capsys, "analyze", str(bag), "--plot", "--csv", str(tmp_path / "csv"), "--json")
+    assert rc == 0, err
+    r = json.loads(out)
+    assert r["plot"] == str(tmp_path / "run.png") and (tmp_path / "run.png").stat().st_size > 10_000
+    assert (tmp_path / "csv" / "flap__state.csv").is_file()
+    rc, out, err = run_cli(capsys, "compare", str(bag), str(bag), "--plot", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["plot"] == str(tmp_path / "run_vs_run.png") and (tmp_path / "run_vs_run.png").is_file()
+    with pytest.raises(SystemExit):
+        run_cli(capsys, "analyze", "--help")
+    text = capsys.readouterr().out
+    assert "5 % criterion" in " ".join(text.split()) and "%%" not in text
