@@ -323,6 +323,18 @@ class Scenario:
         p = Path(g).expanduser()
         return p if p.is_absolute() or not self.file else Path(self.file).resolve().parent / p
 
+    def with_strokes(self, strokes: int | None, period_s: float = BUMBLEBEE_PERIOD_S) -> "Scenario":
+        """The scenario cut (or lengthened) to ``strokes`` (None: as it is), checked as a scenario file with that
+        length would be: an event that then starts after the end is the same error (naming it), not dropped."""
+        if strokes is None or int(strokes) == self.strokes:
+            return self
+        if int(strokes) < 1:
+            raise ValueError(f"strokes must be >= 1, got {strokes!r}")
+        sc = dataclasses.replace(self, strokes=int(strokes))
+        object.__setattr__(sc, "file", self.file)
+        sc.timeline(period_s)
+        return sc
+
     def duration_s(self, period_s: float) -> float:
         """Run length, s."""
         return self.strokes * float(period_s)

@@ -160,8 +160,11 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     from flap_ros.core.scenario import load_scenario
     from flap_ros.ros.launcher import Launcher, NodeSpec
 
+    from flap_ros.core.params import load_insect
+
     sc = scenario_with_seed(load_scenario(scenario), seed)
-    n_strokes = int(strokes) if strokes else sc.strokes
+    sc = sc.with_strokes(strokes or None, load_insect().period_s)   # a cut that drops an event is an error
+    n_strokes = sc.strokes
     bag_path = Path(bag) if bag is not None else _default_bag(sc.name)
     if bag_path.exists() and any(bag_path.iterdir()):
         raise FileExistsError(f"bag directory {bag_path} exists and is not empty")

@@ -173,3 +173,17 @@ def test_bad_scenarios_name_file_and_key(tmp_path, data, key):
 def test_unknown_scenario_name_lists_the_shipped_ones():
     with pytest.raises(ConfigError, match="kick_vx"):
         load_scenario("no_such_scenario")
+
+
+def test_cutting_a_scenario_before_its_events_is_the_same_error_as_in_the_file(capsys):
+    """`flap-ros sim --scenario kick_wx --strokes 100` dropped the kick at stroke 150 silently and exited 0; a
+    scenario file of 100 strokes with that kick is an error. Both are now that error, before any process."""
+    from flap_ros.cli.main import main
+
+    sc = load_scenario("kick_wx")
+    with pytest.raises(ConfigError, match=r"events\[0\].*after the end of the run \(100 strokes"):
+        sc.with_strokes(100)
+    assert sc.with_strokes(151).strokes == 151 and sc.with_strokes(None) is sc
+    assert main(["sim", "--scenario", "kick_wx", "--strokes", "100", "--bag", "never"]) == 2
+    err = capsys.readouterr().err
+    assert "events[0]" in err and "after the end of the run" in err
