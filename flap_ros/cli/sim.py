@@ -46,6 +46,8 @@ def human(r: dict) -> str:
     lines.append(f"real-time factor {_fmt(r.get('real_time_factor'))} (after start-up {_fmt(r.get('startup_s'), ' s')})")
     lines.append(f"lockstep timeouts {r.get('timeouts')}, rejected perturbations {r.get('rejected')}")
     lines.append(f"bag {r['bag']}   (logs {r['logs']})")
+    for note in r.get("notes", []):
+        lines.append(f"note: {note}")
     if r.get("reason"):
         lines.append(f"stopped: {r['reason']}")
     return "\n".join(lines)
@@ -64,6 +66,9 @@ def register(subparsers) -> None:
     p.add_argument("--report", default=None, help="also write the JSON report to this file")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 47); one per concurrent run")
+    p.add_argument("--keep-going", action="store_true",
+                   help="when a node exits during the run, fly on (physics keeps the last command and reports "
+                        "lockstep timeouts) instead of stopping the run")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_main)
 
@@ -77,7 +82,8 @@ def _main(args) -> int:
     try:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
-                             domain_id=args.domain_id)
+                             domain_id=args.domain_id, keep_going=args.keep_going,
+                             say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))
     except (ConfigError, FileExistsError, ValueError) as exc:
         return fail(str(exc))
     rep = res.report

@@ -246,8 +246,14 @@ class Diagnostics:
         if self.defaults is not None:
             values = {**self.defaults(t_ns), **values}
         self.pub.publish(self._array(t_ns, self.name, what, level, message, values))
-        log = self.node.get_logger()
-        (log.info if level == "ok" else log.warning if level == "warn" else log.error)(f"{what}: {message}")
+        log, text = self.node.get_logger(), f"{what}: {message}"
+        # one call site per severity: rclpy refuses a call site whose severity changes between calls
+        if level == "ok":
+            log.info(text)
+        elif level == "warn":
+            log.warning(text)
+        else:
+            log.error(text)
 
 
 def wait_all_acked(publishers, timeout_s: float = 5.0) -> None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,7 +111,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                    on_poll: Callable[[Any, dict, float], None] | None = None, timeout_s: float | None = None,
                    summarize: bool = True, start_timeout_s: float = 60.0,
                    node_env: Mapping[str, Mapping[str, str]] | None = None,
-                   domain_id: int | None = None) -> SimResult:
+                   domain_id: int | None = None, keep_going: bool = False,
+                   say: Callable[[str], None] | None = None) -> SimResult:
     """Run one scenario through the node processes (module docstring).
 
     Parameters
@@ -119,6 +121,12 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         Shipped scenario name or path to a scenario YAML.
     strokes, seed : int, optional
         Override the scenario's run length / seed.
+    keep_going : bool
+        When a node other than physics exits during the run, fly on (physics keeps the last command and
+        reports the lockstep timeouts, as for nodes started by hand); default: stop the run at once (physics
+        is interrupted, the bag closed) and report which process exited and how.
+    say : callable(str), optional
+        Called at once with a one-line message when a node exits during the run (``flap-ros sim`` prints it).
     bag : path, optional
         Bag directory to create (must not exist); default ``flap_ros_runs/<scenario>-<date-time>``.
     samples_per_stroke : int
@@ -163,7 +171,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     from flap_ros.core.params import load_insect
 
     sc = scenario_with_seed(load_scenario(scenario), seed)
-    sc = sc.with_strokes(strokes or None, load_insect().period_s)   # a cut that drops an event is an error
+    period_s = load_insect().period_s
+    sc = sc.with_strokes(strokes or None, period_s)   # a cut that drops an event is an error
     n_strokes = sc.strokes
     bag_path = Path(bag) if bag is not None else _default_bag(sc.name)
     if bag_path.exists() and any(bag_path.iterdir()):
@@ -198,6 +207,7 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         phys = procs["physics"]
         deadline = time.monotonic() + timeout_s
         cpu: dict[str, float] = {}
+        exited: dict[str, tuple[str, str]] = {}      # node -> (how it ended, its last stderr line)
         while phys.running and time.monotonic() < deadline:
             if on_poll is not None:
                 on_poll(launch, procs, time.monotonic() - t_launch)
@@ -205,13 +215,21 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                 c = _cpu_s(p.pid)
                 if c is not None:
                     cpu[name] = c
+                if name != "physics" and name not in exited and not p.running and p.returncode != 0:
+                    # (an exit 0 is a node's normal end: the recorder's after physics' finish)
+                    exited[name] = _exit_description(p, logs / f"{name}.stderr.log")
+                    if say is not None:
+                        say(_exit_message(*exited[name])
+                            + ("; flying on (--keep-going)" if keep_going else "; stopping the run"))
+                    if not keep_going:
+                        phys.send_signal(signal.SIGINT)     # physics stops, publishes its finish; the recorder closes
             time.sleep(0.05)
         if phys.running:
             reason = f"physics still running after {timeout_s:.0f} s (wall-clock limit of the run)"
             exit_code = EXIT_FAILED
         # the recorder closes the bag by itself once it has seen physics' final diagnostic
         rec = procs["recorder"]
-        end = time.monotonic() + 15.0
+        end = time.monotonic() + (0.0 if exited and not keep_going else 15.0)   # stopped early: close it now
         while rec.running and time.monotonic() < end:
             time.sleep(0.05)
         codes = launch.stop_all()
@@ -219,6 +237,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                                          "cpu_s": cpu.get(p.label)} for p in launch.processes}
         phys_rc = phys.returncode
     report["wall_s"] = time.monotonic() - t_launch
+    if exited and not keep_going:
+        exit_code = EXIT_FAILED
     if phys_rc == EXIT_DIVERGED:
         exit_code = EXIT_DIVERGED
     elif phys_rc not in (0, None) and not exit_code:
@@ -257,10 +277,44 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         report.setdefault("rejected", None)
     if report.get("sim_wall_s") is not None:
         report["startup_s"] = max(0.0, report["wall_s"] - report["sim_wall_s"])
+    if exited:
+        if report.get("strokes_done") is None:       # physics was stopped before its finish diagnostic
+            report["strokes_done"] = _strokes_in_bag(bag_path, period_s)
+        msgs = [_exit_message(head, line, report.get("strokes_done")) for head, line in exited.values()]
+        report["exited_during_run"] = dict(zip(exited, msgs))
+        if keep_going:
+            report["notes"] = [f"{m}; the run flew on without it (--keep-going)" for m in msgs]
+        if not keep_going or "recorder" in exited:
+            reason = "; ".join(msgs)
+            exit_code = exit_code or EXIT_FAILED
     report["recorder"] = rec_summary
     report["exit"] = exit_code
     report["reason"] = reason
     return SimResult(report, exit_code, bag_path, codes)
+
+
+def _exit_description(proc, stderr_log: Path) -> tuple[str, str]:
+    """``("controller exited 1", <its last stderr line>)`` or ``("recorder killed by SIGKILL", "")``."""
+    rc = proc.returncode
+    how = f"killed by {signal.Signals(-rc).name}" if rc is not None and rc < 0 else f"exited {rc}"
+    lines = [ln for ln in _tail(stderr_log, 4000).splitlines() if ln.strip()]
+    return f"{proc.label} {how}", (lines[-1].strip() if lines else "")
+
+
+def _strokes_in_bag(bag_path: Path, period_s: float) -> int | None:
+    """Strokes integrated according to the bag: the stroke of its last state sample (None: unreadable)."""
+    from flap_ros.bags import reader as br
+
+    try:
+        with br.open_bag(bag_path) as bag:
+            s = br.odometry(bag, "/flap/state")
+    except Exception:  # noqa: BLE001 - a report, not a failure
+        return None
+    return int(round(s.t_s[-1] / period_s)) if len(s) else 0
+
+
+def _exit_message(head: str, line: str, stroke: int | None = None) -> str:
+    return head + (f" at stroke {stroke}" if stroke is not None else "") + (f": {line}" if line else "")
 
 
 def _cpu_s(pid: int) -> float | None:

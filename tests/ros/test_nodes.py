@@ -181,9 +181,12 @@ def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_
             procs["controller"].send_signal(signal.SIGKILL)
             killed["t"] = time.monotonic()
 
-    r = run_simulation(str(sc), bag=tmp_path / "bag", command_timeout_s=0.25, on_poll=kill, domain_id=DOMAIN)
+    r = run_simulation(str(sc), bag=tmp_path / "bag", command_timeout_s=0.25, on_poll=kill, domain_id=DOMAIN,
+                       keep_going=True)            # the physics' own fallback, for nodes started by hand
     assert killed and r.exit_code == 0, r.report["reason"]
     assert r.report["processes"]["controller"]["exit"] == -signal.SIGKILL
+    assert r.report["notes"] == [r.report["exited_during_run"]["controller"]
+                                 + "; the run flew on without it (--keep-going)"]
     n_to = r.report["timeouts"]
     assert 1 <= n_to < 80 and r.report["strokes_done"] == 80
     s = state_arrays(r.bag)
@@ -201,6 +204,27 @@ def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_
     assert kept == list(cmds[n_first - 1].position)                    # the last command it got, kept
 
 
+def test_a_node_that_dies_stops_the_run_at_once_and_is_named(tmp_path):
+    """A controller SIGKILLed mid-run: `flap-ros sim` says so at once, stops the run (not after a timeout a
+    stroke for minutes), exits 1 naming the process, its signal and the stroke, and the bag is closed."""
+    sc = write_scenario(tmp_path / "hover.yaml", "hover_kill", 2000, [])
+    killed, said = {}, []
+
+    def kill(launch, procs, elapsed):
+        if not killed and _after_start(procs, 0.25):
+            procs["controller"].send_signal(signal.SIGKILL)
+            killed["t"] = time.monotonic()
+
+    r = run_simulation(str(sc), bag=tmp_path / "bag", on_poll=kill, domain_id=DOMAIN, say=said.append)
+    assert killed and r.exit_code == 1
+    assert said == ["controller killed by SIGKILL; stopping the run"], said
+    reason = r.report["reason"]
+    assert reason.startswith("controller killed by SIGKILL at stroke ") and r.report["strokes_done"] < 2000
+    assert int(reason.split("at stroke ")[1].split()[0].rstrip(":")) == r.report["strokes_done"]
+    assert state_arrays(r.bag)["complete"], "the bag is closed"
+    assert r.report["timeouts"] <= 1
+
+
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     sc = write_scenario(tmp_path / "kick.yaml", "kick_kill", 120,
                         [{"kind": "angular_velocity_kick", "at_stroke": 5, "delta_w_B_rad_s": [5.0, 0, 0]}])
@@ -213,7 +237,7 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
 
     r = run_simulation(str(sc), bag=tmp_path / "bag", on_poll=kill, domain_id=DOMAIN)
     assert killed and r.report["processes"]["recorder"]["exit"] == -signal.SIGKILL
-    assert r.exit_code == 1 and "recorder" in r.report["reason"]
+    assert r.exit_code == 1 and r.report["reason"].startswith("recorder killed by SIGKILL"), r.report["reason"]
     assert (r.bag / "metadata.yaml").is_file()
     s = state_arrays(r.bag)
     assert not s["complete"], "the recorder was killed: the bag has no footer"
