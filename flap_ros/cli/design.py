@@ -53,10 +53,7 @@ def register(subparsers) -> None:
     m.add_argument("--frequency", type=float, required=True, metavar="HZ", help="flapping frequency f (Hz)")
     m.add_argument("--chord", type=float, required=True, metavar="M", help="mean chord c_m (m)")
     m.add_argument("--uref", type=float, required=True, metavar="MPS", help="reference velocity U_ref (m/s)")
-    m.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
-                   type=float, default=1.0, metavar="N",
-                   help="feedback delay of the direct loop in strokes (default 1)"
-                        "; --delay-strokes: deprecated alias")
+    _add_delays(m, float, 1.0, "feedback delay of the direct loop in strokes (default 1)", metavar="N")
     m.add_argument("--indirect-latency-strokes", type=float, default=2.0, metavar="N",
                    help="latency of the indirect x/y loop in strokes (default 2)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
@@ -71,13 +68,8 @@ def register(subparsers) -> None:
                                                  "config/controller_gains.yaml is this with --loop sampled, "
                                                  "then `design tune`)")
     d.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
-    d.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
-                   type=float, default=1.0,
-                   help="sensor delay of the direct loop (strokes); --delay-strokes: deprecated alias")
-    d.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
-                   type=float, default=1.0,
-                   help="delay of the position channel (strokes); the indirect loop is designed for 2 + this"
-                        "; --vision-delay-strokes: deprecated alias")
+    _add_delays(d, float, 1.0, "sensor delay of the direct loop (strokes)",
+                "delay of the position channel (strokes); the indirect loop is designed for 2 + this")
     d.add_argument("--criterion", choices=("restoring", "closed_loop"), default="restoring",
                    help="per-mode optimum: restoring time (section 4.5.3, default) or closed-loop time (4.3)")
     d.add_argument("--samples", type=int, default=256, help="time samples per wingbeat (default 256)")
@@ -123,14 +115,9 @@ def register(subparsers) -> None:
                    help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
                         "kick_wz)")
     t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
-    t.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
-                   type=float, default=None,
-                   help="haltere delay (strokes) in every run, recorded as the gains' direct.rate_delay_strokes "
-                        "(default: the scenarios' sensor, one stroke); --delay-strokes: deprecated alias")
-    t.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
-                   type=float, default=None,
-                   help="vision (position) delay in strokes in every run (default: the scenarios', one stroke)"
-                        "; --vision-delay-strokes: deprecated alias")
+    _add_delays(t, float, None, "haltere delay (strokes) in every run, recorded as the gains' "
+                "direct.rate_delay_strokes (default: the scenarios' sensor, one stroke)",
+                "vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
     t.add_argument("--workers", type=int, default=2, help="processes flying the runs (default 2)")
     t.add_argument("--out", metavar="FILE", help="gains file to write (default: none)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
@@ -153,12 +140,7 @@ def register(subparsers) -> None:
                         "state of the stroke before (the thesis' eq. 5.27 timing, a delay of exactly one stroke) "
                         "or the predicted present state (delay compensated); the last two from the reading and "
                         "the commands already sent, through the plant's own map; one-stroke delays only")
-    b.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes",
-                   type=int, default=1,
-                   help="haltere delay, whole strokes (default 1); --delay-strokes: deprecated alias")
-    b.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
-                   type=int, default=1,
-                   help="vision delay, whole strokes (default 1); --vision-delay-strokes: deprecated alias")
+    _add_delays(b, int, 1, "haltere delay, whole strokes (default 1)", "vision delay, whole strokes (default 1)")
     b.add_argument("--evaluations", type=int, default=3000, help="CMA-ES evaluations per run (default 3000)")
     b.add_argument("--restarts", type=int, default=3, help="CMA-ES runs per block (default 3)")
     b.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
@@ -177,13 +159,8 @@ def register(subparsers) -> None:
                    help="per_stroke: the command of each stroke from the readings at its start, held over the "
                         "stroke (the nodes' loop, default); continuous: the command follows the delayed state at "
                         "every instant (the thesis' eq. 5.27-5.28 design loop)")
-    c.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes", type=float, default=1,
-                   help="attitude (haltere) delay in strokes, a multiple of 1/--substeps (default 1)"
-                        "; --delay-strokes: deprecated alias")
-    c.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
-                   type=float, default=1,
-                   help="position (vision) delay in strokes, a multiple of 1/--substeps (default 1)"
-                        "; --vision-delay-strokes: deprecated alias")
+    _add_delays(c, float, 1, "attitude (haltere) delay in strokes, a multiple of 1/--substeps (default 1)",
+                "position (vision) delay in strokes, a multiple of 1/--substeps (default 1)")
     c.add_argument("--attitude-damping", type=float, default=None, metavar="C",
                    help="c_a in 1/stroke (default 0; chapter 4's c+)")
     c.add_argument("--position-damping", type=float, default=None, metavar="C", help="c_p in 1/stroke (default 0)")
@@ -203,6 +180,18 @@ def register(subparsers) -> None:
     c.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
     c.set_defaults(func=_cascade)
+
+
+def _add_delays(p, type_, default, rate_help: str, position_help: str | None = None, metavar: str | None = None):
+    """The sensor delays of a design command: ``--rate-delay-strokes`` (haltere) and, with ``position_help``,
+    ``--position-delay-strokes`` (vision); the names before the delays had one name stay as deprecated
+    aliases (``--delay-strokes``, ``--vision-delay-strokes``)."""
+    p.add_argument("--rate-delay-strokes", "--delay-strokes", dest="rate_delay_strokes", type=type_, default=default,
+                   metavar=metavar, help=rate_help + "; --delay-strokes: deprecated alias")
+    if position_help is not None:
+        p.add_argument("--position-delay-strokes", "--vision-delay-strokes", dest="position_delay_strokes",
+                       type=type_, default=default, metavar=metavar,
+                       help=position_help + "; --vision-delay-strokes: deprecated alias")
 
 
 def _finite_args(args, names) -> str | None:
