@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED
+from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED, EXIT_INTERRUPTED
 
 __all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
 
@@ -208,28 +208,23 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         deadline = time.monotonic() + timeout_s
         cpu: dict[str, float] = {}
         exited: dict[str, tuple[str, str]] = {}      # node -> (how it ended, its last stderr line)
-        while phys.running and time.monotonic() < deadline:
-            if on_poll is not None:
-                on_poll(launch, procs, time.monotonic() - t_launch)
-            for name, p in procs.items():
-                c = _cpu_s(p.pid)
-                if c is not None:
-                    cpu[name] = c
-                if name != "physics" and name not in exited and not p.running and p.returncode != 0:
-                    # (an exit 0 is a node's normal end: the recorder's after physics' finish)
-                    exited[name] = _exit_description(p, logs / f"{name}.stderr.log")
-                    if say is not None:
-                        say(_exit_message(*exited[name])
-                            + ("; flying on (--keep-going)" if keep_going else "; stopping the run"))
-                    if not keep_going:
-                        phys.send_signal(signal.SIGINT)     # physics stops, publishes its finish; the recorder closes
+        interrupted = False
+        try:
+            _watch(procs, phys, deadline, launch, t_launch, on_poll, cpu, exited, logs, keep_going, say)
+        except KeyboardInterrupt:                    # Ctrl-C: stop, close the bag, say what it keeps
+            interrupted = True
+            if phys.running:
+                phys.send_signal(signal.SIGINT)
+        stopped_early = interrupted or bool(exited and not keep_going)
+        end = time.monotonic() + 10.0
+        while stopped_early and phys.running and time.monotonic() < end:    # physics ends on its SIGINT
             time.sleep(0.05)
-        if phys.running:
+        if phys.running and not stopped_early:
             reason = f"physics still running after {timeout_s:.0f} s (wall-clock limit of the run)"
             exit_code = EXIT_FAILED
         # the recorder closes the bag by itself once it has seen physics' final diagnostic
         rec = procs["recorder"]
-        end = time.monotonic() + (0.0 if exited and not keep_going else 15.0)   # stopped early: close it now
+        end = time.monotonic() + (0.0 if stopped_early else 15.0)   # stopped early: close the bag now
         while rec.running and time.monotonic() < end:
             time.sleep(0.05)
         codes = launch.stop_all()
@@ -277,9 +272,13 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         report.setdefault("rejected", None)
     if report.get("sim_wall_s") is not None:
         report["startup_s"] = max(0.0, report["wall_s"] - report["sim_wall_s"])
-    if exited:
-        if report.get("strokes_done") is None:       # physics was stopped before its finish diagnostic
-            report["strokes_done"] = _strokes_in_bag(bag_path, period_s)
+    if (exited or interrupted) and report.get("strokes_done") is None:    # physics stopped before its finish
+        report["strokes_done"] = _strokes_in_bag(bag_path, period_s)
+    if interrupted:
+        exit_code = EXIT_INTERRUPTED
+        reason = (f"interrupted (Ctrl-C) at stroke {report.get('strokes_done')}: the bag {bag_path} is closed and "
+                  f"keeps what was recorded")
+    elif exited:
         msgs = [_exit_message(head, line, report.get("strokes_done")) for head, line in exited.values()]
         report["exited_during_run"] = dict(zip(exited, msgs))
         if keep_going:
@@ -291,6 +290,28 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     report["exit"] = exit_code
     report["reason"] = reason
     return SimResult(report, exit_code, bag_path, codes)
+
+
+def _watch(procs, phys, deadline, launch, t_launch, on_poll, cpu, exited, logs, keep_going, say) -> None:
+    """Poll the processes until physics ends (or the deadline): CPU times into ``cpu``; a node other than
+    physics that exits non-zero or by a signal into ``exited``, said at once, and (unless ``keep_going``)
+    the run stopped: physics interrupted, the recorder then stopped, which closes the bag."""
+    while phys.running and time.monotonic() < deadline:
+        if on_poll is not None:
+            on_poll(launch, procs, time.monotonic() - t_launch)
+        for name, p in procs.items():
+            c = _cpu_s(p.pid)
+            if c is not None:
+                cpu[name] = c
+            if name != "physics" and name not in exited and not p.running and p.returncode != 0:
+                # (an exit 0 is a node's normal end: the recorder's after physics' finish)
+                exited[name] = _exit_description(p, logs / f"{name}.stderr.log")
+                if say is not None:
+                    say(_exit_message(*exited[name]) + ("; flying on (--keep-going)" if keep_going
+                                                        else "; stopping the run"))
+                if not keep_going:
+                    phys.send_signal(signal.SIGINT)
+        time.sleep(0.05)
 
 
 def _exit_description(proc, stderr_log: Path) -> tuple[str, str]:

@@ -329,3 +329,29 @@ def test_the_controller_checks_the_delay_the_sensor_declares(tmp_path):
     assert [e["message"] for e in rep["config_warnings"]] == [d["message"] for d in warned]
     # the in-process loop notes the same, from the same declaration
     assert list(run_closed_loop(sc, strokes=2).notes) == [d["message"] for d in warned]
+
+
+def test_ctrl_c_closes_the_bag_and_says_what_it_keeps(tmp_path):
+    """Ctrl-C in the terminal (SIGINT to the whole process group): exit 130, the bag closed and readable,
+    and the summary says so with the strokes it keeps (it printed nothing)."""
+    sc = write_scenario(tmp_path / "long.yaml", "long", 20000, [])
+    bag = tmp_path / "bag"
+    p = subprocess.Popen([sys.executable, "-m", "flap_ros.cli.main", "sim", "--scenario", str(sc), "--bag", str(bag),
+                          "--domain-id", str(DOMAIN)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=tmp_path, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list(bag.glob("*.mcap")):
+            time.sleep(0.2)
+        time.sleep(4.0)                              # well into the run
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130, err[-2000:]
+    assert "interrupted (Ctrl-C) at stroke" in out and str(bag) in out
+    n = int(out.split("interrupted (Ctrl-C) at stroke ")[1].split(":")[0])
+    s = state_arrays(bag)
+    assert s["complete"] and 0 < n < 20000 and abs(len(s["stamp_ns"]) - (10 * n + 1)) <= 20
