@@ -36,6 +36,10 @@ Event kinds (fields besides the times; see :mod:`flap_ros.core.gusts` for the mo
 ``wrench_pulse``           ``force_B_N``, ``torque_B_N_m`` (3,) body frame; at_*, duration_*
 =========================  ==================================================================
 
+Files. A path the scenario names (``controller.gains_file``) is looked for as given when absolute, else
+relative to the scenario file's folder, then to the working directory; :func:`load_scenario` checks that
+it exists and loads, and its error names every place it tried.
+
 Seeds. :meth:`Scenario.seed_for` derives an independent, stable seed per component from the
 scenario seed and a name (``'sensor'``, ``'events[2]'``), so adding a noisy sensor does not change
 the turbulence of the same seed.
@@ -263,7 +267,8 @@ class ControllerOverrides:
     enabled : bool
         False for an uncontrolled (open-loop hover) run, as the thesis' dotted "uncontrolled" curves.
     gains_file : str or None
-        Gains file for this scenario (relative to the scenario file); default the shipped one.
+        Gains file for this scenario; a relative path is looked for relative to the scenario file, then to the
+        working directory (:meth:`Scenario.file_candidates`); default the shipped one.
     """
 
     enabled: bool = True
@@ -315,13 +320,23 @@ class Scenario:
             raise ConfigError("", "sensor", f"expected a mapping, got {type(s).__name__}")
         object.__setattr__(self, "sensor", s)
 
+    def file_candidates(self, name: str) -> list[Path]:
+        """Where a file the scenario names is looked for: as given when absolute, else relative to the
+        scenario file's folder, then to the working directory (the rule of every path in a scenario)."""
+        p = Path(name).expanduser()
+        if p.is_absolute():
+            return [p]
+        out = [Path(self.file).resolve().parent / p] if self.file else []
+        return out + [Path.cwd() / p]
+
     def gains_path(self) -> Path | None:
-        """``controller.gains_file`` resolved against the scenario file's folder (None: the default)."""
+        """``controller.gains_file`` resolved by :meth:`file_candidates`: the first that exists (the first
+        candidate when none does; :func:`load_scenario` has refused that already). None: the default gains."""
         g = self.controller.gains_file
         if g is None:
             return None
-        p = Path(g).expanduser()
-        return p if p.is_absolute() or not self.file else Path(self.file).resolve().parent / p
+        cands = self.file_candidates(g)
+        return next((c for c in cands if c.is_file()), cands[0])
 
     def with_strokes(self, strokes: int | None, period_s: float = BUMBLEBEE_PERIOD_S) -> "Scenario":
         """The scenario cut (or lengthened) to ``strokes`` (None: as it is), checked as a scenario file with that
@@ -429,4 +444,23 @@ def load_scenario(name_or_path: str | Path, period_s: float | None = None) -> Sc
         raise
     object.__setattr__(sc, "file", str(path))
     sc.timeline(BUMBLEBEE_PERIOD_S if period_s is None else period_s)
+    _check_named_files(sc)
     return sc
+
+
+def _check_named_files(sc: Scenario) -> None:
+    """Every file the scenario names exists and loads (before any process starts): ConfigError naming the
+    key and every place tried."""
+    g = sc.controller.gains_file
+    if g is None:
+        return
+    from flap_ros.core.controller import load_controller_gains
+
+    cands = sc.file_candidates(g)
+    found = [c for c in cands if c.is_file()]
+    if not found:
+        labels = (["as given"] if Path(g).expanduser().is_absolute()
+                  else (["relative to the scenario file"] if sc.file else []) + ["relative to the working directory"])
+        where = " and ".join(f"{c} ({label})" for c, label in zip(cands, labels))
+        raise ConfigError(sc.file or "<scenario>", "controller.gains_file", f"no file {g!r}: tried {where}")
+    load_controller_gains(found[0])

@@ -110,6 +110,9 @@ def test_overrides(tmp_path):
          "controller": {"enabled": False, "gains_file": "my_gains.yaml"}}
     f = tmp_path / "t.yaml"
     f.write_text(yaml.safe_dump(d))
+    from flap_ros.core.controller import default_gains_path
+
+    (tmp_path / "my_gains.yaml").write_text(default_gains_path().read_text())     # a file it names must exist
     sc = load_scenario(f)
     assert sc.sensor.rate_delay(T) == pytest.approx(2 * T)
     assert sc.controller.enabled is False
@@ -187,3 +190,28 @@ def test_cutting_a_scenario_before_its_events_is_the_same_error_as_in_the_file(c
     assert main(["sim", "--scenario", "kick_wx", "--strokes", "100", "--bag", "never"]) == 2
     err = capsys.readouterr().err
     assert "events[0]" in err and "after the end of the run" in err
+
+
+def test_a_file_the_scenario_names_is_checked_at_load_with_the_places_tried(tmp_path, monkeypatch):
+    """`controller: {gains_file: config/controller_gains_sampled.yaml}` in a scenario outside the project:
+    found relative to the working directory when not beside the scenario; a missing or broken file is an
+    error at load naming the key and both places tried (the controller died at start, unseen)."""
+    from flap_ros.core.paths import config_dirs
+
+    repo = config_dirs()[0].parent
+    base = {"name": "g", "description": "d", "source": "s", "strokes": 5, "events": []}
+    f = tmp_path / "sc.yaml"
+    f.write_text(yaml.safe_dump(dict(base, controller={"gains_file": "config/controller_gains_sampled.yaml"})))
+    monkeypatch.chdir(repo)
+    sc = load_scenario(f)
+    assert sc.gains_path() == repo / "config" / "controller_gains_sampled.yaml"
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError) as e:
+        load_scenario(f)
+    msg = str(e.value)
+    assert "controller.gains_file" in msg and str(tmp_path / "config" / "controller_gains_sampled.yaml") in msg
+    assert "relative to the scenario file" in msg and "relative to the working directory" in msg
+    (tmp_path / "bad.yaml").write_text("direct: {}\n")
+    f.write_text(yaml.safe_dump(dict(base, controller={"gains_file": "bad.yaml"})))
+    with pytest.raises(ConfigError, match="bad.yaml"):
+        load_scenario(f)
