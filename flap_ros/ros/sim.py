@@ -286,6 +286,10 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         if not keep_going or "recorder" in exited:
             reason = "; ".join(msgs)
             exit_code = exit_code or EXIT_FAILED
+    if report.get("bag_recovery"):
+        report.setdefault("notes", []).append(
+            f"the recorder did not close its bag: `flap-ros repair {bag_path}` writes what it holds as a closed bag "
+            f"(flap-ros analyze reads it as it is)")
     report["recorder"] = rec_summary
     report["exit"] = exit_code
     report["reason"] = reason

@@ -99,3 +99,10 @@ def test_sigkill_leaves_flushed_messages_readable(tmp_path):
     with AnyReader([fixed]) as reader:
         xs = [reader.deserialize(raw, c.msgtype).pose.pose.position.x for c, _t, raw in reader.messages()]
     assert xs == [float(i) for i in range(n)]
+    # the same through the command line: `flap-ros repair BAG` (default BAG.repaired), JSON report
+    from flap_ros.cli.main import main
+
+    assert main(["repair", str(bag_dir), "--json"]) == 0
+    with AnyReader([tmp_path / "killed.repaired"]) as reader:
+        assert sum(1 for _ in reader.messages()) == n
+    assert main(["repair", str(bag_dir)]) == 2                       # it will not write over a bag

@@ -238,6 +238,7 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     r = run_simulation(str(sc), bag=tmp_path / "bag", on_poll=kill, domain_id=DOMAIN)
     assert killed and r.report["processes"]["recorder"]["exit"] == -signal.SIGKILL
     assert r.exit_code == 1 and r.report["reason"].startswith("recorder killed by SIGKILL"), r.report["reason"]
+    assert any(f"flap-ros repair {r.bag}" in n for n in r.report["notes"]), r.report.get("notes")
     assert (r.bag / "metadata.yaml").is_file()
     s = state_arrays(r.bag)
     assert not s["complete"], "the recorder was killed: the bag has no footer"
