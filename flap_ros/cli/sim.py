@@ -79,6 +79,11 @@ def _main(args) -> int:
 
     if args.strokes is not None and args.strokes < 1:
         return fail("--strokes must be >= 1")
+    from flap_ros.core.dynamics_fast import kernels_cached
+
+    if not kernels_cached():
+        sys.stderr.write("flap-ros sim: first run here: compiling the physics kernels (numba; cached for later "
+                         "runs), which takes a minute or so before the first stroke\n")
     try:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,

@@ -27,6 +27,7 @@ few seconds, later processes load the cache.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -1034,3 +1035,12 @@ def warm_up() -> float:
     par = DynamicsParams(MassProperties.bumblebee(), hk.wing_kinematics(), steps_per_stroke=4)
     FastDynamics(par).integrate(initial_state(par), 0.0, 2)
     return time.perf_counter() - t
+
+
+def kernels_cached() -> bool:
+    """Whether the compiled integrator is in numba's on-disk cache already (False: the first run in this
+    environment compiles it, which takes tens of seconds; a caller may say so). True when it cannot tell."""
+    try:
+        return Path(_integrate_kernel._cache._cache_file._index_path).is_file()
+    except AttributeError:          # another numba's internals: assume nothing to say
+        return True

@@ -163,3 +163,20 @@ def test_compiled_f_equals_reference_f():
         u = np.concatenate([rng.normal(size=5) * 0.05, rng.normal(size=5) * 0.05])   # blending pair
         a, b = f(t, x, u, par), fd.f(t, x, u)
         assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+
+
+def test_kernels_cached_tells_a_first_run_from_a_cached_one(tmp_path):
+    """flap-ros sim says it is compiling when the integrator is not in numba's cache yet: an empty cache
+    directory (NUMBA_CACHE_DIR) is a first run; after one integration the kernels are there."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from flap_ros.core import dynamics_fast as d; print(d.kernels_cached()); "
+            "from flap_ros.core.insect_model import params_from_insect; from flap_ros.core.dynamics import initial_state; "
+            "p = params_from_insect(steps_per_stroke=20); d.FastDynamics(p).integrate(initial_state(p), 0.0, 2); "
+            "print(d.kernels_cached())")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["False", "True"]
