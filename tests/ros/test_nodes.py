@@ -356,3 +356,40 @@ def test_ctrl_c_closes_the_bag_and_says_what_it_keeps(tmp_path):
     n = int(out.split("interrupted (Ctrl-C) at stroke ")[1].split(":")[0])
     s = state_arrays(bag)
     assert s["complete"] and 0 < n < 20000 and abs(len(s["stamp_ns"]) - (10 * n + 1)) <= 20
+
+
+def test_flap_ros_inject_reports_the_injectors_verdict(tmp_path):
+    """`flap-ros inject` from another terminal: accepted (exit 0) and recorded as applied, rejected with the
+    reason (exit 1), and no run listening is an error (exit 1), not silence."""
+    cli = [sys.executable, "-m", "flap_ros.cli.main"]
+    no_run = subprocess.run(cli + ["inject", "wind", "-0.5", "0", "0", "--domain-id", str(DOMAIN), "--timeout", "2"],
+                            capture_output=True, text=True, timeout=60)
+    assert no_run.returncode == 1 and "no run is listening on /flap/inject/wind" in no_run.stderr
+    sc = write_scenario(tmp_path / "long.yaml", "long", 20000, [])
+    bag = tmp_path / "bag"
+    p = subprocess.Popen(cli + ["sim", "--scenario", str(sc), "--bag", str(bag), "--domain-id", str(DOMAIN)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list(bag.glob("*.mcap")):
+            time.sleep(0.2)
+        time.sleep(1.0)
+        ok = subprocess.run(cli + ["inject", "wind", "-0.5", "0", "0", "--domain-id", str(DOMAIN), "--json",
+                                   "--timeout", "150"],        # it waits for the run's clock (a first run compiles)
+                            capture_output=True, text=True, timeout=200)
+        bad = subprocess.run(cli + ["inject", "wind", "50", "0", "0", "--domain-id", str(DOMAIN)],
+                             capture_output=True, text=True, timeout=60)
+        time.sleep(1.0)
+        os.killpg(p.pid, signal.SIGINT)
+        p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert ok.returncode == 0, ok.stderr
+    verdict = json.loads(ok.stdout)
+    assert verdict["accepted"] and verdict["topic"] == "/flap/inject/wind" and verdict["stamp_s"] > 0
+    assert bad.returncode == 1 and "REJECTED" in bad.stdout and "out of range" in bad.stdout
+    with br.open_bag(bag) as b:
+        applied = br.vector3_stamped(b, "/flap/applied/wind")
+    assert any(v[0] == -0.5 for v in applied.vector)
