@@ -65,7 +65,8 @@ def register(subparsers) -> None:
     p.add_argument("--timeout", type=float, default=2.0, help="lockstep timeout per stroke, wall s (default 2)")
     p.add_argument("--report", default=None, help="also write the JSON report to this file")
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 47); one per concurrent run")
+                   help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else 47, or a free one when another "
+                        "flap_ros run holds it; said on stderr)")
     p.add_argument("--keep-going", action="store_true",
                    help="when a node exits during the run, fly on (physics keeps the last command and reports "
                         "lockstep timeouts) instead of stopping the run")

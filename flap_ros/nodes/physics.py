@@ -49,7 +49,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from flap_ros.core.closed_loop import sample_stamps_ns  # noqa: E402
 from flap_ros.core.dynamics import SL  # noqa: E402
-from flap_ros.core.exit_codes import EXIT_DIVERGED  # noqa: E402
+from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
 from flap_ros.core.commands import N_COMMAND  # noqa: E402
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
@@ -121,6 +121,17 @@ class PhysicsNode(Node):
         self.stepper.warm_up()
 
     # ------------------------------------------------------------------ helpers
+    def another_physics(self) -> bool:
+        """A second /clock publisher on this domain is another run's physics: the two runs' lockstep messages
+        would mix, so this one stops with the reason (an ERROR ``run`` diagnostic) instead of flying on."""
+        clock = self.resolve_topic_name(TOPICS["clock"])
+        n = self.count_publishers(clock)
+        if n > 1:
+            self.diag(self.now_ns(), "run", "error", f"another physics publishes {clock} on this ROS_DOMAIN_ID "
+                      f"({n} publishers): two runs would mix their messages; stopping (give each run its own "
+                      f"--domain-id or namespace)", clock_publishers=n)
+        return n > 1
+
     def now_ns(self) -> int:
         return stroke_stamp_ns(self.stepper.stroke, self.T)
 
@@ -225,6 +236,9 @@ class PhysicsNode(Node):
         for n in range(self.n_strokes):
             if not rclpy.ok():
                 break
+            if n % 10 == 0 and self.another_physics():
+                self.exit_code = EXIT_FAILED
+                break
             t_w = time.monotonic()
             deadline = t_w + self.timeout_s
             while not self.gate.ready(n):
@@ -266,7 +280,8 @@ class PhysicsNode(Node):
         wall = time.monotonic() - self.wall_start
         sim = sp.stroke * self.T
         self.diag(self.now_ns(), "run", "ok" if self.exit_code == 0 else "error",
-                  "finished" if self.exit_code == 0 else "stopped after divergence",
+                  "finished" if self.exit_code == 0 else ("stopped after divergence" if self.exit_code == EXIT_DIVERGED
+                                                          else "stopped: another run on this domain"),
                   strokes=sp.stroke, wall_s=repr(wall), real_time_factor=repr(sim / wall if wall > 0 else math.inf),
                   timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
                   wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),

@@ -53,3 +53,39 @@ def apply_dds_environment(env: MutableMapping[str, str] | None = None) -> None:
     target.update({k: new[k] for k in (
         "FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE",
         "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "ROS_DOMAIN_ID")})
+
+
+class DomainLock:
+    """A ROS_DOMAIN_ID held by this process for one run, so that two flap_ros runs started at the same time on
+    this machine never share a domain (their lockstep messages would mix). The lock is an ``flock`` on a
+    file per domain in the temporary folder: it goes with the process, even when it is killed.
+
+    :meth:`acquire` takes ``preferred`` when no other run holds it, else the first free domain of
+    ``spare`` (:attr:`moved` then says so)."""
+
+    def __init__(self):
+        self.domain_id: int | None = None
+        self.moved = False
+        self._fh = None
+
+    def acquire(self, preferred: int, spare=range(200, 233)) -> int:
+        import fcntl
+        import tempfile
+
+        folder = Path(tempfile.gettempdir()) / "flap_ros_domains"
+        folder.mkdir(exist_ok=True)
+        for d in [int(preferred)] + [d for d in spare if d != int(preferred)]:
+            fh = open(folder / f"{d}.lock", "w")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                continue
+            self._fh, self.domain_id, self.moved = fh, d, d != int(preferred)
+            return d
+        raise RuntimeError(f"no free ROS_DOMAIN_ID among {preferred} and {spare.start}-{spare.stop - 1}")
+
+    def release(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED, EXIT_INTERRUPTED
+from flap_ros.ros.dds_env import FLAP_ROS_DOMAIN_ID, DomainLock
 
 __all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
 
@@ -152,8 +153,9 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     node_env : mapping, optional
         Extra environment per node ``{node: {VAR: value}}``.
     domain_id : int, optional
-        ROS_DOMAIN_ID of every process (default: the environment's, else the project's 47); two
-        runs at the same time need different domains (or namespaces).
+        ROS_DOMAIN_ID of every process. Default: the environment's (else the project's 47) when no other
+        flap_ros run on this machine holds it, else a free one (:class:`~flap_ros.ros.dds_env.DomainLock`;
+        ``say`` tells which): two runs started with the defaults never share a domain.
 
     Returns
     -------
@@ -165,10 +167,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         Bad scenario; FileExistsError: the bag exists.
     """
     from flap_ros.core.closed_loop import scenario_with_seed
-    from flap_ros.core.scenario import load_scenario
-    from flap_ros.ros.launcher import Launcher, NodeSpec
-
     from flap_ros.core.params import load_insect
+    from flap_ros.core.scenario import load_scenario
 
     sc = scenario_with_seed(load_scenario(scenario), seed)
     period_s = load_insect().period_s
@@ -196,6 +196,26 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     report: dict[str, Any] = {"scenario": sc.name, "scenario_file": sc.file, "strokes": n_strokes, "seed": sc.seed,
                               "bag": str(bag_path), "logs": str(logs)}
     t_launch = time.monotonic()
+    lock = DomainLock()
+    if domain_id is None:       # a domain no other flap_ros run holds: the environment's, else a free one
+        wanted = int(dict(os.environ if env is None else env).get("ROS_DOMAIN_ID") or FLAP_ROS_DOMAIN_ID)
+        domain_id = lock.acquire(wanted)
+        if lock.moved and say is not None:
+            say(f"ROS_DOMAIN_ID {wanted} is taken by another flap_ros run: this run uses {domain_id} "
+                f"(--domain-id {domain_id} for tools that talk to it)")
+    report["domain_id"] = int(domain_id)
+    try:
+        return _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s,
+                    env, domain_id, namespace, node_env, on_poll, keep_going, say, summarize, t_launch)
+    finally:
+        lock.release()
+
+
+def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s, env, domain_id,
+         namespace, node_env, on_poll, keep_going, say, summarize, t_launch) -> SimResult:
+    """The run of :func:`run_simulation` on its domain: start the processes, watch them, close, summarise."""
+    from flap_ros.ros.launcher import Launcher, NodeSpec
+
     codes: dict[str, Any] = {}
     exit_code = 0
     reason = ""

@@ -393,3 +393,44 @@ def test_flap_ros_inject_reports_the_injectors_verdict(tmp_path):
     with br.open_bag(bag) as b:
         applied = br.vector3_stamped(b, "/flap/applied/wind")
     assert any(v[0] == -0.5 for v in applied.vector)
+
+
+def test_two_runs_at_once_never_mix(tmp_path):
+    """Two `flap-ros sim` runs started together with the same defaults (two terminals, no --domain-id): the
+    second takes a free domain and says so; each bag holds its own run alone. Forced onto one domain, the
+    physics nodes see each other and stop with the reason instead of mixing their lockstep messages."""
+    import threading
+
+    sc = write_scenario(tmp_path / "h.yaml", "h", 60, [])
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
+    results, said = {}, []
+
+    def fly(name, **kw):
+        results[name] = run_simulation(str(sc), bag=tmp_path / name, env=env, say=said.append, **kw)
+
+    threads = [threading.Thread(target=fly, args=(n,)) for n in ("a", "b")]
+    for t in threads:
+        t.start()
+        time.sleep(0.5)
+    for t in threads:
+        t.join(timeout=300)
+    a, b = results["a"], results["b"]
+    assert a.exit_code == 0 and b.exit_code == 0, (a.report["reason"], b.report["reason"])
+    domains = sorted((a.report["domain_id"], b.report["domain_id"]), key=lambda d: d != DOMAIN)
+    assert domains[0] == DOMAIN and domains[1] != DOMAIN          # whichever came second moved
+    assert said == [f"ROS_DOMAIN_ID {DOMAIN} is taken by another flap_ros run: this run uses "
+                    f"{domains[1]} (--domain-id {domains[1]} for tools that talk to it)"]
+    for r in (a, b):
+        with br.open_bag(r.bag) as bag:
+            stamps = list(br.joint_state(bag, "/flap/wing_command").stamp_ns)
+        assert stamps[:60] == [stroke_stamp_ns(k, T) for k in range(60)] and len(stamps) <= 61   # its own, once
+    # one domain for both, forced: they stop, saying why
+    same = {}
+    threads = [threading.Thread(target=lambda n=n: same.__setitem__(n, run_simulation(
+        str(sc), bag=tmp_path / f"same_{n}", domain_id=DOMAIN))) for n in ("a", "b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    assert any(r.exit_code != 0 and "another physics publishes /clock" in r.report["reason"] for r in same.values()), \
+        [r.report["reason"] for r in same.values()]
