@@ -40,22 +40,26 @@ import time
 
 from flap_ros.ros.node_common import run_node
 
-import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from flap_ros.core.closed_loop import sample_stamps_ns  # noqa: E402
-from flap_ros.core.dynamics import SL  # noqa: E402
-from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
 from flap_ros.core.commands import N_COMMAND  # noqa: E402
+from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.node_common import (  # noqa: E402
     QOS, TOPICS, Diagnostics, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
 )
+from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
+
+
+#: the node's parameters and their defaults (module docstring)
+PARAMETERS = {"scenario": "hover", "strokes": 0, "seed": -1, "insect": "", "samples_per_stroke": 10,
+              "command_timeout_s": 2.0, "wait_for_injector": True, "start_barrier": [""], "start_timeout_s": 30.0,
+              "start_settle_s": 0.5, "max_position_deviation_m": 1.0, "max_attitude_deviation_rad": 2.0}
 
 
 class PhysicsNode(Node):
@@ -65,18 +69,8 @@ class PhysicsNode(Node):
         super().__init__("physics", **kwargs)
         from flap_ros.core.physics_stepper import PhysicsStepper
 
-        self.declare_parameter("scenario", "hover")
-        self.declare_parameter("strokes", 0)
-        self.declare_parameter("seed", -1)
-        self.declare_parameter("insect", "")
-        self.declare_parameter("samples_per_stroke", 10)
-        self.declare_parameter("command_timeout_s", 2.0)
-        self.declare_parameter("wait_for_injector", True)
-        self.declare_parameter("start_barrier", [""])
-        self.declare_parameter("start_timeout_s", 30.0)
-        self.declare_parameter("start_settle_s", 0.5)
-        self.declare_parameter("max_position_deviation_m", 1.0)
-        self.declare_parameter("max_attitude_deviation_rad", 2.0)
+        for name, default in PARAMETERS.items():
+            self.declare_parameter(name, default)
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         self.scenario, insect = load_node_inputs(g("scenario"), g("insect"), seed)
@@ -92,18 +86,8 @@ class PhysicsNode(Node):
         self.barrier = parse_barrier([e for e in (g("start_barrier") or []) if e])
         self.start_timeout_s = float(g("start_timeout_s"))
         self.start_settle_s = float(g("start_settle_s"))
-        # publishers
-        self.pub = {k: self.create_publisher(cls, TOPICS[k], QOS[k]) for k, cls in (
-            ("clock", Clock), ("state", type(cv.new_state_msg())), ("wing_joints", JointState),
-            ("aero_wrench", WrenchStamped), ("stroke_power", Vector3Stamped),
-            ("applied_velocity_kick", TwistStamped), ("applied_wind", Vector3Stamped),
-            ("applied_wrench", WrenchStamped))}
+        self.out = PhysicsOutputs(self, self.T)
         self.diag = Diagnostics(self, "physics", lambda t_ns: {"stroke": self.stepper.stroke, "t_s": repr(ns_to_s(t_ns))})
-        self.m_clock = Clock()
-        self.enc_state = cv.state_template()
-        self.enc_joints = cv.wing_joints_template()
-        self.enc_wrench = cv.wrench_template()
-        self.m_power = Vector3Stamped()
         # inputs
         self.gate = LockstepGate(self.T, N_COMMAND, wait_for_injector=bool(g("wait_for_injector")))
         self.create_subscription(JointState, TOPICS["wing_command"], self.on_command, QOS["wing_command"])
@@ -182,41 +166,10 @@ class PhysicsNode(Node):
     def on_horizon(self, msg: Clock) -> None:
         self.gate.offer_horizon(cv.time_ns(msg.clock))
 
-    # ------------------------------------------------------------------ publishing
-    def publish_samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux")) -> None:
-        """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples
-        (pre-serialized with :class:`flap_ros.ros.conversions.CdrTemplate`: the node's hot path)."""
-        st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
-        st = [int(v) for v in st]
-        x = np.asarray(x, float)
-        if "state" in what:
-            ps, enc = self.pub["state"], self.enc_state.encode
-            for t_ns, row in zip(st, x[:, SL.body].tolist()):
-                ps.publish(enc(t_ns, row))
-        if "aux" in what:
-            pj, pw = self.pub["wing_joints"], self.pub["aero_wrench"]
-            ej, ew = self.enc_joints.encode, self.enc_wrench.encode
-            rows = np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1).tolist()
-            for t_ns, jr, wr in zip(st, rows, np.asarray(aero, float).tolist()):
-                pj.publish(ej(t_ns, jr))
-                pw.publish(ew(t_ns, wr))
-
-    def publish_applied(self, res) -> None:
-        for k in res.kicks:
-            self.pub["applied_velocity_kick"].publish(cv.fill_twist(TwistStamped(), s_to_ns(k.t_s), cv.BODY,
-                                                                    k.delta_v_B_m_s, k.delta_w_B_rad_s))
-        for t, v in res.wind_changes:
-            self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), s_to_ns(t), cv.WORLD, v))
-        for t, w in res.wrench_changes:
-            self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), s_to_ns(t), w))
-
-    def publish_clock(self, t_ns: int) -> None:
-        self.pub["clock"].publish(cv.clock_msg(t_ns, self.m_clock))
-
     # ------------------------------------------------------------------ the run
     def wait_start(self, executor) -> None:
         """The start barrier (module docstring); wall time, before the loop."""
-        own = {self.resolve_topic_name(TOPICS[k]): p for k, p in self.pub.items() if k != "clock"}
+        own = {self.resolve_topic_name(TOPICS[k]): p for k, p in self.out.pub.items() if k != "clock"}
         wait_for_graph(self, executor, self.barrier, own, self.start_timeout_s, self.start_settle_s)
 
     def run(self, executor) -> int:
@@ -225,11 +178,7 @@ class PhysicsNode(Node):
 
         sp = self.stepper
         self.wall_start = time.monotonic()
-        self.publish_clock(0)
-        tau0, aero0 = self.loads0
-        self.publish_samples(-1, [0.0], sp.x[None, :], tau0[None, :], aero0[None, :], stamps=[0])
-        self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), 0, cv.WORLD, np.zeros(3)))
-        self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), 0, np.zeros(6)))
+        self.out.start(sp.x, *self.loads0)
         self.diag(0, "run", "ok", "started", strokes=self.n_strokes, samples_per_stroke=sp.samples_per_stroke,
                   steps_per_stroke=sp.steps_per_stroke, scenario=self.scenario.name, seed=self.scenario.seed,
                   period_s=repr(self.T))
@@ -259,7 +208,7 @@ class PhysicsNode(Node):
             except Divergence as exc:
                 if exc.partial is not None and len(exc.partial.t_s):
                     p = exc.partial
-                    self.publish_samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
+                    self.out.samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
                                          stamps=[s_to_ns(t) for t in p.t_s])
                 self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
                           quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
@@ -270,12 +219,7 @@ class PhysicsNode(Node):
             self.wall_integrate += t_p - t_i
             # the states first: the haltere (the next link of the lockstep) starts on them while the
             # rest goes out
-            self.publish_samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("state",))
-            self.publish_clock(stroke_stamp_ns(n + 1, self.T))
-            self.publish_samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",))
-            self.pub["stroke_power"].publish(cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
-                                                                  res.power_aero_mean_W, res.power_positive_mean_W))
-            self.publish_applied(res)
+            self.out.stroke(n, res)
             self.wall_publish += time.monotonic() - t_p
         wall = time.monotonic() - self.wall_start
         sim = sp.stroke * self.T
@@ -286,7 +230,7 @@ class PhysicsNode(Node):
                   timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
                   wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),
                   wall_publish_s=repr(self.wall_publish))
-        wait_all_acked([p for k, p in self.pub.items() if k != "clock"] + [self.diag.pub])
+        wait_all_acked(self.out.reliable() + [self.diag.pub])
         return self.exit_code
 
 

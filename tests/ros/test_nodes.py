@@ -181,8 +181,11 @@ def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_
             procs["controller"].send_signal(signal.SIGKILL)
             killed["t"] = time.monotonic()
 
+    # open loop from the kill on: the divergence bounds wide, so that the run lasts whatever stroke the kill
+    # lands at on a loaded machine
     r = run_simulation(str(sc), bag=tmp_path / "bag", command_timeout_s=0.25, on_poll=kill, domain_id=DOMAIN,
-                       keep_going=True)            # the physics' own fallback, for nodes started by hand
+                       keep_going=True,            # the physics' own fallback, for nodes started by hand
+                       node_params={"physics": {"max_attitude_deviation_rad": 1e3, "max_position_deviation_m": 1e3}})
     assert killed and r.exit_code == 0, r.report["reason"]
     assert r.report["processes"]["controller"]["exit"] == -signal.SIGKILL
     assert r.report["notes"] == [r.report["exited_during_run"]["controller"]

@@ -1,0 +1,85 @@
+"""The physics node's outputs: what a stroke of :class:`flap_ros.core.physics_stepper.PhysicsStepper` produced,
+published as the topic contract says (``msg_docs/``): the state samples first (the haltere, the next link of
+the lockstep, starts on them), then ``/clock``, then the wing joints and aerodynamic wrench, the stroke power and
+what was applied. The per-sample messages are pre-serialised (:class:`flap_ros.ros.conversions.CdrTemplate`):
+this is the node's hot path.
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from flap_ros.core.closed_loop import sample_stamps_ns
+from flap_ros.core.dynamics import SL
+from flap_ros.core.lockstep import s_to_ns, stroke_stamp_ns
+from flap_ros.ros import conversions as cv
+from flap_ros.ros.node_common import QOS, TOPICS
+
+__all__ = ["PhysicsOutputs"]
+
+
+class PhysicsOutputs:
+    """The publishers of the physics node (module docstring); ``node`` creates them, ``period_s`` is T."""
+
+    def __init__(self, node, period_s: float):
+        self.T = float(period_s)
+        self.pub = {k: node.create_publisher(cls, TOPICS[k], QOS[k]) for k, cls in (
+            ("clock", Clock), ("state", type(cv.new_state_msg())), ("wing_joints", JointState),
+            ("aero_wrench", WrenchStamped), ("stroke_power", Vector3Stamped),
+            ("applied_velocity_kick", TwistStamped), ("applied_wind", Vector3Stamped),
+            ("applied_wrench", WrenchStamped))}
+        self.m_clock = Clock()
+        self.enc_state = cv.state_template()
+        self.enc_joints = cv.wing_joints_template()
+        self.enc_wrench = cv.wrench_template()
+        self.m_power = Vector3Stamped()
+
+    def reliable(self) -> list:
+        """The publishers whose messages must be acknowledged before the process exits (all but /clock)."""
+        return [p for k, p in self.pub.items() if k != "clock"]
+
+    def clock(self, t_ns: int) -> None:
+        self.pub["clock"].publish(cv.clock_msg(t_ns, self.m_clock))
+
+    def start(self, x0, tau0, aero0) -> None:
+        """t = 0: /clock 0, the initial sample (so a lone physics node is seen to publish), no wind or wrench."""
+        self.clock(0)
+        self.samples(-1, [0.0], np.asarray(x0)[None, :], np.asarray(tau0)[None, :], np.asarray(aero0)[None, :],
+                     stamps=[0])
+        self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), 0, cv.WORLD, np.zeros(3)))
+        self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), 0, np.zeros(6)))
+
+    def samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux")) -> None:
+        """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples."""
+        st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
+        st = [int(v) for v in st]
+        x = np.asarray(x, float)
+        if "state" in what:
+            ps, enc = self.pub["state"], self.enc_state.encode
+            for t_ns, row in zip(st, x[:, SL.body].tolist()):
+                ps.publish(enc(t_ns, row))
+        if "aux" in what:
+            pj, pw = self.pub["wing_joints"], self.pub["aero_wrench"]
+            ej, ew = self.enc_joints.encode, self.enc_wrench.encode
+            rows = np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1).tolist()
+            for t_ns, jr, wr in zip(st, rows, np.asarray(aero, float).tolist()):
+                pj.publish(ej(t_ns, jr))
+                pw.publish(ew(t_ns, wr))
+
+    def stroke(self, n: int, res) -> None:
+        """Everything of stroke ``n`` (a :class:`~flap_ros.core.physics_stepper.StrokeResult`), in the order of
+        the module docstring."""
+        self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("state",))
+        self.clock(stroke_stamp_ns(n + 1, self.T))
+        self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",))
+        self.pub["stroke_power"].publish(cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
+                                                              res.power_aero_mean_W, res.power_positive_mean_W))
+        for k in res.kicks:
+            self.pub["applied_velocity_kick"].publish(cv.fill_twist(TwistStamped(), s_to_ns(k.t_s), cv.BODY,
+                                                                    k.delta_v_B_m_s, k.delta_w_B_rad_s))
+        for t, v in res.wind_changes:
+            self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), s_to_ns(t), cv.WORLD, v))
+        for t, w in res.wrench_changes:
+            self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), s_to_ns(t), w))
