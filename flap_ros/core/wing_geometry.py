@@ -52,11 +52,11 @@ __all__ = [
 ]
 
 #: Default number of blade elements. With strip-averaged edges the area is exact for any N; r2 of the
-#: digitized bumblebee wings is within 5e-5 (relative) of its N -> infinity value at N = 50 and
-#: converges as N^-2 (tests/core/test_wing_geometry.py::test_convergence_with_n_elements).
+#: digitized bumblebee wings converges as N^-2 (tests/core/test_wing_geometry.py::test_convergence_with_n_elements
+#: checks it and how close N = 50 is).
 DEFAULT_N_ELEMENTS = 50
 
-#: Defaults of :func:`parametric_planform`, each with its source (not taken from shared/data).
+#: Defaults of :func:`parametric_planform`, each with its source (not taken from the digitized wing files).
 PARAMETRIC_DEFAULTS = {
     "r2_hat": {
         "value": 0.55,
