@@ -700,7 +700,7 @@ def parametric_planform(length_m: float, mean_chord_m: float,
     Element values are exact strip averages (regularised incomplete beta function), so the area is
     R c_m for every N; r1 and r2 converge to their targets as O(N^-2).
 
-    Defaults (sources in :data:`PARAMETRIC_DEFAULTS`, none taken from shared/data):
+    Defaults (sources in :data:`PARAMETRIC_DEFAULTS`, none taken from the digitized wing files):
     ``r2_hat = 0.55``, bumblebee r2(S) of Ellington (1984) / Dudley & Ellington (1990);
     ``le_fraction = 0.25``, quarter-chord rotation axis of the quasi-steady literature.
     Thesis values for B. ignitus (Table 2.1): R = 15.2 mm, c_m = 4.1 mm.
