@@ -28,11 +28,21 @@ def test_every_executable_of_the_launch_file_is_in_setup_py():
         assert n.get("exec") in execs, f"{n.get('exec')} is not in setup.py NODE_EXECUTABLES"
 
 
+def _table(src: str) -> set:
+    """Keys of a node module's ``PARAMETERS = {...}`` (the parameters it declares in a loop), if it has one."""
+    import ast
+
+    for node in ast.parse(src).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "PARAMETERS" for t in node.targets):
+            return set(ast.literal_eval(node.value))
+    return set()
+
+
 def test_parameters_are_declared_by_the_nodes_and_use_sim_time_is_on():
     args = {a.get("name") for a in ET.parse(LAUNCH).getroot().findall("arg")}
     for n in _nodes():
         src = (REPO / "flap_ros" / "nodes" / f"{n.get('exec')}.py").read_text()
-        declared = set(re.findall(r'declare_parameter\("([a-z_]+)"', src)) | {"use_sim_time"}
+        declared = set(re.findall(r'declare_parameter\("([a-z_]+)"', src)) | {"use_sim_time"} | _table(src)
         params = {p.get("name"): p.get("value") for p in n.findall("param")}
         assert params.get("use_sim_time") == "true"
         assert set(params) <= declared, f"{n.get('exec')}: undeclared {set(params) - declared}"
