@@ -391,7 +391,7 @@ def test_flap_ros_inject_reports_the_injectors_verdict(tmp_path):
             p.wait()
     assert ok.returncode == 0, ok.stderr
     verdict = json.loads(ok.stdout)
-    assert verdict["accepted"] and verdict["topic"] == "/flap/inject/wind" and verdict["stamp_s"] > 0
+    assert verdict["accepted"] and verdict["topic"] == "/flap/inject/wind" and verdict["stamp_s"] >= 0   # the run's clock
     assert bad.returncode == 1 and "REJECTED" in bad.stdout and "out of range" in bad.stdout
     with br.open_bag(bag) as b:
         applied = br.vector3_stamped(b, "/flap/applied/wind")
