@@ -64,6 +64,9 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
                 raise InjectError(f"no run is listening on {topic} (no gust injector subscribed within "
                                   f"{timeout_s:g} s: is a run going, on this ROS_DOMAIN_ID and namespace?)")
             rclpy.spin_once(node, timeout_sec=0.05)
+        settle = time.monotonic() + 1.0   # the injector must match this writer too: a volatile sample sent before is lost
+        while time.monotonic() < settle:
+            rclpy.spin_once(node, timeout_sec=0.05)
         t_ns = s_to_ns(at_s) if at_s is not None else clock_ns[0]
         if kind == "wind":
             msg = cv.fill_vector3(cls(), t_ns, frame, values["velocity_W_m_s"])
@@ -72,6 +75,11 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
         else:
             msg = cv.fill_wrench(cls(), t_ns, list(values["force_B_N"]) + list(values["torque_B_N_m"]), frame)
         pub.publish(msg)
+        from rclpy.duration import Duration
+
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(max(0.1, end - time.monotonic()) * 1e9))):
+            raise InjectError(f"published on {topic}, but the gust injector did not acknowledge it within "
+                              f"{timeout_s:g} s")
         stamp = repr(ns_to_s(t_ns))
         while time.monotonic() < end:
             for v in verdicts:
