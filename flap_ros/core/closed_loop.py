@@ -36,6 +36,7 @@ from flap_ros.core.commands import N_COMMAND
 from flap_ros.core.controller import ControllerOutput, HierarchicalPD, load_controller_gains
 from flap_ros.core.dynamics import SL
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
+from flap_ros.core.sensor_fast import OUT_LAYOUT, FastHaltereSensor
 from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, quat_conj, quat_exp, quat_log,
                                   quat_mul)
 
@@ -98,15 +99,21 @@ class LoopSensor:
     seed : int
     publish_every_sample : bool
         Also return a reading for samples between stroke boundaries.
+    reference : bool
+        Use the reference :class:`flap_ros.core.sensor.HaltereSensor` (one Python update per sample)
+        instead of its compiled twin :class:`flap_ros.core.sensor_fast.FastHaltereSensor` (the default;
+        bit-identical readings, ``tests/core/test_sensor_fast.py``).
     """
 
-    def __init__(self, config: SensorConfig, period_s: float, seed: int = 0, publish_every_sample: bool = False):
+    def __init__(self, config: SensorConfig, period_s: float, seed: int = 0, publish_every_sample: bool = False,
+                 reference: bool = False):
         config.validate()
         self.config = config
         self.period_s = float(period_s)
         self.seed = int(seed)
         self.publish_every_sample = bool(publish_every_sample)
-        self.sensor: HaltereSensor | None = None
+        self.reference = bool(reference)
+        self.sensor: HaltereSensor | FastHaltereSensor | None = None
         self.last_ns: int | None = None
 
     def declaration(self) -> dict:
@@ -130,13 +137,59 @@ class LoopSensor:
         if self.last_ns is not None and t_ns <= self.last_ns:
             raise ValueError(f"state stamp {t_ns} ns is not after the previous one ({self.last_ns} ns)")
         q = np.asarray(q_WB, float)
+        if self.reference:
+            if self.sensor is None:
+                self.sensor = HaltereSensor(self.config, self.period_s, self.seed, q_WB0=q / np.linalg.norm(q))
+            r = self.sensor.update(ns_to_s(t_ns), w_B, p_W, sensor_inputs(v_B, q), q_WB=q)
+            self.last_ns = t_ns
+            if not (self.publish_every_sample or stroke_of_stamp(t_ns, self.period_s) is not None):
+                return None
+            return self.wire(t_ns, r)
+        x = np.empty((1, 25))
+        x[0, SL.p], x[0, SL.q], x[0, SL.v], x[0, SL.w] = p_W, q, v_B, w_B
+        out = self.on_states(np.array([t_ns], dtype=np.int64), x)
+        return out[-1][1] if out else None
+
+    def on_states(self, t_ns, X) -> list[tuple[int, WireReading]]:
+        """Many true state samples at once: stamps ``t_ns`` (M,) ns, states ``X`` (M, 25) (layout of
+        :mod:`flap_ros.core.dynamics`); returns ``(index, reading)`` of the samples that publish (the
+        stroke boundaries, or all with ``publish_every_sample``). The compiled sensor; same readings
+        as :meth:`on_state` sample by sample.
+
+        Raises
+        ------
+        ValueError
+            As :meth:`on_state`; nothing of the call is taken then.
+        """
+        if self.reference:
+            out = []
+            for k, (t, x) in enumerate(zip(t_ns, X)):
+                w = self.on_state(int(t), x[SL.p], x[SL.q], x[SL.v], x[SL.w])
+                if w is not None:
+                    out.append((k, w))
+            return out
+        st = np.asarray(t_ns, dtype=np.int64).reshape(-1)
+        if st.size == 0:
+            return []
+        prev = self.last_ns
+        for t in st.tolist():
+            if prev is not None and t <= prev:
+                raise ValueError(f"state stamp {t} ns is not after the previous one ({prev} ns)")
+            prev = t
+        X = np.asarray(X, float).reshape(st.size, 25)
         if self.sensor is None:
-            self.sensor = HaltereSensor(self.config, self.period_s, self.seed, q_WB0=q / np.linalg.norm(q))
-        r = self.sensor.update(ns_to_s(t_ns), w_B, p_W, sensor_inputs(v_B, q), q_WB=q)
-        self.last_ns = t_ns
-        if not (self.publish_every_sample or stroke_of_stamp(t_ns, self.period_s) is not None):
-            return None
-        return self.wire(t_ns, r)
+            q = X[0, SL.q]
+            self.sensor = FastHaltereSensor(self.config, self.period_s, self.seed, q_WB0=q / np.linalg.norm(q))
+        rows = self.sensor.update_states(st / 1e9, X)      # ns_to_s, elementwise
+        self.last_ns = int(st[-1])
+        L = OUT_LAYOUT
+        out = []
+        for k, t in enumerate(st.tolist()):
+            if self.publish_every_sample or stroke_of_stamp(t, self.period_s) is not None:
+                r = rows[k]
+                out.append((k, WireReading(t, r[L["w"]].copy(), r[L["q_sel"]].copy(), r[L["p"]].copy(),
+                                           r[L["v"]].copy())))
+        return out
 
     def wire(self, t_ns: int, r: SensorReading) -> WireReading:
         """The message content of a reading (orientation = the selected attitude estimate)."""
@@ -259,7 +312,8 @@ class ClosedLoopResult:
 def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = None, insect=None,
                     samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                     lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, gains=None,
-                    max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0) -> ClosedLoopResult:
+                    max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
+                    reference: bool = False) -> ClosedLoopResult:
     """Run a scenario through the nodes' cores in one process (module docstring).
 
     Parameters
@@ -274,6 +328,9 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         As the node parameters.
     gains : ControllerGains, optional
         Default the scenario's gains file, else the shipped one.
+    reference : bool
+        The reference path: the Python sensor fed one sample at a time (as before the compiled
+        sensor); the default path gives bit-identical results (``tests/core/test_closed_loop_fast.py``).
     """
     from flap_ros.core.params import load_insect
     from flap_ros.core.perturbation_player import PerturbationPlayer
@@ -291,7 +348,7 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
                                          max_attitude_deviation_rad=max_attitude_deviation_rad)
     T = stepper.period_s
     player = PerturbationPlayer(scenario.timeline(T), T, wind_samples_per_stroke)
-    sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"))
+    sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"), reference=reference)
     if gains is None:
         gains = load_controller_gains(scenario.gains_path())
     ctrl = LoopController(gains, insect, scenario.controller.enabled)
@@ -330,12 +387,10 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
                     t_list.append(s_to_ns(t))
                     x_list.append(x)
             break
-        wire = None
-        for t_ns, x in zip(sample_stamps_ns(res.t_s, n, T), res.x):
-            t_list.append(int(t_ns))
-            x_list.append(x)
-            w = state_msg(int(t_ns), x)
-            if w is not None:
-                wire = w
+        stamps = sample_stamps_ns(res.t_s, n, T)
+        t_list.extend(stamps.tolist())
+        x_list.extend(res.x)
+        pub = sensor.on_states(stamps, res.x)
+        wire = pub[-1][1] if pub else None
     return ClosedLoopResult(np.array(t_list, dtype=np.int64), np.array(x_list), np.array(cmds).reshape(-1, N_COMMAND),
                             np.array(cmds_u).reshape(-1, N_COMMAND), div, T, tuple(ctrl.pd.notes))
