@@ -959,15 +959,22 @@ class FastDynamics:
             wind_const = np.array(p.wind, dtype=float)
         elif self.wind_mode == 2:
             ts = t0 + np.arange(n_steps + 1) * h
-            wind_tab = np.empty((n_steps + 1, 3, 3))
-            p0 = x[SL.p].copy()
-            for n, tn in enumerate(ts):
-                for s_, dt in enumerate((0.0, 0.5 * h, h)):
-                    wind_tab[n, s_] = np.asarray(p.wind(tn + dt, p0), float)
+            if hasattr(p.wind, "table"):        # a held signal: all stage times at once (same values)
+                wind_tab = np.ascontiguousarray(p.wind.table(ts[:, None] + np.array([0.0, 0.5 * h, h])[None, :]))
+            else:
+                wind_tab = np.empty((n_steps + 1, 3, 3))
+                p0 = x[SL.p].copy()
+                for n, tn in enumerate(ts):
+                    for s_, dt in enumerate((0.0, 0.5 * h, h)):
+                        wind_tab[n, s_] = np.asarray(p.wind(tn + dt, p0), float)
         ext_mode, ext_const, ext_tab = 0, np.zeros(6), np.zeros((1, 3, 6))
         e = p.external_wrench_B
         if isinstance(e, np.ndarray):
             ext_mode, ext_const = 1, np.array(e, dtype=float)
+        elif e is not None and hasattr(e, "table"):
+            ext_mode = 2
+            tn = t0 + np.arange(n_steps + 1) * h
+            ext_tab = np.ascontiguousarray(e.table(np.stack([tn, tn + 0.5 * h, tn + h], axis=1)))
         elif e is not None:
             ext_mode = 2
             ext_tab = np.empty((n_steps + 1, 3, 6))

@@ -103,6 +103,15 @@ class HeldSignal:
         i = bisect.bisect_right(self._t, float(t_s)) - 1
         return self._v[i] if i >= 0 else self._zero
 
+    def table(self, t_s) -> np.ndarray:
+        """Held values at many times ``t_s`` (any shape), shape ``t_s.shape + (dim,)``: the same values as
+        calling the signal at each time (one ``searchsorted`` instead of a Python call per time)."""
+        t = np.asarray(t_s, dtype=float)
+        if not self._t:
+            return np.zeros(t.shape + (self.dim,))
+        idx = np.searchsorted(np.asarray(self._t), t, side="right")
+        return np.vstack([self._zero[None, :]] + self._v)[idx]
+
     def value(self, t_s: float) -> np.ndarray:
         """Copy of the held value at ``t_s``."""
         return np.array(self(t_s))
