@@ -23,7 +23,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="kick_wx")
     ap.add_argument("--strokes", type=int, default=300)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--batch", type=int, default=64, help="insects of the batch figure (0: skip it)")
     ap.add_argument("--batch-strokes", type=int, default=60)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -68,8 +68,10 @@ def main(argv=None):
             x = tr.x[-1]
             u_prev = u
 
-    wall_core = best(core, args.repeat)
-    wall_loop = best(lambda: run_closed_loop(sc, **kw), args.repeat)
+    wall_core = wall_loop = float("inf")
+    for _ in range(args.repeat):          # interleaved, so that both see the same load
+        wall_core = min(wall_core, best(core, 1))
+        wall_loop = min(wall_loop, best(lambda: run_closed_loop(sc, **kw), 1))
     n_ref = max(10, args.strokes // 10)
     wall_ref = best(lambda: run_closed_loop(sc, reference=True, strokes=n_ref, insect=insect, gains=gains), 1)
     sim_s = K * T

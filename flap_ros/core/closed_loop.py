@@ -171,11 +171,12 @@ class LoopSensor:
         st = np.asarray(t_ns, dtype=np.int64).reshape(-1)
         if st.size == 0:
             return []
-        prev = self.last_ns
-        for t in st.tolist():
-            if prev is not None and t <= prev:
-                raise ValueError(f"state stamp {t} ns is not after the previous one ({prev} ns)")
-            prev = t
+        if not (np.all(st[1:] > st[:-1]) and (self.last_ns is None or st[0] > self.last_ns)):
+            prev = self.last_ns
+            for t in st.tolist():
+                if prev is not None and t <= prev:
+                    raise ValueError(f"state stamp {t} ns is not after the previous one ({prev} ns)")
+                prev = t
         X = np.asarray(X, float).reshape(st.size, 25)
         if self.sensor is None:
             q = X[0, SL.q]
@@ -183,12 +184,19 @@ class LoopSensor:
         rows = self.sensor.update_states(st / 1e9, X)      # ns_to_s, elementwise
         self.last_ns = int(st[-1])
         L = OUT_LAYOUT
+        if self.publish_every_sample:
+            pub = range(st.size)
+        else:        # the samples stamped on a stroke boundary (stroke_of_stamp), among the few in range
+            T = self.period_s
+            n0, n1 = max(0, math.floor(int(st[0]) / 1e9 / T) - 1), math.ceil(int(st[-1]) / 1e9 / T) + 1
+            bounds = [b for b in (stroke_stamp_ns(n, T) for n in range(n0, n1 + 1))
+                      if stroke_of_stamp(b, T) is not None]
+            pub = np.flatnonzero(np.isin(st, bounds)).tolist()
         out = []
-        for k, t in enumerate(st.tolist()):
-            if self.publish_every_sample or stroke_of_stamp(t, self.period_s) is not None:
-                r = rows[k]
-                out.append((k, WireReading(t, r[L["w"]].copy(), r[L["q_sel"]].copy(), r[L["p"]].copy(),
-                                           r[L["v"]].copy())))
+        for k in pub:
+            r = rows[k]
+            out.append((k, WireReading(int(st[k]), r[L["w"]].copy(), r[L["q_sel"]].copy(), r[L["p"]].copy(),
+                                       r[L["v"]].copy())))
         return out
 
     def wire(self, t_ns: int, r: SensorReading) -> WireReading:

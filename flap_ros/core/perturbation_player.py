@@ -179,7 +179,10 @@ class PerturbationPlayer:
         # wind: grid cells split at breakpoints, valued at their midpoints
         T, W = self.period_s, self.W
         grid_next = lambda a: s_to_ns((math.floor(ns_to_s(a) / T * W + 1e-4) + 1) * T / W)  # noqa: E731
-        for a, b in self._cells(h0, h1, grid_next, self._wind_breaks + self._user_wind_breaks):
+        # (no scenario wind and none injected: every cell is zero, equal to the last value sent; skipped)
+        cells = (self._cells(h0, h1, grid_next, self._wind_breaks + self._user_wind_breaks)
+                 if self.timeline.winds or self._user_wind_breaks or np.any(self._last_wind) else [])
+        for a, b in cells:
             v = self.wind_W(0.5 * (ns_to_s(a) + ns_to_s(b)))
             if not np.array_equal(v, self._last_wind):
                 out.append(Outgoing("wind", a, "world", v, _Z3.copy(), "scenario"))

@@ -298,7 +298,19 @@ class PhysicsStepper:
     def _check(self, t: np.ndarray, x: np.ndarray) -> tuple[int, str, float, str] | None:
         dp = np.linalg.norm(x[:, SL.p] - self.x0[SL.p], axis=1)
         q0c = quat_conj(self.x0[SL.q])
-        for k in range(x.shape[0]):
+        # vectorised screen (the rotation angle 2 atan2(|v|, w) of q0^-1 q, to round-off), then the exact
+        # per-sample check from the first sample that may be out of bounds
+        a0, a1, a2, a3 = q0c
+        b0, b1, b2, b3 = x[:, 3], x[:, 4], x[:, 5], x[:, 6]
+        w = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
+        v = np.stack([a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2, a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+                      a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0])
+        ang = 2.0 * np.arctan2(np.sqrt((v * v).sum(axis=0)), np.abs(w))
+        maybe = np.flatnonzero((dp > self.max_position_deviation_m)
+                               | (ang > self.max_attitude_deviation_rad * (1.0 - 1e-6)))
+        if maybe.size == 0:
+            return None
+        for k in range(int(maybe[0]), x.shape[0]):
             if dp[k] > self.max_position_deviation_m:
                 return k, "|p_WB_W - p_WB_W(0)|", float(dp[k]), f"position deviation above {self.max_position_deviation_m:g} m"
             ang = float(np.linalg.norm(quat_log(quat_mul(q0c, x[k, SL.q]))))

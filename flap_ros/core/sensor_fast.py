@@ -352,7 +352,9 @@ class FastHaltereSensor:
 
     def _check(self, t, W, Q, P, V) -> None:
         last = self._ht[self._nh - 1] if self._nh else None
-        for k in range(t.size):
+        ok = t.size == 0 or (bool(np.all(np.isfinite(t))) and bool(np.all(t[1:] > t[:-1]))
+                             and (last is None or t[0] > last))
+        for k in range(0 if ok else t.size):     # only to name the offending sample
             tk = float(t[k])
             if not math.isfinite(tk):
                 raise ValueError(f"sample time must be finite, got {tk!r}")
