@@ -41,7 +41,6 @@ import copy
 import dataclasses
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -123,47 +122,60 @@ def _shifted(name: str, hover_strokes: int | None, after_strokes: int | None, se
     return dataclasses.replace(sc, events=(ev,), strokes=n)
 
 
-def _fly(args):
-    """Worker: ``(PoseSeries, period_s, diverged)`` of one run (top level: picklable)."""
+def _pose(r):
+    """``(PoseSeries, period_s, diverged)`` of one run."""
     from flap_ros.bags.metrics import pose_arrays
-    from flap_ros.core.closed_loop import run_closed_loop
-    from flap_ros.core.controller import gains_from_mapping
     from flap_ros.core.dynamics import SL
 
-    scenario, gains, strokes, insect = args
-    g = gains_from_mapping(gains, source="tuned gains")
-    r = run_closed_loop(scenario, gains=g, strokes=strokes, insect=insect)
     # the conversion the bags' state gets (a kick's pre/post pair is 1 ns apart there too)
     return pose_arrays(r.t_ns / 1e9, r.x[:, SL.p], r.x[:, SL.q]), r.period_s, r.divergence is not None
 
 
 def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None = 60,
                     after_strokes: int | None = 150, insect=None, executor=None,
-                    sensor: Mapping | None = None) -> dict | None:
+                    sensor: Mapping | None = None, workers: int | None = 1) -> dict | None:
     """Restoring times (strokes) of the flown loop with ``gains`` (a gains mapping):
     ``{kick: {dof: t}}`` (0 for a DoF the kick does not move, None if not restored in the run), each
     kick scenario against the unperturbed hover of the same gains and length; None if any run
-    diverges. ``hover_strokes=None`` flies the scenarios as shipped. ``executor``: a
-    ``concurrent.futures`` executor to fly the runs in parallel (default: one after the other).
+    diverges. ``hover_strokes=None`` flies the scenarios as shipped. The runs are one batch
+    (:func:`flap_ros.core.batch.run_batch`): ``executor`` (a ``concurrent.futures`` executor) or
+    ``workers`` processes fly them in parallel (default: one after the other, in this process).
     ``sensor``: :class:`~flap_ros.core.sensor.SensorConfig` fields replaced in every run, the hover's
     too (e.g. ``{"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}``; None: the scenarios')."""
+    return flown_restoring_many([gains], kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
+                                insect=insect, executor=executor, sensor=sensor, workers=workers)[0]
+
+
+def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = SMALL_KICKS, *,
+                         hover_strokes: int | None = 60, after_strokes: int | None = 150, insect=None,
+                         executor=None, sensor: Mapping | None = None, workers: int | None = 1) -> list:
+    """:func:`flown_restoring` of every gains mapping of ``gains_list``, all runs flown as one batch."""
     from flap_ros.bags.metrics import dof_metrics
+    from flap_ros.core.batch import BatchMember, run_batch
     from flap_ros.core.scenario import load_scenario
 
     scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
     n = max(s.strokes for s in scen.values())
     hover = _with_sensor(load_scenario("hover"), sensor)
-    jobs = [(hover, dict(gains), n, insect)] + [(s, dict(gains), None, insect) for s in scen.values()]
-    runs = list(executor.map(_fly, jobs)) if executor is not None else [_fly(j) for j in jobs]
-    (base, T, div_b), flights = runs[0], runs[1:]
-    if div_b or any(f[2] for f in flights):
-        return None
-    out = {}
-    for name, (pose, _, _) in zip(scen, flights):
-        t_kick = scen[name].events[0].at_stroke * T
-        met = dof_metrics(pose, t_perturbation_s=t_kick, stroke_period_s=T, baseline=base)
-        out[name] = {k: q["t_restore_strokes"] for k, q in met.items()}
-    return out
+    members = []
+    for gains in gains_list:
+        members.append(BatchMember(hover, strokes=n, gains=dict(gains), insect=insect))
+        members += [BatchMember(s, gains=dict(gains), insect=insect) for s in scen.values()]
+    runs = [_pose(r) for r in run_batch(members, workers=workers, executor=executor)]
+    per = 1 + len(scen)
+    tables = []
+    for i in range(len(gains_list)):
+        (base, T, div_b), flights = runs[i * per], runs[i * per + 1:(i + 1) * per]
+        if div_b or any(f[2] for f in flights):
+            tables.append(None)
+            continue
+        out = {}
+        for name, (pose, _, _) in zip(scen, flights):
+            t_kick = scen[name].events[0].at_stroke * T
+            met = dof_metrics(pose, t_perturbation_s=t_kick, stroke_period_s=T, baseline=base)
+            out[name] = {k: q["t_restore_strokes"] for k, q in met.items()}
+        tables.append(out)
+    return tables
 
 
 @dataclasses.dataclass(frozen=True)
@@ -236,40 +248,44 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
         ind = (sx * math.exp(z[8]), math.exp(z[9]), sy * math.exp(z[10]), math.exp(z[11]))
         return np.exp(z[0:4]), np.exp(z[4:8]), ind
 
-    ex = ProcessPoolExecutor(int(workers)) if workers > 1 else None
     cache: dict = {}
 
-    def f(z, gains=None):
-        key = tuple(np.round(np.asarray(z, float), 15))
-        if key not in cache:
-            g = modal_gains(start, W, P, *unpack(z)) if gains is None else gains
-            table = flown_restoring(g, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
-                                    insect=insect, executor=ex, sensor=sensor)
-            score = 1000.0 if table is None else restoring_score([table], horizon, objective=objective)
-            cache[key] = (score, table)
-        return cache[key]
+    def key_of(z):
+        return tuple(np.round(np.asarray(z, float), 15))
 
-    try:
-        z0 = np.concatenate([np.log(k0), np.log(tau0),
-                             [math.log(abs(ind0[0])), math.log(ind0[1]), math.log(abs(ind0[2])), math.log(ind0[3])]])
-        start_score, start_table = f(z0, start)              # the start as given, not modal_gains of z0
-        opts = {"seed": int(seed), "maxfevals": int(evaluations), "verbose": -9}
-        if popsize is not None:
-            opts["popsize"] = int(popsize)
-        es = cma.CMAEvolutionStrategy(z0, float(sigma0), opts)
-        best_z, best = z0, start_score
-        while not es.stop():
-            X = es.ask()
-            F = [f(x)[0] for x in X]
-            es.tell(X, F)
-            i = int(np.argmin(F))
-            if F[i] < best:
-                best_z, best = np.array(X[i]), float(F[i])
-        n_eval = int(es.result.evaluations)
-        table = f(best_z)[1]
-    finally:
-        if ex is not None:
-            ex.shutdown()
+    def evaluate(zs, gains_given=None):
+        """Scores of the points ``zs`` (cached); the new ones flown as one batch over the workers."""
+        new = []
+        for z in zs:
+            k = key_of(z)
+            if k not in cache and k not in [key_of(x) for x in new]:
+                new.append(z)
+        if new:
+            gl = [gains_given if gains_given is not None else modal_gains(start, W, P, *unpack(z)) for z in new]
+            tables = flown_restoring_many(gl, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
+                                          insect=insect, sensor=sensor, workers=int(workers))
+            for z, table in zip(new, tables):
+                score = 1000.0 if table is None else restoring_score([table], horizon, objective=objective)
+                cache[key_of(z)] = (score, table)
+        return [cache[key_of(z)] for z in zs]
+
+    z0 = np.concatenate([np.log(k0), np.log(tau0),
+                         [math.log(abs(ind0[0])), math.log(ind0[1]), math.log(abs(ind0[2])), math.log(ind0[3])]])
+    (start_score, start_table), = evaluate([z0], start)          # the start as given, not modal_gains of z0
+    opts = {"seed": int(seed), "maxfevals": int(evaluations), "verbose": -9}
+    if popsize is not None:
+        opts["popsize"] = int(popsize)
+    es = cma.CMAEvolutionStrategy(z0, float(sigma0), opts)
+    best_z, best = z0, start_score
+    while not es.stop():
+        X = es.ask()
+        F = [sc for sc, _ in evaluate(X)]                       # a generation: one batch
+        es.tell(X, F)
+        i = int(np.argmin(F))
+        if F[i] < best:
+            best_z, best = np.array(X[i]), float(F[i])
+    n_eval = int(es.result.evaluations)
+    table = evaluate([best_z])[0][1]
     if best_z is z0:                                         # the start won: it, as given
         k, tau, ind, gains = k0, tau0, ind0, copy.deepcopy(dict(start))
     else:

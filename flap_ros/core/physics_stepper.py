@@ -106,6 +106,9 @@ class Divergence(RuntimeError):
         self.t_s, self.quantity, self.value, self.reason, self.partial = float(t_s), quantity, float(value), reason, partial
         super().__init__(f"diverged at t = {self.t_s:.6g} s: {quantity} = {self.value:.6g} ({reason})")
 
+    def __reduce__(self):           # picklable (a batch returns it from its worker processes)
+        return (Divergence, (self.t_s, self.quantity, self.value, self.reason, self.partial))
+
 
 def _finite3(name: str, v) -> tuple[np.ndarray | None, str | None]:
     try:

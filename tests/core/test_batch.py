@@ -1,0 +1,44 @@
+"""The batch: every insect's trajectory is exactly its own run_closed_loop, whatever the batch around it."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flap_ros.core.batch import BatchMember, run_batch
+from flap_ros.core.closed_loop import run_closed_loop
+from flap_ros.core.controller import load_controller_gains
+
+
+def _members():
+    g = load_controller_gains()
+    softer = dataclasses.replace(g, direct=dataclasses.replace(g.direct, K_position=tuple(
+        tuple(0.7 * v for v in row) for row in g.direct.K_position))) if g.direct.K_position is not None else g
+    return [BatchMember("kick_wx", strokes=6), BatchMember("gust_1cos", seed=5, strokes=7),
+            BatchMember("turbulence", seed=11, strokes=6), BatchMember("turbulence", seed=12, strokes=6, gains=softer),
+            BatchMember("hover", strokes=5, options={"samples_per_stroke": 20}),
+            BatchMember("kick_vz", strokes=8, options={"max_position_deviation_m": 1e-6})]    # diverges at once
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_each_member_flies_its_own_run_closed_loop(workers):
+    ms = _members()
+    got = run_batch(ms, workers=workers, chunk_size=2)
+    assert len(got) == len(ms)
+    for m, r in zip(ms, got):
+        ref = run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, gains=m.gains, **m.options)
+        assert np.array_equal(r.t_ns, ref.t_ns) and np.array_equal(r.x, ref.x)
+        assert np.array_equal(r.commands, ref.commands)
+        assert (r.divergence is None) == (ref.divergence is None)
+    assert got[-1].divergence is not None and got[0].divergence is None
+    # the two turbulence seeds (and the two gains) are different flights
+    assert not np.array_equal(got[2].x, got[3].x)
+
+
+def test_bad_members_are_rejected():
+    with pytest.raises(TypeError, match="BatchMember"):
+        run_batch(["kick_wx"])
+    with pytest.raises(ValueError, match="workers"):
+        run_batch([BatchMember("hover", strokes=1)], workers=0)
+    assert run_batch([]) == []
