@@ -40,7 +40,7 @@ from flap_ros.core.sensor_fast import OUT_LAYOUT, FastHaltereSensor
 from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, quat_conj, quat_exp, quat_log,
                                   quat_mul)
 
-__all__ = ["WireReading", "LoopSensor", "LoopController", "sample_stamps_ns", "sensor_inputs",
+__all__ = ["WireReading", "LoopSensor", "LoopController", "LoopRun", "sample_stamps_ns", "sensor_inputs",
            "ClosedLoopResult", "run_closed_loop", "scenario_with_seed", "yaw_of", "DEFAULT_LOOKAHEAD_STROKES"]
 
 DEFAULT_LOOKAHEAD_STROKES = 4
@@ -317,6 +317,82 @@ class ClosedLoopResult:
     notes: tuple = ()
 
 
+class LoopRun:
+    """The physics, injector and haltere side of the in-process lockstep, one stroke at a time.
+
+    What :func:`run_closed_loop` does around the controller, for callers that bring their own
+    commands (the Gymnasium environment, :mod:`flap_ros.control.gym_env`): :attr:`wire` is the reading
+    of the stroke boundary just reached (stamped ``n T``), :meth:`fly` integrates stroke ``n`` with a
+    command after the injector has promised its perturbations up to ``(n + 1 + L) T``, then reads
+    the new boundary. Same objects and order as the nodes (module docstring).
+
+    Parameters are those of :func:`run_closed_loop` (``scenario`` a loaded Scenario, ``insect`` an
+    InsectParams).
+    """
+
+    def __init__(self, scenario, insect, *, samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
+                 lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, max_position_deviation_m: float = 1.0,
+                 max_attitude_deviation_rad: float = 2.0, reference: bool = False):
+        from flap_ros.core.perturbation_player import PerturbationPlayer
+        from flap_ros.core.physics_stepper import PhysicsStepper
+
+        self.scenario = scenario
+        self.stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
+                                                  max_position_deviation_m=max_position_deviation_m,
+                                                  max_attitude_deviation_rad=max_attitude_deviation_rad)
+        T = self.period_s = self.stepper.period_s
+        self.player = PerturbationPlayer(scenario.timeline(T), T, wind_samples_per_stroke)
+        self.sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"), reference=reference)
+        self.lookahead_strokes = int(lookahead_strokes)
+        self.gate = LockstepGate(T, N_COMMAND, wait_for_injector=False)   # the injector's horizon: deliver()
+        self.t_ns: list[int] = [0]
+        self.x: list[np.ndarray] = [self.stepper.x.copy()]
+        x = self.stepper.x
+        self.wire: WireReading | None = self.sensor.on_state(0, x[SL.p], x[SL.q], x[SL.v], x[SL.w])
+        self.n = 0
+        self.divergence = None
+        self.last: object = None           # the StrokeResult of the last stroke flown
+
+    def deliver(self) -> None:
+        """The injector's messages up to ``(n + 1 + L) T`` to the physics (on ``/clock`` ``n T``)."""
+        T = self.period_s
+        for o in self.player.advance(stroke_stamp_ns(self.n + 1 + self.lookahead_strokes, T)):
+            if o.kind == "velocity_kick":
+                self.stepper.add_kick(ns_to_s(o.t_ns), o.a, o.b, o.frame)
+            elif o.kind == "wind":
+                self.stepper.set_wind(ns_to_s(o.t_ns), o.a)
+            else:
+                self.stepper.set_wrench(ns_to_s(o.t_ns), o.a, o.b)
+
+    def fly(self, command) -> bool:
+        """Stroke ``n`` with ``command`` (5,) through the gate; False when it diverged (:attr:`divergence`
+        set, the valid samples of the cut stroke kept), True otherwise (:attr:`wire` is the new reading)."""
+        from flap_ros.core.physics_stepper import Divergence
+
+        n, T = self.n, self.period_s
+        self.gate.offer_command(stroke_stamp_ns(n, T), command)
+        u, _missing = self.gate.take(n)
+        try:
+            res = self.stepper.integrate_stroke(u)
+        except Divergence as exc:
+            self.gate.stop(exc)
+            self.divergence = exc
+            if exc.partial is not None:
+                for t, x in zip(exc.partial.t_s, exc.partial.x):     # stamps of a cut stroke: round(t * 1e9)
+                    self.t_ns.append(s_to_ns(t))
+                    self.x.append(x)
+            self.wire = None
+            return False
+        stamps = sample_stamps_ns(res.t_s, n, T)
+        self.t_ns.extend(stamps.tolist())
+        self.x.extend(res.x)
+        pub = self.sensor.on_states(stamps, res.x)
+        self.wire = pub[-1][1] if pub else None
+        self.last = res
+        self.n = n + 1
+        return True
+
+
 def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = None, insect=None,
                     samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                     lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, gains=None,
@@ -338,11 +414,9 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         Default the scenario's gains file, else the shipped one.
     reference : bool
         The reference path: the Python sensor fed one sample at a time (as before the compiled
-        sensor); the default path gives bit-identical results (``tests/core/test_closed_loop_fast.py``).
+        sensor); the default path gives bit-identical results (``tests/core/test_sensor_fast.py``).
     """
     from flap_ros.core.params import load_insect
-    from flap_ros.core.perturbation_player import PerturbationPlayer
-    from flap_ros.core.physics_stepper import Divergence, PhysicsStepper
     from flap_ros.core.scenario import load_scenario
 
     if not hasattr(scenario, "events"):
@@ -351,54 +425,22 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     if insect is None or not hasattr(insect, "morphology"):
         insect = load_insect(insect)
     n_strokes = int(strokes if strokes is not None else scenario.strokes)
-    stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
-                                         max_position_deviation_m=max_position_deviation_m,
-                                         max_attitude_deviation_rad=max_attitude_deviation_rad)
-    T = stepper.period_s
-    player = PerturbationPlayer(scenario.timeline(T), T, wind_samples_per_stroke)
-    sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"), reference=reference)
+    run = LoopRun(scenario, insect, samples_per_stroke=samples_per_stroke,
+                  wind_samples_per_stroke=wind_samples_per_stroke, lookahead_strokes=lookahead_strokes,
+                  max_position_deviation_m=max_position_deviation_m,
+                  max_attitude_deviation_rad=max_attitude_deviation_rad, reference=reference)
     if gains is None:
         gains = load_controller_gains(scenario.gains_path())
     ctrl = LoopController(gains, insect, scenario.controller.enabled)
-    ctrl.declare_sensor(sensor.declaration())           # the haltere node's start-up diagnostic
-
-    def deliver(outs):
-        for o in outs:
-            if o.kind == "velocity_kick":
-                stepper.add_kick(ns_to_s(o.t_ns), o.a, o.b, o.frame)
-            elif o.kind == "wind":
-                stepper.set_wind(ns_to_s(o.t_ns), o.a)
-            else:
-                stepper.set_wrench(ns_to_s(o.t_ns), o.a, o.b)
-
-    def state_msg(t_ns, x):
-        return sensor.on_state(t_ns, x[SL.p], x[SL.q], x[SL.v], x[SL.w])
-
-    gate = LockstepGate(T, N_COMMAND, wait_for_injector=False)     # the injector's horizon: advance() above
-    t_list, x_list, cmds, cmds_u = [0], [stepper.x.copy()], [], []
-    wire = state_msg(0, stepper.x)
-    div = None
+    ctrl.declare_sensor(run.sensor.declaration())           # the haltere node's start-up diagnostic
+    cmds, cmds_u = [], []
     for n in range(n_strokes):
-        deliver(player.advance(stroke_stamp_ns(n + 1 + lookahead_strokes, T)))   # on /clock n T
-        out = ctrl.on_reading(n, wire)
+        run.deliver()                                       # on /clock n T
+        out = ctrl.on_reading(n, run.wire)
         cmds.append(out.command)
         cmds_u.append(out.command_unlimited)
-        gate.offer_command(stroke_stamp_ns(n, T), out.command)
-        u, _missing = gate.take(n)
-        try:
-            res = stepper.integrate_stroke(u)
-        except Divergence as exc:
-            gate.stop(exc)
-            div = exc
-            if exc.partial is not None:
-                for t, x in zip(exc.partial.t_s, exc.partial.x):     # stamps of a cut stroke: round(t * 1e9)
-                    t_list.append(s_to_ns(t))
-                    x_list.append(x)
+        if not run.fly(out.command):
             break
-        stamps = sample_stamps_ns(res.t_s, n, T)
-        t_list.extend(stamps.tolist())
-        x_list.extend(res.x)
-        pub = sensor.on_states(stamps, res.x)
-        wire = pub[-1][1] if pub else None
-    return ClosedLoopResult(np.array(t_list, dtype=np.int64), np.array(x_list), np.array(cmds).reshape(-1, N_COMMAND),
-                            np.array(cmds_u).reshape(-1, N_COMMAND), div, T, tuple(ctrl.pd.notes))
+    return ClosedLoopResult(np.array(run.t_ns, dtype=np.int64), np.array(run.x),
+                            np.array(cmds).reshape(-1, N_COMMAND), np.array(cmds_u).reshape(-1, N_COMMAND),
+                            run.divergence, run.period_s, tuple(ctrl.pd.notes))
