@@ -16,7 +16,7 @@ DOMAIN ?= 47
 $(STAMP): setup.py setup.cfg package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check --upgrade pip "setuptools<80" wheel
-	$(PY) -m pip install -q --disable-pip-version-check -e ".[ros-pypi,test]"
+	$(PY) -m pip install -q --disable-pip-version-check -e ".[ros-pypi,test,gym]"
 	touch $(STAMP)
 
 install: $(STAMP)

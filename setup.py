@@ -51,7 +51,9 @@ setup(
     extras_require={
         # rclpy and the message packages from PyPI (a full ROS 2 Jazzy install provides them instead)
         "ros-pypi": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest>=7", "rosbags>=0.9", "colcon-common-extensions", "setuptools<80"],
+        "test": ["pytest>=7", "rosbags>=0.9", "colcon-common-extensions", "setuptools<80", "gymnasium>=1.0"],
+        # the Gymnasium environment (flap_ros.control.gym_env)
+        "gym": ["gymnasium>=1.0"],
     },
     zip_safe=True,
     maintainer="flap_ros developers",

@@ -90,8 +90,9 @@ def main(argv=None):
     if args.batch:
         from flap_ros.core.batch import BatchMember, run_batch
         members = [BatchMember(args.scenario, seed=i, strokes=args.batch_strokes) for i in range(args.batch)]
-        run_batch(members[:1], workers=1)
-        w1 = best(lambda: run_batch(members[:1], workers=1), 1)
+        run_batch(members[:2 * args.workers], workers=args.workers)     # start the pool (spawned workers)
+        n1 = min(4, args.batch)
+        w1 = best(lambda: run_batch(members[:n1], workers=1), 1) / n1
         t = time.perf_counter()
         run_batch(members, workers=args.workers)
         wN = time.perf_counter() - t
