@@ -12,7 +12,11 @@ scenario and prints one JSON object:
 - context: ``samples_per_stroke`` (state samples per stroke), ``strokes``, ``scenario``, the physics'
   split of its wall time (waiting for the lockstep / integrating / publishing), each process's CPU
   seconds, lockstep timeouts, and ``variants``: the same figures with other sample counts
-  (``--also``, default 20).
+  (``--also``, default 20);
+- ``pipeline_over_core``: the pipeline's real-time factor over that of the compiled dynamics alone
+  flying the same number of strokes stroke by stroke in this process (``core_real_time_factor``,
+  measured in the same run, so the ratio holds on a loaded machine); ``publish_fraction``: the
+  physics node's publishing share of its integrate + publish time.
 
 Usage: ``python bench/ros_pipeline.py [--scenario gust_1cos] [--strokes 220] [--samples 10] [--also 20]``
 """
@@ -54,6 +58,29 @@ def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path) -> 
     }
 
 
+def core_real_time_factor(strokes: int, repeat: int = 3) -> float:
+    """Simulated over wall time of the compiled dynamics alone, hover commands, stroke by stroke."""
+    import time
+
+    import numpy as np
+
+    from flap_ros.core.lockstep import stroke_start_s
+    from flap_ros.core.physics_stepper import PhysicsStepper
+
+    st = PhysicsStepper.from_insect(None)
+    fd, S, T = st.fd, st.steps_per_stroke, st.period_s
+    u = np.zeros(5)
+    fd.integrate(st.x0.copy(), 0.0, 2, [u, u])
+    best = float("inf")
+    for _ in range(repeat):
+        x = st.x0.copy()
+        t = time.perf_counter()
+        for n in range(strokes):
+            x = fd.integrate(x, stroke_start_s(n, T) if n else 0.0, S, [u, u], u_before=u).x[-1]
+        best = min(best, time.perf_counter() - t)
+    return strokes * T / best
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="gust_1cos")
@@ -68,6 +95,12 @@ def main(argv=None) -> int:
         out = one_run(args.scenario, args.strokes, args.samples, work)
         out["scenario"] = args.scenario
         out["variants"] = [one_run(args.scenario, args.strokes, s, work) for s in args.also]
+        core = core_real_time_factor(min(int(out["strokes"] or 100), 200))
+        out["core_real_time_factor"] = core
+        out["pipeline_over_core"] = (out["real_time_factor"] or 0.0) / core
+        pw = out["physics_wall_s"]
+        if pw.get("integrate") is not None and pw.get("publish") is not None:
+            out["publish_fraction"] = pw["publish"] / (pw["integrate"] + pw["publish"])
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
