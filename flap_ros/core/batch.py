@@ -66,7 +66,28 @@ def fly_member(m: BatchMember):
     g = m.gains
     if g is not None and isinstance(g, dict):
         g = gains_from_mapping(g, source="batch gains")
-    return run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=m.insect, gains=g, **dict(m.options))
+    return run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
+                           **dict(m.options))
+
+
+_INSECTS: dict = {}
+
+
+def _insect(insect):
+    """A loaded insect for a path or None, loaded once per process (InsectParams is immutable); the file's
+    modification time is part of the key, so an edited file is loaded again."""
+    if insect is not None and hasattr(insect, "morphology"):
+        return insect
+    from flap_ros.core.params import default_insect_path, load_insect
+
+    path = os.path.abspath(os.fspath(insect if insect is not None else default_insect_path()))
+    try:
+        key = (path, os.stat(path).st_mtime_ns)
+    except OSError:
+        return load_insect(insect)          # let the loader say what is wrong
+    if key not in _INSECTS:
+        _INSECTS[key] = load_insect(path)
+    return _INSECTS[key]
 
 
 def _fly_chunk(chunk):

@@ -98,3 +98,22 @@ def test_actions_are_limited_and_divergence_terminates():
     assert term and r == DIVERGENCE_REWARD and "diverged" in info["divergence"]
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(5))
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_vector_env_flies_each_insect_as_its_own_env(mode):
+    kw = dict(strokes=6, kick_stroke=1.0)
+    venv = gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode=mode,
+                              vector_kwargs={"context": "spawn"} if mode == "async" else {}, **kw)
+    obs, _ = venv.reset(seed=[4, 5])
+    single = HoverEnv("hover", random_kick=True, **kw)
+    refs = [single.reset(seed=s)[0] for s in (4, 5)]
+    assert np.array_equal(obs[0], refs[0]) and np.array_equal(obs[1], refs[1])
+    a = np.zeros((2, 5))
+    for _ in range(3):
+        obs, r, term, trunc, _ = venv.step(a)
+    single.reset(seed=5)
+    for _ in range(3):
+        o5, r5, *_ = single.step(a[1])
+    assert np.array_equal(obs[1], o5) and r[1] == r5 and not np.array_equal(obs[0], obs[1])
+    venv.close()
