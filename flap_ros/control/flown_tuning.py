@@ -151,7 +151,8 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
                          executor=None, sensor: Mapping | None = None, workers: int | None = 1) -> list:
     """:func:`flown_restoring` of every gains mapping of ``gains_list``, all runs flown as one batch."""
     from flap_ros.bags.metrics import dof_metrics
-    from flap_ros.core.batch import BatchMember, run_batch
+    from flap_ros.core.batch import BatchMember, BatchTree, run_batch
+    from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES
     from flap_ros.core.scenario import load_scenario
 
     scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
@@ -159,9 +160,19 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
     hover = _with_sensor(load_scenario("hover"), sensor)
     members = []
     for gains in gains_list:
-        members.append(BatchMember(hover, strokes=n, gains=dict(gains), insect=insect))
-        members += [BatchMember(s, gains=dict(gains), insect=insect) for s in scen.values()]
-    runs = [_pose(r) for r in run_batch(members, workers=workers, executor=executor)]
+        trunk = BatchMember(hover, strokes=n, gains=dict(gains), insect=insect)
+        if hover_strokes is not None:
+            # the kick runs are the hover run until their kick reaches the physics: flown once
+            # (flap_ros.core.batch.BatchTree; each branch is still exactly its own run_closed_loop)
+            fork = max(0, int(hover_strokes) - DEFAULT_LOOKAHEAD_STROKES - 1)
+            members.append(BatchTree(trunk, tuple((s, None) for s in scen.values()), fork))
+        else:
+            members.append(trunk)
+            members += [BatchMember(s, gains=dict(gains), insect=insect) for s in scen.values()]
+    flat = []
+    for r in run_batch(members, workers=workers, executor=executor):
+        flat.extend(r if isinstance(r, list) else [r])
+    runs = [_pose(r) for r in flat]
     per = 1 + len(scen)
     tables = []
     for i in range(len(gains_list)):

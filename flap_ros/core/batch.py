@@ -27,7 +27,7 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
-__all__ = ["BatchMember", "run_batch", "shutdown", "default_workers"]
+__all__ = ["BatchMember", "BatchTree", "fly_tree", "run_batch", "shutdown", "default_workers"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,8 +90,114 @@ def _insect(insect):
     return _INSECTS[key]
 
 
+@dataclasses.dataclass(frozen=True)
+class BatchTree:
+    """A trunk run and branches that share its first strokes: ``fork_stroke`` strokes are flown once
+    (the trunk's), then each branch goes on from a copy of the whole loop (physics, injector, sensor,
+    controller) with its own scenario's perturbations. Each branch gives exactly its own
+    ``run_closed_loop``, because up to the fork the two runs are the same computation: the fork is
+    refused (ValueError) unless the branch's sensor, seeds, controller switch and every injector message
+    delivered before the fork equal the trunk's.
+
+    Attributes
+    ----------
+    trunk : BatchMember
+        Its ``gains``, ``insect``, ``options`` (and ``seed``) hold for the branches too.
+    branches : tuple of (scenario, strokes or None)
+    fork_stroke : int
+        Strokes flown before the branches part (the trunk's messages delivered until then).
+    """
+
+    trunk: BatchMember
+    branches: tuple
+    fork_stroke: int
+
+
+def fly_tree(tree: BatchTree) -> list:
+    """``[trunk result, branch results...]`` of a :class:`BatchTree` (each a ClosedLoopResult)."""
+    import copy
+
+    from flap_ros.core.closed_loop import LoopController, LoopRun, scenario_with_seed
+    from flap_ros.core.controller import gains_from_mapping, load_controller_gains
+    from flap_ros.core.perturbation_player import PerturbationPlayer
+    from flap_ros.core.scenario import load_scenario
+
+    m = tree.trunk
+    insect = _insect(m.insect)
+    opts = dict(m.options)
+    run_kw = {k: opts.pop(k) for k in ("samples_per_stroke", "wind_samples_per_stroke", "lookahead_strokes",
+                                      "max_position_deviation_m", "max_attitude_deviation_rad", "reference")
+              if k in opts}
+    if opts:
+        raise ValueError(f"BatchTree: unknown run options {sorted(opts)}")
+
+    def loaded(sc):
+        return scenario_with_seed(sc if hasattr(sc, "events") else load_scenario(sc), m.seed)
+
+    sc0 = loaded(m.scenario)
+    g = m.gains
+    g = gains_from_mapping(g, source="batch gains") if isinstance(g, dict) else g
+    if g is None:
+        g = load_controller_gains(sc0.gains_path())
+    fork = int(tree.fork_stroke)
+
+    def fly(run, ctrl, n_from, n_to, cmds):
+        for n in range(n_from, n_to):
+            run.deliver()
+            out = ctrl.on_reading(n, run.wire)
+            cmds.append((out.command, out.command_unlimited))
+            if not run.fly(out.command):
+                return False
+        return True
+
+    def result(run, ctrl, cmds):
+        from flap_ros.core.closed_loop import ClosedLoopResult
+        from flap_ros.core.commands import N_COMMAND
+        import numpy as np
+        c = np.array([a for a, _ in cmds]).reshape(-1, N_COMMAND)
+        cu = np.array([b for _, b in cmds]).reshape(-1, N_COMMAND)
+        return ClosedLoopResult(np.array(run.t_ns, dtype=np.int64), np.array(run.x), c, cu, run.divergence,
+                                run.period_s, tuple(ctrl.pd.notes))
+
+    run = LoopRun(sc0, insect, **run_kw)
+    ctrl = LoopController(g, insect, sc0.controller.enabled)
+    ctrl.declare_sensor(run.sensor.declaration())
+    n0 = int(m.strokes if m.strokes is not None else sc0.strokes)
+    cmds: list = []
+    ok = fly(run, ctrl, 0, min(fork, n0), cmds)
+    snap = copy.deepcopy((run, ctrl, cmds)) if ok else None
+    if ok:
+        fly(run, ctrl, run.n, n0, cmds)
+    out = [result(run, ctrl, cmds)]
+    for sc_b, strokes_b in tree.branches:
+        sc = loaded(sc_b)
+        nb = int(strokes_b if strokes_b is not None else sc.strokes)
+        same = (sc.sensor == sc0.sensor and sc.seed_for("sensor") == sc0.seed_for("sensor")
+                and sc.controller.enabled == sc0.controller.enabled and nb >= fork)
+        b = None
+        if same and snap is not None:
+            r, c, cm = copy.deepcopy(snap)
+            pl = PerturbationPlayer(sc.timeline(r.period_s), r.period_s, r.player.W)
+            before = pl.advance(r.player.horizon_ns)
+            if _same_messages(before, r.delivered):
+                r.player = pl
+                fly(r, c, r.n, nb, cm)
+                b = result(r, c, cm)
+        if b is None:               # not a branch of this trunk after all: flown on its own
+            b = fly_member(BatchMember(sc, m.seed, nb, m.gains, m.insect, dict(m.options)))
+        out.append(b)
+    return out
+
+
+def _same_messages(a, b) -> bool:
+    import numpy as np
+    return len(a) == len(b) and all(
+        x.kind == y.kind and x.t_ns == y.t_ns and x.frame == y.frame and np.array_equal(x.a, y.a)
+        and np.array_equal(x.b, y.b) for x, y in zip(a, b))
+
+
 def _fly_chunk(chunk):
-    return [fly_member(m) for m in chunk]
+    return [fly_tree(m) if isinstance(m, BatchTree) else fly_member(m) for m in chunk]
 
 
 _POOL: ProcessPoolExecutor | None = None
@@ -142,20 +248,20 @@ def run_batch(members, workers: int | None = None, executor=None, chunk_size: in
     Returns
     -------
     list of ClosedLoopResult
-        A member that diverges has its ``divergence`` set, as in ``run_closed_loop``; an error of a
+        (For a :class:`BatchTree` the entry is the list ``[trunk, branches...]``.) A member that diverges has its ``divergence`` set, as in ``run_closed_loop``; an error of a
         member (a bad scenario, say) is raised.
     """
     members = list(members)
     for m in members:
-        if not isinstance(m, BatchMember):
-            raise TypeError(f"members must be BatchMember, got {type(m).__name__}")
+        if not isinstance(m, (BatchMember, BatchTree)):
+            raise TypeError(f"members must be BatchMember or BatchTree, got {type(m).__name__}")
     if not members:
         return []
     n_w = default_workers() if workers is None else int(workers)
     if n_w < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
     if executor is None and (n_w == 1 or len(members) == 1):
-        return [fly_member(m) for m in members]
+        return _fly_chunk(members)
     ex = executor if executor is not None else _pool(n_w)
     cs = int(chunk_size) if chunk_size else max(1, math.ceil(len(members) / (4 * n_w)))
     chunks = [members[i:i + cs] for i in range(0, len(members), cs)]

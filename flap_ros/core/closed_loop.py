@@ -352,11 +352,14 @@ class LoopRun:
         self.n = 0
         self.divergence = None
         self.last: object = None           # the StrokeResult of the last stroke flown
+        self.delivered: list = []          # every injector message handed to the physics, in order
 
     def deliver(self) -> None:
         """The injector's messages up to ``(n + 1 + L) T`` to the physics (on ``/clock`` ``n T``)."""
         T = self.period_s
-        for o in self.player.advance(stroke_stamp_ns(self.n + 1 + self.lookahead_strokes, T)):
+        outs = self.player.advance(stroke_stamp_ns(self.n + 1 + self.lookahead_strokes, T))
+        self.delivered.extend(outs)
+        for o in outs:
             if o.kind == "velocity_kick":
                 self.stepper.add_kick(ns_to_s(o.t_ns), o.a, o.b, o.frame)
             elif o.kind == "wind":

@@ -42,3 +42,28 @@ def test_bad_members_are_rejected():
     with pytest.raises(ValueError, match="workers"):
         run_batch([BatchMember("hover", strokes=1)], workers=0)
     assert run_batch([]) == []
+
+
+def test_branches_of_a_tree_are_their_own_runs():
+    from flap_ros.control.flown_tuning import _shifted
+    from flap_ros.core.batch import BatchTree, fly_tree
+    from flap_ros.core.scenario import load_scenario
+
+    hover = load_scenario("hover")
+    kicks = [_shifted(k, 8, 6) for k in ("kick_wx", "kick_vy")]
+    other = dataclasses.replace(kicks[0], sensor=dataclasses.replace(kicks[0].sensor, rate_delay_strokes=0.5))
+    tree = BatchTree(BatchMember(hover, strokes=14), ((kicks[0], None), (kicks[1], 12), (other, None)), 3)
+    got = fly_tree(tree)
+    refs = [run_closed_loop(hover, strokes=14), run_closed_loop(kicks[0]), run_closed_loop(kicks[1], strokes=12),
+            run_closed_loop(other)]                         # (the last differs before the fork: flown alone)
+    for r, ref in zip(got, refs):
+        assert np.array_equal(r.t_ns, ref.t_ns) and np.array_equal(r.x, ref.x)
+        assert np.array_equal(r.commands, ref.commands) and np.array_equal(r.commands_unlimited,
+                                                                           ref.commands_unlimited)
+    assert not np.array_equal(got[1].x[-1], got[0].x[-1])     # the branch was kicked
+    # a fork after the kick reached the physics cannot share the trunk: flown alone, still exact
+    late = fly_tree(BatchTree(BatchMember(hover, strokes=14), ((kicks[0], None),), 6))
+    assert np.array_equal(late[1].x, refs[1].x)
+    # through run_batch (processes): the tree's entry is the list of its runs
+    out = run_batch([tree, BatchMember(hover, strokes=3)], workers=2)
+    assert isinstance(out[0], list) and np.array_equal(out[0][2].x, refs[2].x) and out[1].x.shape[0] == 31
