@@ -14,8 +14,8 @@ scenario and prints one JSON object:
   seconds, lockstep timeouts, and ``variants``: the same figures with other sample counts
   (``--also``, default 20);
 - ``pipeline_over_core``: the pipeline's real-time factor over that of the compiled dynamics alone
-  flying the same number of strokes stroke by stroke in this process (``core_real_time_factor``,
-  measured in the same run, so the ratio holds on a loaded machine); ``publish_fraction``: the
+  flying 100 strokes stroke by stroke in this process (``core_real_time_factor``, measured in the same
+  run before and after the pipeline, the faster of the two, so the ratio holds on a loaded machine); ``publish_fraction``: the
   physics node's publishing share of its integrate + publish time.
 
 Usage: ``python bench/ros_pipeline.py [--scenario gust_1cos] [--strokes 220] [--samples 10] [--also 20]``
@@ -92,10 +92,11 @@ def main(argv=None) -> int:
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="flap_ros_bench_"))
     work.mkdir(parents=True, exist_ok=True)
     try:
+        core_before = core_real_time_factor(100)
         out = one_run(args.scenario, args.strokes, args.samples, work)
         out["scenario"] = args.scenario
         out["variants"] = [one_run(args.scenario, args.strokes, s, work) for s in args.also]
-        core = core_real_time_factor(min(int(out["strokes"] or 100), 200))
+        core = max(core_before, core_real_time_factor(100))      # before and after: the faster (conservative)
         out["core_real_time_factor"] = core
         out["pipeline_over_core"] = (out["real_time_factor"] or 0.0) / core
         pw = out["physics_wall_s"]
