@@ -2,7 +2,9 @@ r"""The lockstep loop of the ROS nodes, in one process: the nodes' cores and an 
 
 The ROS nodes (``flap_ros/nodes``) only convert messages and call the classes here:
 
-- :class:`LoopSensor` (haltere node): every state sample -> :class:`flap_ros.core.sensor.HaltereSensor`;
+- :class:`LoopSensor` (haltere node): every state sample -> :class:`flap_ros.core.sensor_fast.FastHaltereSensor`
+  (the compiled, bit-identical twin of :class:`flap_ros.core.sensor.HaltereSensor`, which ``reference=True``
+  uses; a stroke of samples per call in the in-process loop, one per message in the node);
   at stroke boundaries (or every sample) a :class:`WireReading`: what ``/flap/haltere`` and
   ``/flap/vision`` carry (sensed rate, orientation integrated from it, delayed position/velocity).
 - :class:`LoopController` (controller node): a :class:`WireReading` -> the reading the controller
@@ -12,8 +14,9 @@ The ROS nodes (``flap_ros/nodes``) only convert messages and call the classes he
 - :class:`flap_ros.core.physics_stepper.PhysicsStepper` (physics node) and
   :class:`flap_ros.core.perturbation_player.PerturbationPlayer` (gust injector).
 
-:func:`run_closed_loop` runs the same objects in the order the lockstep enforces, through the physics'
-:class:`~flap_ros.core.lockstep.LockstepGate`, with times passed
+:func:`run_closed_loop` runs the same objects in the order the lockstep enforces (:class:`LoopRun`: the
+physics, injector and haltere side one stroke at a time, which the Gymnasium environment drives too),
+through the physics' :class:`~flap_ros.core.lockstep.LockstepGate`, with times passed
 through integer nanoseconds exactly as in the messages, so a ROS run and this function give
 bit-identical states: the determinism test compares them.
 

@@ -4,8 +4,9 @@
 
 Subscribes to ``flap/state``; publishes ``flap/haltere`` and ``flap/vision`` (``msg_docs/``) at the
 stroke boundaries (every state sample with ``publish_every_sample``). The core is
-:class:`flap_ros.core.closed_loop.LoopSensor` around :class:`flap_ros.core.sensor.HaltereSensor`
-(delay default one stroke; noise and bias seeded and configured by the scenario's ``sensor`` section).
+:class:`flap_ros.core.closed_loop.LoopSensor` around :class:`flap_ros.core.sensor_fast.FastHaltereSensor`
+(the compiled twin of :class:`flap_ros.core.sensor.HaltereSensor`, bit-identical; delay default one stroke;
+noise and bias seeded and configured by the scenario's ``sensor`` section).
 
 Parameters
 ----------
