@@ -57,3 +57,37 @@ def cascade_point(rate_delay_strokes: float | None = None, position_delay_stroke
         raise ValueError(f"no PD cascade found that restores the attitude at a rate delay of {rate} strokes")
     return {"attitude_strokes": r["worst_attitude_strokes"], "position_strokes": r["worst_position_strokes"],
             **r["gains"], "spectral_radius": r["spectral_radius"]}
+
+
+def flown_point(rate_delay_strokes: float | None = None, position_delay_strokes: float | None = None,
+                kicks: str = "kick_vx,kick_vy,kick_vz,kick_wx,kick_wy,kick_wz", hover_strokes: int = 60,
+                after_strokes: int = 150, gains: str | None = None) -> dict:
+    """Flown restoring times (strokes) of the nodes' loop at one sensor setting: each kick of ``kicks``
+    (comma-separated small-kick scenarios) against the unperturbed hover, as ``design tune`` measures
+    them (:func:`flap_ros.control.flown_tuning.flown_restoring`: one batch per point, the kick runs
+    branching off the shared hover; on a Dask cluster each task is such a batch). ``gains``: a gains
+    YAML (default the shipped one).
+
+    Returns ``{kick}.{dof}`` restoring times (0: the kick does not move that DoF; None: not restored in
+    the run) and ``worst_fast`` / ``worst_slow`` (z and attitude / x and y, over every kick; None when one
+    of them was not restored).
+    """
+    from flap_ros.control.flown_tuning import flown_restoring
+    from flap_ros.core.config import load_yaml
+    from flap_ros.core.controller import default_gains_path
+
+    sensor = {k: v for k, v in (("rate_delay_strokes", rate_delay_strokes),
+                                ("position_delay_strokes", position_delay_strokes)) if v is not None}
+    g = load_yaml(gains if gains else default_gains_path())
+    names = tuple(k.strip() for k in str(kicks).split(",") if k.strip())
+    table = flown_restoring(g, names, hover_strokes=int(hover_strokes), after_strokes=int(after_strokes),
+                            sensor=sensor or None)
+    if table is None:
+        raise ValueError(f"a run diverged at rate_delay_strokes={rate_delay_strokes}, "
+                         f"position_delay_strokes={position_delay_strokes}")
+    out = {f"{k}.{d}": (None if t is None else float(t)) for k, row in table.items() for d, t in row.items()}
+    fast = [v for key, v in out.items() if not key.endswith((".x", ".y"))]
+    slow = [v for key, v in out.items() if key.endswith((".x", ".y"))]
+    worst = lambda v: None if not v or any(x is None for x in v) else max(v)      # noqa: E731
+    out["worst_fast"], out["worst_slow"] = worst(fast), worst(slow)
+    return out
