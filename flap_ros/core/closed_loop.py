@@ -148,10 +148,17 @@ class LoopSensor:
             if not (self.publish_every_sample or stroke_of_stamp(t_ns, self.period_s) is not None):
                 return None
             return self.wire(t_ns, r)
-        x = np.empty((1, 25))
-        x[0, SL.p], x[0, SL.q], x[0, SL.v], x[0, SL.w] = p_W, q, v_B, w_B
-        out = self.on_states(np.array([t_ns], dtype=np.int64), x)
-        return out[-1][1] if out else None
+        if self.sensor is None:
+            self.sensor = FastHaltereSensor(self.config, self.period_s, self.seed, q_WB0=q / np.linalg.norm(q))
+        # one sample straight to the compiled sensor (the haltere node's path: one per message)
+        row = self.sensor._run(np.array([t_ns / 1e9]), np.array(w_B, float).reshape(1, 3),
+                               np.array(q).reshape(1, 4), np.array(p_W, float).reshape(1, 3),
+                               np.array(v_B, float).reshape(1, 3), True)[0]
+        self.last_ns = t_ns
+        if not (self.publish_every_sample or stroke_of_stamp(t_ns, self.period_s) is not None):
+            return None
+        L = OUT_LAYOUT
+        return WireReading(t_ns, row[L["w"]].copy(), row[L["q_sel"]].copy(), row[L["p"]].copy(), row[L["v"]].copy())
 
     def on_states(self, t_ns, X) -> list[tuple[int, WireReading]]:
         """Many true state samples at once: stamps ``t_ns`` (M,) ns, states ``X`` (M, 25) (layout of
@@ -192,9 +199,9 @@ class LoopSensor:
         else:        # the samples stamped on a stroke boundary (stroke_of_stamp), among the few in range
             T = self.period_s
             n0, n1 = max(0, math.floor(int(st[0]) / 1e9 / T) - 1), math.ceil(int(st[-1]) / 1e9 / T) + 1
-            bounds = [b for b in (stroke_stamp_ns(n, T) for n in range(n0, n1 + 1))
-                      if stroke_of_stamp(b, T) is not None]
-            pub = np.flatnonzero(np.isin(st, bounds)).tolist()
+            bounds = {b for b in (stroke_stamp_ns(n, T) for n in range(n0, n1 + 1))
+                      if stroke_of_stamp(b, T) is not None}
+            pub = [k for k, t in enumerate(st.tolist()) if t in bounds]
         out = []
         for k in pub:
             r = rows[k]

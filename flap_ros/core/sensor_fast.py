@@ -351,7 +351,18 @@ class FastHaltereSensor:
             self._hpv = np.concatenate([self._hpv[:n], np.empty((new - n, 6))])
 
     def _check(self, t, W, Q, P, V) -> None:
-        last = self._ht[self._nh - 1] if self._nh else None
+        last = float(self._ht[self._nh - 1]) if self._nh else None
+        have_pv = P is not None or V is not None
+        # the common case in few numpy calls: every number finite (their sum is; a NaN or an infinity
+        # anywhere makes it not), times increasing, quaternions nonzero
+        total = float(t.sum()) + float(W.sum()) + (float(Q.sum()) if Q is not None else 0.0) \
+            + (float(P.sum()) + float(V.sum()) if (P is not None and V is not None) else 0.0)
+        if (math.isfinite(total) and (t.size < 2 or bool((t[1:] > t[:-1]).all()))
+                and (last is None or t.size == 0 or t[0] > last)
+                and (self.mode != 0 or (Q is not None and bool(((Q * Q).sum(axis=1) > 0).all())))
+                and (not have_pv or (P is not None and V is not None))
+                and (self._have_pv is None or have_pv == self._have_pv)):
+            return
         ok = t.size == 0 or (bool(np.all(np.isfinite(t))) and bool(np.all(t[1:] > t[:-1]))
                              and (last is None or t[0] > last))
         for k in range(0 if ok else t.size):     # only to name the offending sample
@@ -372,7 +383,6 @@ class FastHaltereSensor:
             if np.any(bad):
                 k = int(np.flatnonzero(bad)[0])
                 raise ValueError(f"q_WB must be a finite nonzero quaternion (w, x, y, z), got {Q[k].tolist()}")
-        have_pv = P is not None or V is not None
         if have_pv and (P is None or V is None):
             raise ValueError("give both p_WB_W and v_WB_W, or neither")
         if self._have_pv is not None and have_pv != self._have_pv:
