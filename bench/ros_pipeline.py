@@ -15,7 +15,9 @@ scenario and prints one JSON object:
   (``--also``, default 20);
 - ``pipeline_over_core``: the pipeline's real-time factor over that of the compiled dynamics alone
   flying 100 strokes stroke by stroke in this process (``core_real_time_factor``, measured in the same
-  run before and after the pipeline, the faster of the two, so the ratio holds on a loaded machine); ``publish_fraction``: the
+  run before and after the pipeline, the faster of the two); ``pipeline_over_node_integration``: the
+  physics node's own integration time over the run's wall time (the same physics timed at the same
+  moment, so it holds when the machine's load changes during the run); ``publish_fraction``: the
   physics node's publishing share of its integrate + publish time.
 
 Usage: ``python bench/ros_pipeline.py [--scenario gust_1cos] [--strokes 220] [--samples 10] [--also 20]``
@@ -102,6 +104,9 @@ def main(argv=None) -> int:
         pw = out["physics_wall_s"]
         if pw.get("integrate") is not None and pw.get("publish") is not None:
             out["publish_fraction"] = pw["publish"] / (pw["integrate"] + pw["publish"])
+        if pw.get("integrate") and out.get("run_wall_s"):
+            # the same physics timed inside the pipeline, at the same moment: robust to a changing load
+            out["pipeline_over_node_integration"] = pw["integrate"] / out["run_wall_s"]
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
