@@ -119,6 +119,12 @@ class LoopSensor:
         self.sensor: HaltereSensor | FastHaltereSensor | None = None
         self.last_ns: int | None = None
 
+    def warm_up(self) -> None:
+        """Load the compiled sensor's kernel now (numba's cache), not on the first sample of the run."""
+        if not self.reference:
+            from flap_ros.core.sensor_fast import warm_up
+            warm_up(self.config)
+
     def declaration(self) -> dict:
         """What the sensor declares at start-up (the haltere node's ``sensor`` diagnostic): the delays it
         applies, in seconds and strokes (``rate_delay_s``, ``position_delay_s``, ``rate_delay_strokes``,

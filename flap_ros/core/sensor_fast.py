@@ -30,7 +30,7 @@ from numba import njit
 
 from flap_ros.core.sensor import ATTITUDE_INTEGRATIONS, JUMP_S, SNAP_RTOL, SensorConfig, SensorReading
 
-__all__ = ["FastHaltereSensor", "OUT_LAYOUT", "N_OUT"]
+__all__ = ["FastHaltereSensor", "OUT_LAYOUT", "N_OUT", "warm_up"]
 
 #: columns of the kernel's per-sample output rows
 OUT_LAYOUT = {"w": slice(0, 3), "theta": slice(3, 6), "q_WB": slice(6, 10), "att": slice(10, 13), "heading": 13,
@@ -456,3 +456,15 @@ class FastHaltereSensor:
         return SensorReading(float(t_s), row[L["w"]].copy(), row[L["theta"]].copy(), row[L["q_WB"]].copy(),
                              row[L["att"]].copy(), float(row[L["heading"]]), p, v, row[L["bias"]].copy(),
                              self.rate_delay_s, self.position_delay_s)
+
+
+def warm_up(config: SensorConfig | None = None) -> None:
+    """Compile the kernel, or load it from numba's cache, on two throw-away samples of a sensor with
+    ``config`` (its noise flags select nothing compiled apart; the argument types are what matter), so
+    that the first reading of a run does not wait for it (the haltere node calls this before t = 0)."""
+    s = FastHaltereSensor(config if config is not None else SensorConfig(), 1.0, 0)
+    X = np.zeros((2, 25))
+    X[:, 3] = 1.0
+    s.update_states(np.array([0.0, 0.5]), X)
+    s.update_world(np.array([1.0]), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)),
+                   np.array([[1.0, 0.0, 0.0, 0.0]]))

@@ -46,6 +46,7 @@ class HaltereNode(Node):
         T = insect.period_s
         cfg = sc.sensor
         self.core = LoopSensor(cfg, T, sc.seed_for("sensor"), bool(g("publish_every_sample")))
+        self.core.warm_up()             # the compiled sensor's kernel loaded before t = 0, not on the first sample
         self.sigma = cfg.rate_noise_sigma_rad_s
         self.pub_imu = self.create_publisher(Imu, TOPICS["haltere"], QOS["haltere"])
         self.pub_vision = self.create_publisher(Odometry, TOPICS["vision"], QOS["vision"])
