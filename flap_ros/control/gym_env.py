@@ -30,7 +30,8 @@ with the true state at the stroke's end (``p_0``, ``q_0`` the initial hover pose
 ``m g U_ref`` the weight times the thesis' reference velocity, ``w_P`` = ``power_weight`` (default
 :data:`DEFAULT_POWER_WEIGHT`). Termination: the physics' divergence bounds (position deviation,
 attitude deviation, the integrator's rate bounds; :class:`flap_ros.core.physics_stepper.Divergence`)
-with the reward :data:`DIVERGENCE_REWARD`; truncation after ``strokes`` strokes.
+with the reward :data:`DIVERGENCE_REWARD` (the observation of that step: zeros and the last command, the
+reason in ``info["divergence"]``); truncation after ``strokes`` strokes.
 
 ``reset(seed=...)`` seeds the run: the scenario seed (sensor noise, turbulence) and, with
 ``random_kick`` (default for Hover-v0), an angular-velocity kick of random direction and magnitude up to
