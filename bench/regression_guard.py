@@ -89,7 +89,7 @@ def bag_hashes(scenario: str, work: Path) -> dict:
 
     bag = work / scenario
     _run(["sim", "--scenario", scenario, "--bag", str(bag), "--json"])
-    state, command = [], []
+    state, command, unlimited = [], [], {}
     with AnyReader([bag]) as reader:
         for conn, _t, raw in reader.messages():
             if conn.topic == "/flap/state":
@@ -100,8 +100,12 @@ def bag_hashes(scenario: str, work: Path) -> dict:
                               p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, w.x, w.y, w.z))
             elif conn.topic == "/flap/wing_command":
                 m = reader.deserialize(raw, conn.msgtype)
-                command.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                                *m.position, *m.velocity))
+                command.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.position),
+                                list(m.velocity)))
+            elif conn.topic == "/flap/wing_command/unlimited":     # the command before the limits (was velocity)
+                m = reader.deserialize(raw, conn.msgtype)
+                unlimited[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = list(m.position)
+    command = [(t, *p, *(v if len(v) else unlimited.get(t, []))) for t, p, v in command]
     state.sort()
     command.sort()
     return {f"bag:{scenario}:state": _hash_floats(x for row in state for x in row),

@@ -21,6 +21,7 @@ def compare_reports(a: dict, b: dict) -> dict:
         out["dofs"][dof] = {k: triple((ma or {}).get(k), (mb or {}).get(k)) for k in _COMPARED}
         out["dofs"][dof]["unit"] = (ma or mb)["unit"]
         out["dofs"][dof]["restored"] = {"a": (ma or {}).get("restored"), "b": (mb or {}).get("restored")}
+        out["dofs"][dof]["deviated"] = {"a": (ma or {}).get("deviated"), "b": (mb or {}).get("deviated")}
     out["power"] = {"mean_w": triple(a.get("power", {}).get("mean_w"), b.get("power", {}).get("mean_w"))}
     out["saturation_fraction"] = triple(a.get("saturation_fraction"), b.get("saturation_fraction"))
     out["timeouts"] = triple(len(a["timeouts"]) if "timeouts" in a else None,

@@ -60,9 +60,9 @@ in or named by the bag (``custom_data`` ``flap_ros.scenario_file`` / ``flap_ros.
 ``scenario`` value of the physics' ``run`` diagnostic), else the first state sample.
 
 Per stroke (:func:`stroke_table`): the wing command of each stroke (``/flap/wing_command``,
-sensor_msgs/JointState: ``position`` the applied command [rad], ``velocity`` the PD law's command
-before the limits [rad], ``effort`` 1.0 where a limit changed that component; stamp = stroke start
-``n T``), the time spent saturated (the stroke's duration when any component is limited), and the
+sensor_msgs/JointState: ``position`` the applied command [rad], ``effort`` 1.0 where a limit changed that
+component; stamp = stroke start ``n T``; the law's command before the limits from
+``/flap/wing_command/unlimited``, or the ``velocity`` field of bags older than that topic), the time spent saturated (the stroke's duration when any component is limited), and the
 stroke-mean aerodynamic power of both wings from ``/flap/stroke_power`` (``vector.x`` left +
 ``vector.y`` right; ``vector.z``, the positive actuator power, is reported beside it).
 Lockstep timeouts, rejected perturbations, late commands and divergence come from the
@@ -83,6 +83,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from flap_ros.bags import reader as br
+from flap_ros.bags.completeness import describe_gaps, recording_check
 from flap_ros.bags.signals import RESTORING_FRACTION, last_exceedance
 from flap_ros.core.frames import quat_to_euler_rpy
 from flap_ros.core.topics import absolute
@@ -297,7 +298,8 @@ def response_metrics(t_s, y, t_perturbation_s: float, stroke_period_s: float | N
     Returns
     -------
     dict
-        ``unit, value_before, peak, t_peak, t_peak_strokes, t_restore_s, t_restore_strokes,
+        ``unit, deviated`` (False: the peak deviation is at or below ``resolution``; None: too few samples)``,
+        value_before, peak, t_peak, t_peak_strokes, t_restore_s, t_restore_strokes,
         restored, overshoot, overshoot_abs, time_constant_s, time_constant_strokes,
         time_constant_method, t_end_s`` (times in s after t_p; values in ``unit``).
     """
@@ -310,7 +312,7 @@ def response_metrics(t_s, y, t_perturbation_s: float, stroke_period_s: float | N
     def strokes(v):
         return None if v is None or T is None else float(v / T)
 
-    out = {"unit": unit, "value_before": None, "peak": None, "t_peak": None, "t_peak_strokes": None,
+    out = {"unit": unit, "deviated": None, "value_before": None, "peak": None, "t_peak": None, "t_peak_strokes": None,
            "t_restore_s": None, "t_restore_strokes": None, "restored": False, "overshoot": None,
            "overshoot_abs": None, "time_constant_s": None, "time_constant_strokes": None,
            "time_constant_method": None, "t_end_s": None}
@@ -327,7 +329,7 @@ def response_metrics(t_s, y, t_perturbation_s: float, stroke_period_s: float | N
     i_peak = int(np.argmax(a))
     peak_abs = float(a[i_peak])
     out.update(value_before=float(value_before), peak=float(d[i_peak]), t_peak=float(tw[i_peak]),
-               t_peak_strokes=strokes(float(tw[i_peak])), t_end_s=float(tw[-1]))
+               t_peak_strokes=strokes(float(tw[i_peak])), t_end_s=float(tw[-1]), deviated=peak_abs > resolution)
     if peak_abs <= resolution:
         out.update(t_restore_s=0.0, t_restore_strokes=strokes(0.0), restored=True, overshoot=0.0,
                    overshoot_abs=0.0, time_constant_method=("no deviation" if peak_abs == 0.0 else
@@ -591,6 +593,54 @@ def _nonzero_times(bag: br.Bag, topic: str) -> tuple[np.ndarray, str]:
     return np.asarray(s.t_s)[np.isfinite(mag) & (mag > 0)], "first non-zero message"
 
 
+def perturbation_events(bag: br.Bag, period_s: float | None = None, gap_strokes: float = 1.0) -> list[dict]:
+    """Every perturbation of a run, from what the physics applied (``/flap/applied/*``): each non-zero kick, and
+    each run of changes of the applied wind or wrench (a 1-cos gust sampled 20 times a stroke, a step, the end
+    of a step) whose changes are less than ``gap_strokes`` strokes apart (1 ms without T). Changes of any kind
+    that close together are one event.
+
+    Returns ``[{"index", "t_s", "t_end_s", "stroke", "topics"}]`` in time order (``t_end_s``: the event's
+    last change; ``stroke``: ``t_s / T`` or None)."""
+    changes: list[tuple[float, str]] = []
+    for topic in sorted(t for t in bag.topics if t.startswith(APPLIED_PREFIX) and bag.topics[t].message_count):
+        kind = bag.type_of(topic)
+        if kind == "geometry_msgs/msg/TwistStamped":
+            times, _ = _nonzero_times(bag, topic)
+            changes += [(float(t), topic) for t in times]
+            continue
+        if kind == "geometry_msgs/msg/Vector3Stamped":
+            s = br.vector3_stamped(bag, topic)
+            v = np.asarray(s.vector, float)
+        elif kind == "geometry_msgs/msg/WrenchStamped":
+            s = br.wrench_stamped(bag, topic)
+            v = np.hstack([s.force_N, s.torque_N_m])
+        else:
+            continue
+        t = np.asarray(s.t_s, float)
+        prev = np.vstack([np.zeros((1, v.shape[1])), v[:-1]])
+        moved = np.any(v != prev, axis=1) & np.all(np.isfinite(v), axis=1)
+        changes += [(float(x), topic) for x in t[moved]]
+    changes.sort()
+    gap = gap_strokes * period_s if period_s else 1e-3
+    events: list[dict] = []
+    for t, topic in changes:
+        if events and t - events[-1]["t_end_s"] < gap:
+            events[-1]["t_end_s"] = t
+            events[-1]["topics"].add(topic)
+        else:
+            events.append({"t_s": t, "t_end_s": t, "topics": {topic}})
+    return [{"index": i, "t_s": e["t_s"], "t_end_s": e["t_end_s"], "stroke": e["t_s"] / period_s if period_s else None,
+             "topics": sorted(e["topics"])} for i, e in enumerate(events)]
+
+
+def _until(pose: PoseSeries, t_end_s: float | None) -> PoseSeries:
+    """The samples before ``t_end_s`` (all with None)."""
+    if t_end_s is None:
+        return pose
+    keep = pose.t_s < t_end_s - 1e-12
+    return PoseSeries(pose.t_s[keep], {k: np.asarray(v)[keep] for k, v in pose.values.items()})
+
+
 def perturbation_time(bag: br.Bag, *, scenario=None, stroke_period_s: float | None = None,
                       t_first_s: float | None = None) -> dict:
     """When the perturbation came: ``{"t_s", "source", "topic"?, "topics"?}`` (module docstring).
@@ -710,12 +760,13 @@ def stroke_table(bag: br.Bag, period_s: float | None, command_topic: str | None 
         last = period_s if period_s else (float(np.median(dur)) if dur.size else 0.0)
         dur = np.concatenate([dur, [last]])
         flags = np.nan_to_num(js.effort, nan=0.0) > 0.5
+        unlimited = _unlimited_commands(bag, command_topic, js)
         for k in range(t.size):
             n = index_of(float(t[k]), k)
             sat = [names[j] for j in range(len(names)) if flags[k, j]]
             rows[n] = {"index": n, "t_start_s": float(t[k]), "duration_s": float(dur[k]),
                        "command_rad": {nm: _f(js.position[k, j]) for j, nm in enumerate(names)},
-                       "command_unlimited_rad": {nm: _f(js.velocity[k, j]) for j, nm in enumerate(names)},
+                       "command_unlimited_rad": {nm: _f(unlimited[k, j]) for j, nm in enumerate(names)},
                        "saturated": sat, "saturated_time_s": float(dur[k]) if sat else 0.0}
         total = float(dur.sum())
         any_sat = flags.any(axis=1)
@@ -749,6 +800,26 @@ def stroke_table(bag: br.Bag, period_s: float | None, command_topic: str | None 
     per = [rows[k] for k in sorted(rows)]
     return {"per_stroke": per, "command_names": list(names), "saturation": sat_summary,
             "power": power_summary, "missing": [k for k, v in present.items() if not v and k is not None]}
+
+
+def _unlimited_commands(bag: br.Bag, command_topic: str, js) -> np.ndarray:
+    """The control law's commands before the limits, one row per command of ``js``: from
+    ``<command_topic>/unlimited`` (matched by stamp), else the command's ``velocity`` field, where bags of
+    flap_ros before that topic carried them (NaN where neither has one)."""
+    topic = command_topic.rstrip("/") + "/unlimited"
+    out = np.full(np.shape(js.position), np.nan)
+    if topic in bag.topics and bag.topics[topic].message_count:
+        un = br.joint_state(bag, topic)
+        col = {nm: j for j, nm in enumerate(un.names)}
+        row = {round(float(t) * 1e9): k for k, t in enumerate(un.t_s)}
+        for k, t in enumerate(js.t_s):
+            i = row.get(round(float(t) * 1e9))
+            if i is not None:
+                out[k] = [un.position[i, col[nm]] if nm in col else np.nan for nm in js.names]
+        return out
+    if js.velocity is not None and np.shape(js.velocity) == np.shape(out):
+        return np.asarray(js.velocity, float)
+    return out
 
 
 def _longest_run(flags: np.ndarray) -> int:
@@ -792,11 +863,11 @@ def diagnostic_events(bag: br.Bag, topic: str = TOPICS["diagnostics"], period_s:
     -------
     dict
         ``{"timeouts", "rejected", "late_commands", "late_perturbations", "divergence": [records],
-        "run": [records of the run start/finish], "sensor": [the haltere's declarations of its delays],
+        "accepted": [the injector's acceptances of injected requests], "run": [records of the run start/finish], "sensor": [the haltere's declarations of its delays],
         "config_warnings": [design mismatches the controller noted], "other_warnings": int}``
     """
     out = {k: [] for k in ("timeouts", "rejected", "late_commands", "late_perturbations", "divergence", "run",
-                           "sensor", "config_warnings")}
+                           "sensor", "config_warnings", "accepted")}
     other = 0
     for r in br.diagnostics(bag, topic):
         v = r["values"]
@@ -818,6 +889,8 @@ def diagnostic_events(bag: br.Bag, topic: str = TOPICS["diagnostics"], period_s:
                 out["rejected"].append(rec)
             elif kind == "perturbation" and "applied_at_s" in v:
                 out["late_perturbations"].append(rec)
+            elif kind == "perturbation" and "applies_from_s" in v:
+                out["accepted"].append(rec)
             elif kind == "divergence":
                 out["divergence"].append(rec)
             elif kind == "run":
@@ -840,6 +913,25 @@ def diagnostic_events(bag: br.Bag, topic: str = TOPICS["diagnostics"], period_s:
     return out
 
 
+def unapplied_perturbations(accepted, runs, period_s: float | None) -> list[dict]:
+    """Injected requests the injector accepted that the run never reached (stamped at or after its end, e.g. a
+    kick at 5e5 s in a 400-stroke run): ``[{topic, applies_from_s, run_end_s, message}]``. The end is the final
+    ``run`` diagnostic's ``strokes`` times T; nothing is said without one."""
+    final = next((r for r in reversed(list(runs)) if r["message"] != "started" and "strokes" in r["values"]), None)
+    if final is None or not period_s:
+        return []
+    end_s = int(final["values"]["strokes"]) * period_s
+    out = []
+    for r in accepted:
+        t = _f(r["values"].get("applies_from_s"))
+        if t is not None and t >= end_s - 1e-12:
+            topic = r["values"].get("topic", "?")
+            out.append({"topic": topic, "applies_from_s": t, "run_end_s": end_s,
+                        "message": f"accepted perturbation on {topic} at {t:.6g} s was never applied: the run ended at "
+                                   f"{end_s:.6g} s"})
+    return out
+
+
 # ----------------------------------------------------------------------------- the whole analysis
 @dataclass
 class Analysis:
@@ -856,7 +948,7 @@ class Analysis:
 
 def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_s: float | None = None,
                 scenario=None, cycle_average: bool = True, restore_fraction: float = RESTORING_FRACTION,
-                topics: Mapping[str, str] | None = None, baseline=None) -> Analysis:
+                topics: Mapping[str, str] | None = None, baseline=None, event: int | None = None) -> Analysis:
     """Everything ``flap-ros analyze`` reports about one bag.
 
     Parameters
@@ -870,6 +962,11 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
     baseline : path or Bag, optional
         Reference flight (e.g. the unperturbed hover run): ``dofs`` are then of the deviation from it
         (:func:`subtract_baseline`) and ``report["baseline"]`` names it.
+    event : int, optional
+        With several perturbation events in the bag (:func:`perturbation_events`), each is measured in its
+        own window (from it to the next one): ``report["events"]`` lists them all with their ``dofs``, and
+        ``dofs`` is that of event 0, or of ``event`` (then ``events`` holds only it). ValueError for an
+        event the bag does not have.
 
     Returns
     -------
@@ -891,7 +988,7 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         with br.open_bag(source) as bag:
             return analyze_bag(bag, t_perturbation_s=t_perturbation_s, stroke_period_s=stroke_period_s,
                                scenario=scenario, cycle_average=cycle_average,
-                               restore_fraction=restore_fraction, topics=topics, baseline=baseline)
+                               restore_fraction=restore_fraction, topics=topics, baseline=baseline, event=event)
     bag: br.Bag = source
     if bag.message_count == 0:
         raise br.BagReadError(f"{bag.path}: no readable message"
@@ -939,8 +1036,18 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
                              f"{pose.t_s[k]:.4f} s: near the ZYX Euler singularity (pitch +-90 deg) roll and yaw "
                              "are ill-conditioned, and they jump by 180 deg where the attitude passes it")
     t_first = float(pose.t_s[0]) if pose is not None and pose.t_s.size else None
+    events = perturbation_events(bag, T) if t_perturbation_s is None else []
+    if event is not None and not 0 <= int(event) < len(events):
+        raise ValueError(f"--event {event}: the bag has {len(events)} perturbation event(s)"
+                         + (f" (0..{len(events) - 1})" if events else ""))
+    window_end = None
     if t_perturbation_s is not None:
         pert = {"t_s": float(t_perturbation_s), "source": "given"}
+    elif event is not None or len(events) > 1:
+        # several perturbations: each is measured in its own window, up to the next one
+        k = int(event or 0)
+        pert = {"t_s": events[k]["t_s"], "source": f"event {k} of {len(events)} ({', '.join(events[k]['topics'])})"}
+        window_end = events[k + 1]["t_s"] if k + 1 < len(events) else None
     else:
         pert = perturbation_time(bag, scenario=scenario, stroke_period_s=T, t_first_s=t_first)
     report["perturbation"] = {k: pert[k] for k in ("t_s", "source") if k in pert}
@@ -953,7 +1060,21 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
             measured = subtract_baseline(pose, _baseline_pose(baseline, tp["state"]))
             report["baseline"] = {"bag": str(getattr(baseline, "path", baseline)),
                                   "overlap_s": [float(measured.t_s[0]), float(measured.t_s[-1])]}
-        report["dofs"] = _dof_metrics_pose(measured, pert["t_s"], T, cycle_average, restore_fraction)
+            # the figure draws what the table measures: the deviation from the baseline flight
+            series["t_s"], series["values"] = measured.t_s, dict(measured.values)
+            series["baseline"] = report["baseline"]["bag"]
+        report["dofs"] = _dof_metrics_pose(_until(measured, window_end), pert["t_s"], T, cycle_average,
+                                           restore_fraction)
+        if len(events) > 1:
+            report["events"] = []
+            for k, e in enumerate(events):
+                if event is not None and k != int(event):
+                    continue
+                end = events[k + 1]["t_s"] if k + 1 < len(events) else None
+                report["events"].append(dict(e, t_window_end_s=end, dofs=_dof_metrics_pose(
+                    _until(measured, end), e["t_s"], T, cycle_average, restore_fraction)))
+    if events:
+        series["event_times_s"] = [e["t_s"] for e in events]
     else:
         omitted["dofs"] = why(tp["state"]) + " (nav_msgs/Odometry)"
     # per stroke
@@ -991,6 +1112,12 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         report["other_warnings"] = ev["other_warnings"]
     else:
         omitted["timeouts"] = omitted["rejected"] = why(tp["diagnostics"])
+        ev = {"run": []}
+    report["unapplied"] = unapplied_perturbations(ev.get("accepted", []), ev["run"], T)
+    notes += [u["message"] for u in report["unapplied"]]
+    # is the record complete?
+    report["recording"] = recording_check(bag, T, tp, runs=ev["run"], custom=custom_data(bag))
+    notes += describe_gaps(report["recording"])
     # wing kinematics for the figure
     if tp["wing_joints"] not in unusable:
         series["wing_joints"] = br.joint_state(bag, tp["wing_joints"])

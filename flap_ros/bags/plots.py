@@ -119,7 +119,9 @@ def plot_analysis(result, path) -> Path:
             if any(dofs.get(d, {}).get("t_restore_s") is not None for d in group):
                 ax.plot([], [], color="0.4", ls=":", lw=1.2, label="restoring time (5 % band)")
             ax.axhline(0.0, color="0.6", lw=0.6)
-            ax.set_ylabel(("position deviation\n[mm]" if panel == "pos" else "attitude deviation\n[deg]"))
+            what = "position" if panel == "pos" else "attitude"
+            ref = "\nfrom baseline" if s.get("baseline") else ""
+            ax.set_ylabel(f"{what} deviation{ref}\n[{'mm' if panel == 'pos' else 'deg'}]")
             ax.legend(**_LEGEND)
         elif panel == "wing":
             js = s["wing_joints"]
@@ -169,8 +171,16 @@ def plot_analysis(result, path) -> Path:
             ax.text(0.5, 0.5, "no plottable topic in the bag", ha="center", va="center", transform=ax.transAxes)
         if t_p is not None:
             ax.axvline(fx(t_p), color="crimson", ls="--", lw=1.2)
+        for t_e in s.get("event_times_s", []):
+            if t_e != t_p:
+                ax.axvline(fx(t_e), color="crimson", ls="--", lw=0.7, alpha=0.5)
         ax.grid(alpha=0.3)
-    if t_p is not None:
+    events = s.get("event_times_s") or []
+    if len(events) > 1:
+        for k, t_e in enumerate(events):
+            axes[0].annotate(f"event {k}", xy=(fx(t_e), 1.0), xycoords=("data", "axes fraction"),
+                             xytext=(3, -12), textcoords="offset points", color="crimson", fontsize=9)
+    elif t_p is not None:
         axes[0].annotate("perturbation", xy=(fx(t_p), 1.0), xycoords=("data", "axes fraction"),
                          xytext=(3, -12), textcoords="offset points", color="crimson", fontsize=9)
     axes[-1].set_xlabel(xlabel)

@@ -54,6 +54,9 @@ def register(subparsers) -> None:
     a.add_argument("--plot", metavar="FILE.png", nargs="?", const=_DEFAULT_PLOT,
                    help="write the multi-panel figure (thesis Fig. 5.8 style); without FILE: BAG.png beside the bag")
     a.add_argument("--csv", metavar="DIR", help="write tidy per-topic CSV files (and strokes.csv, dofs.csv) to DIR")
+    a.add_argument("--event", type=int, metavar="N",
+                   help="with several perturbations in the bag, measure only event N (0 = the first), in its own "
+                        "window up to the next one (default: every event, one table each)")
     _common(a)
     a.set_defaults(func=cmd_analyze)
 
@@ -110,7 +113,8 @@ def _analyze(path: str, args):
     try:
         result = bm.analyze_bag(bag, t_perturbation_s=args.perturbation_time, stroke_period_s=args.stroke_period,
                                 scenario=args.scenario, cycle_average=not args.no_cycle_average,
-                                restore_fraction=args.restore_fraction, baseline=args.baseline)
+                                restore_fraction=args.restore_fraction, baseline=args.baseline,
+                                event=getattr(args, "event", None))
     except BaseException:
         bag.close()
         raise
@@ -143,7 +147,7 @@ def cmd_analyze(args) -> int:
     except br.BagReadError as exc:
         return fail(f"nothing readable in {args.bag if args.baseline is None else args.bag + ' or ' + args.baseline}: {exc}", EXIT_FAILED)
     except ValueError as exc:
-        return fail(f"--baseline {args.baseline}: {exc}" if args.baseline is not None else str(exc))
+        return fail(f"--baseline {args.baseline}: {exc}" if args.baseline is not None and not str(exc).startswith("--event") else str(exc))
     try:
         report = result.report
         _say_recovery(report)
@@ -164,31 +168,66 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def _scaled(v, k: float):
+    """``v * k``, None for None (a missing value stays missing: never a 0 in the table)."""
+    return None if v is None else v * k
+
+
+def table(header: list[list[str]], rows: list[list[str]], left: int = 1) -> list[str]:
+    """Rows of text cells as aligned columns: each column as wide as its widest cell, two spaces between
+    columns (cells never run together), the first ``left`` columns left-aligned, the others right-aligned."""
+    cols = max(len(r) for r in header + rows)
+    width = [max(len(r[j]) for r in header + rows if j < len(r)) for j in range(cols)]
+    out = []
+    for r in header + rows:
+        cells = [(c.ljust(width[j]) if j < left else c.rjust(width[j])) for j, c in enumerate(r)]
+        out.append("  ".join(cells).rstrip())
+    return out
+
+
+def dof_table(dofs: dict) -> list[str]:
+    """The per-DoF table. A DoF whose deviation is below the resolution (it never moved) prints ``-`` in every
+    column but its value before; a missing value prints ``-``."""
+    header = [["dof", "before", "peak", "t_peak", "t_restore", "t_restore", "overshoot", "tau"],
+              ["", "", "", "strokes", "s", "strokes", "%", "strokes"]]
+    rows = []
+    for dof, m in dofs.items():
+        k, u = DOF_DISPLAY[dof]
+        before = format_value(_scaled(m["value_before"], k), "{:+.2f} " + u)
+        if m.get("deviated") is False:
+            rows.append([dof, before] + ["-"] * 6)
+            continue
+        restored = m["t_restore_s"] is not None or m.get("deviated") is None
+        rows.append([dof, before, format_value(_scaled(m["peak"], k), "{:+.3g} " + u),
+                     format_value(m["t_peak_strokes"], "{:.1f}"),
+                     format_value(m["t_restore_s"], "{:.4f}", "-" if restored else "not restored"),
+                     format_value(m["t_restore_strokes"], "{:.1f}"),
+                     format_value(_scaled(m["overshoot"], 100.0), "{:.1f}"),
+                     format_value(m["time_constant_strokes"], "{:.1f}")])
+    return table(header, rows)
+
+
 def format_analysis(r: dict) -> str:
     """Human table of an analysis report."""
     lines = [f"bag: {r['bag']} ({r['messages']} messages)"]
     T = r.get("stroke_period_s")
-    lines.append(f"stroke period: {format_value(T and T * 1e3, '{:.4f}')} ms"
+    lines.append(f"stroke period: {format_value(_scaled(T, 1e3), '{:.4f}')} ms"
                  + (f" ({r.get('stroke_period_source')})" if T else " (unknown: stroke values omitted)"))
     p = r.get("perturbation", {})
     lines.append(f"perturbation at {format_value(p.get('t_s'), '{:.4f}')} s"
                  + (f" (stroke {p['stroke']:.2f})" if p.get("stroke") is not None else "")
                  + f" from {p.get('source')}")
-    if "dofs" in r:
+    for e in r.get("events") or []:
         lines.append("")
-        lines.append(f"{'dof':<6}{'before':>12}{'peak':>13}{'t_peak':>9}{'t_restore':>14}{'t_restore':>11}"
-                     f"{'overshoot':>11}{'tau':>9}")
-        lines.append(f"{'':<6}{'':>12}{'':>13}{'strokes':>9}{'s':>14}{'strokes':>11}{'%':>11}{'strokes':>9}")
-        for dof, m in r["dofs"].items():
-            k, u = DOF_DISPLAY[dof]
-            before = format_value(m["value_before"] is not None and m["value_before"] * k, "{:+.2f}")
-            peak = format_value(m["peak"] is not None and m["peak"] * k, "{:+.3g}")
-            t_rt = format_value(m["t_restore_s"], "{:.4f}", "not restored")
-            lines.append(f"{dof:<6}{before + ' ' + u:>12}{peak + ' ' + u:>13}"
-                         f"{format_value(m['t_peak_strokes'], '{:.1f}'):>9}{t_rt:>14}"
-                         f"{format_value(m['t_restore_strokes'], '{:.1f}'):>11}"
-                         f"{format_value(m['overshoot'] is not None and m['overshoot'] * 100, '{:.1f}'):>11}"
-                         f"{format_value(m['time_constant_strokes'], '{:.2f}'):>9}")
+        end = e.get("t_window_end_s")
+        lines.append(f"event {e['index']}: t = {e['t_s']:.4f} s"
+                     + (f" (stroke {e['stroke']:.2f})" if e.get("stroke") is not None else "")
+                     + f", {', '.join(e['topics'])}; measured up to "
+                     + (f"the next event at {end:.4f} s" if end is not None else "the end of the record"))
+        lines += dof_table(e["dofs"])
+    if "dofs" in r and not r.get("events"):
+        lines.append("")
+        lines += dof_table(r["dofs"])
         lines.append(("(deviations from the baseline flight " + r["baseline"]["bag"] + "; "
                       if r.get("baseline") else "(deviations from the pre-perturbation value; ")
                      + ("one-stroke moving mean" if any(m.get("cycle_averaged") for m in r["dofs"].values())
@@ -196,10 +235,10 @@ def format_analysis(r: dict) -> str:
     lines.append("")
     if "power" in r:
         pw = r["power"]
-        lines.append(f"aerodynamic power: mean {format_value(pw['mean_w'] and pw['mean_w'] * 1e3, '{:.4g}')} mW over "
+        lines.append(f"aerodynamic power: mean {format_value(_scaled(pw['mean_w'], 1e3), '{:.4g}')} mW over "
                      f"{pw['strokes']} strokes (before the perturbation "
-                     f"{format_value(pw.get('mean_w_before_perturbation') and pw['mean_w_before_perturbation'] * 1e3, '{:.4g}')}"
-                     f" mW; max {format_value(pw['max_w'] and pw['max_w'] * 1e3, '{:.4g}')} mW)"
+                     f"{format_value(_scaled(pw.get('mean_w_before_perturbation'), 1e3), '{:.4g}')}"
+                     f" mW; max {format_value(_scaled(pw['max_w'], 1e3), '{:.4g}')} mW)"
                      + (f"; positive actuator power {pw['mean_actuator_positive_w'] * 1e3:.4g} mW"
                         if pw.get("mean_actuator_positive_w") is not None else ""))
     if "saturation" in r:
@@ -272,11 +311,11 @@ def cmd_compare(args) -> int:
 
 
 def format_compare(c: dict) -> str:
-    """Human side-by-side table of :func:`compare_reports` output."""
+    """Human side-by-side table of :func:`compare_reports` output (aligned columns, ``-`` for a missing value)."""
     la, lb = c["labels"]
     lines = [f"A = {la}: {c['a']['bag']}", f"B = {lb}: {c['b']['bag']}", ""]
-    w = 14
-    lines.append(f"{'dof':<6}{'metric':<27}{'A':>{w}}{'B':>{w}}{'B - A':>{w}}")
+    fixed = {"peak": "{:+.4g}", "overshoot": "{:.1f}", "t_restore_s": "{:.2f}"}
+    rows = []
     for dof, d in c["dofs"].items():
         k, u = DOF_DISPLAY[dof]
         for key, scale, unit in (("peak", k, u), ("t_peak_strokes", 1, "T"), ("t_restore_strokes", 1, "T"),
@@ -284,19 +323,23 @@ def format_compare(c: dict) -> str:
                                  ("time_constant_strokes", 1, "T")):
             if key not in d:
                 continue
-            v = d[key]
-            def f(x):
-                return format_value(x if x is None else x * scale, "{:+.4g}" if key == "peak" else "{:.4g}")
-            lines.append(f"{dof:<6}{key + ' [' + unit + ']':<27}{f(v['a']):>{w}}{f(v['b']):>{w}}"
-                         f"{format_value(v['diff'] if v['diff'] is None else v['diff'] * scale, '{:+.3g}'):>{w}}")
-    lines.append("")
+            v = dict(d[key])
+            still = d.get("deviated", {})
+            for side in ("a", "b"):
+                if still.get(side) is False:          # that run never moved in this DoF: nothing to measure
+                    v[side] = v["diff"] = None
+            fmt = fixed.get(key, "{:.1f}")
+            rows.append([dof, f"{key} [{unit}]", format_value(_scaled(v["a"], scale), fmt),
+                         format_value(_scaled(v["b"], scale), fmt),
+                         format_value(_scaled(v["diff"], scale), "{:+" + fmt.lstrip("{:+"))])
     for key, scale, unit in (("power", 1e3, "mW"), ("saturation_fraction", 100, "%"), ("timeouts", 1, ""),
                              ("rejected", 1, ""), ("strokes", 1, "")):
         v = c[key]["mean_w"] if key == "power" else c[key]
-        def g(x):
-            return format_value(x if x is None else x * scale, "{:.4g}")
-        lines.append(f"{'':<6}{key + (' [' + unit + ']' if unit else ''):<27}{g(v['a']):>{w}}{g(v['b']):>{w}}"
-                     f"{format_value(v['diff'] if v['diff'] is None else v['diff'] * scale, '{:+.3g}'):>{w}}")
+        fmt = "{:.4g}" if key in ("power", "saturation_fraction") else "{:.0f}"
+        rows.append(["", key + (f" [{unit}]" if unit else ""), format_value(_scaled(v["a"], scale), fmt),
+                     format_value(_scaled(v["b"], scale), fmt),
+                     format_value(_scaled(v["diff"], scale), "{:+" + fmt.lstrip("{:+"))])
+    lines += table([["dof", "metric", "A", "B", "B - A"]], rows, left=2)
     if c.get("plot"):
         lines.append(f"\nfigure: {c['plot']}")
     return "\n".join(lines)

@@ -448,7 +448,7 @@ def _load_one(path: str | Path) -> ModalInputs:
         return from_mapping(ModalInputs, data, source=str(path))
     except ConfigError as exc:
         if exc.source == "":
-            raise ConfigError(str(path), exc.key, str(exc).split(": ", 2)[-1]) from None
+            raise ConfigError(str(path), exc.key, exc.message) from None
         raise
 
 

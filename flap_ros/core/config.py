@@ -39,7 +39,10 @@ class ConfigError(ValueError):
     def __init__(self, source: str, key: str, message: str):
         self.source = str(source)
         self.key = key
-        super().__init__(f"{self.source}: {key or '<root>'}: {message}")
+        self.message = message
+        # a problem of the whole document (no key) names the file alone: "FILE: expected a mapping, got list"
+        where = self.source or "configuration"
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
 
 
 def finite_number(name: str, value: Any, error: type[Exception] = ValueError) -> float:

@@ -373,7 +373,7 @@ def load_controller_gains(path: str | Path | None = None) -> ControllerGains:
         return gains_from_mapping(data, source=str(path))
     except ConfigError as exc:
         if exc.source == "":
-            raise ConfigError(str(path), exc.key, str(exc).split(": ", 2)[-1]) from None
+            raise ConfigError(str(path), exc.key, exc.message) from None
         raise
 
 

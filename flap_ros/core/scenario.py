@@ -254,7 +254,7 @@ def _load_event(raw: Any, key: str):
         return from_mapping(EVENT_KINDS[kind], body, source="", prefix=key)
     except ConfigError as exc:
         if exc.key == "":        # cross-field checks raised without a key
-            raise ConfigError("", key, str(exc).split(": ", 2)[-1]) from None
+            raise ConfigError("", key, exc.message) from None
         raise
 
 
@@ -440,7 +440,7 @@ def load_scenario(name_or_path: str | Path, period_s: float | None = None) -> Sc
         sc = from_mapping(Scenario, data, source=str(path))
     except ConfigError as exc:
         if exc.source == "":
-            raise ConfigError(str(path), exc.key, str(exc).split(": ", 2)[-1]) from None
+            raise ConfigError(str(path), exc.key, exc.message) from None
         raise
     object.__setattr__(sc, "file", str(path))
     sc.timeline(BUMBLEBEE_PERIOD_S if period_s is None else period_s)

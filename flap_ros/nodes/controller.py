@@ -4,7 +4,8 @@
 
 Subscribes to ``flap/haltere`` and ``flap/vision``; when both readings stamped ``n T`` are in
 (:class:`flap_ros.core.lockstep.StrokePairer`), publishes
-the command for stroke n on ``flap/wing_command`` stamped ``n T`` (``msg_docs/wing_command.md``). The
+the command for stroke n on ``flap/wing_command`` stamped ``n T`` (``msg_docs/wing_command.md``), then the
+law's command before the limits on ``flap/wing_command/unlimited`` (``msg_docs/wing_command_unlimited.md``). The
 core is :class:`flap_ros.core.closed_loop.LoopController` around
 :class:`flap_ros.core.controller.HierarchicalPD` (direct loop on z, roll, pitch, yaw; indirect loop on
 x, y through desired pitch and roll; limits of section 5.3.3; gains from
@@ -52,6 +53,9 @@ class ControllerNode(Node):
         self.core = LoopController(gains, insect, sc.controller.enabled)
         self.T = self.core.period_s
         self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
+        self.pub_unlimited = self.create_publisher(JointState, TOPICS["wing_command_unlimited"],
+                                                   QOS["wing_command_unlimited"])
+        self.m_unlimited = JointState()
         self.m_cmd = JointState()
         self.pairer = StrokePairer(self.T, ("haltere", "vision"))
         self.diag = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.pairer.last_stroke,
@@ -85,6 +89,8 @@ class ControllerNode(Node):
         first = self.core.q_WB0 is None
         out = self.core.on_reading(n, cv.wire_from_msgs(imu, vision))
         self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
+        self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
+                                                                  out.command_unlimited))
         if first and t_ns != 0:
             self.diag(t_ns, "config", "warn", f"reference attitude and position taken from the reading at "
                       f"{t_ns / 1e9:.6g} s, not t = 0 (the controller started late)")

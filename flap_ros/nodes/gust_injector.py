@@ -10,6 +10,12 @@ midpoints), wrench pulses, plus whatever anyone publishes on ``flap/inject/*`` (
 with a logged reason and a ``perturbation`` diagnostic otherwise). The core is
 :class:`flap_ros.core.perturbation_player.PerturbationPlayer`.
 
+Every request the injector receives gets a verdict on ``flap/diagnostics`` (``perturbation``: accepted, or
+rejected with the reason), each carrying the running totals ``requests``, ``accepted``, ``rejected`` and
+``dropped``. Its subscriptions keep the last :data:`BURST_DEPTH` requests (a burst waits in the reader instead
+of overwriting itself); a request the middleware still lost (beyond that, or a sender's own keep-last queue
+overrun) is reported by the DDS message-lost event as a ``perturbation`` warning with the count dropped.
+
 Parameters
 ----------
 scenario : str (``hover``)        the timeline
@@ -31,7 +37,13 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES  # noqa: E402
 from flap_ros.core.lockstep import ns_to_s, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, reliable  # noqa: E402
+from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
+
+
+#: the injector's queue of injected requests: a burst this long waits in its reader (beyond it, the oldest are
+#: dropped and counted by the message-lost event)
+BURST_DEPTH = 10000
 
 
 class GustInjectorNode(Node):
@@ -63,11 +75,12 @@ class GustInjectorNode(Node):
         self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"])
         self.diag = Diagnostics(self, "gust_injector")
         self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"])
-        self.create_subscription(TwistStamped, TOPICS["inject_velocity_kick"], self.on_inject_kick,
-                                 QOS["inject_velocity_kick"])
-        self.create_subscription(Vector3Stamped, TOPICS["inject_wind"], self.on_inject_wind, QOS["inject_wind"])
-        self.create_subscription(WrenchStamped, TOPICS["inject_wrench"], self.on_inject_wrench, QOS["inject_wrench"])
-        self.rejected = 0
+        self.totals = {"requests": 0, "accepted": 0, "rejected": 0, "dropped": 0}
+        for key, cls, cb in (("inject_velocity_kick", TwistStamped, self.on_inject_kick),
+                             ("inject_wind", Vector3Stamped, self.on_inject_wind),
+                             ("inject_wrench", WrenchStamped, self.on_inject_wrench)):
+            self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH),
+                                     event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost(key)))
 
     # ------------------------------------------------------------------ the timeline
     def on_clock(self, msg: Clock) -> None:
@@ -86,12 +99,25 @@ class GustInjectorNode(Node):
         self.pub_horizon.publish(cv.clock_msg(h))
 
     # ------------------------------------------------------------------ injected requests
+    def _lost(self, key: str):
+        def on_lost(status) -> None:
+            n = int(status.total_count_change)
+            self.totals["dropped"] += n
+            now = self.player.horizon_ns
+            self.diag(now, "perturbation", "warn", f"dropped {n} request(s) on {TOPICS[key]} before they reached "
+                      f"the injector (the middleware lost them)", topic=TOPICS[key], dropped=n, **self._counts())
+        return on_lost
+
+    def _counts(self) -> dict:
+        return {f"{k}_total" if k != "requests" else k: v for k, v in self.totals.items()}
+
     def _result(self, topic: str, t_ns: int, reason: str | None) -> None:
         now = self.player.horizon_ns
+        self.totals["requests"] += 1
+        self.totals["rejected" if reason is not None else "accepted"] += 1
         at = {"stroke": int(round(now / 1e9 / self.T)), "t_s": repr(ns_to_s(now)), "topic": topic,
-              "stamp_s": repr(ns_to_s(t_ns))}
+              "stamp_s": repr(ns_to_s(t_ns)), **self._counts()}
         if reason is not None:
-            self.rejected += 1
             self.diag(now, "perturbation", "warn", f"rejected perturbation on {topic}: {reason}", **at, reason=reason)
         else:
             eff = max(t_ns, now)
@@ -100,15 +126,19 @@ class GustInjectorNode(Node):
 
     def on_inject_kick(self, msg: TwistStamped) -> None:
         t_ns, frame, lin, ang = cv.twist_from_msg(msg)
-        self._result(TOPICS["inject_velocity_kick"], t_ns, self.player.inject_kick(ns_to_s(t_ns), lin, ang, frame))
+        bad = cv.stamp_problem(msg.header.stamp)
+        self._result(TOPICS["inject_velocity_kick"], t_ns,
+                     bad or self.player.inject_kick(ns_to_s(t_ns), lin, ang, frame))
 
     def on_inject_wind(self, msg: Vector3Stamped) -> None:
         t_ns, frame, v = cv.vector3_from_msg(msg)
-        self._result(TOPICS["inject_wind"], t_ns, self.player.inject_wind(ns_to_s(t_ns), v, frame))
+        bad = cv.stamp_problem(msg.header.stamp)
+        self._result(TOPICS["inject_wind"], t_ns, bad or self.player.inject_wind(ns_to_s(t_ns), v, frame))
 
     def on_inject_wrench(self, msg: WrenchStamped) -> None:
         t_ns, frame, f, m = cv.wrench_from_msg(msg)
-        self._result(TOPICS["inject_wrench"], t_ns, self.player.inject_wrench(ns_to_s(t_ns), f, m, frame))
+        bad = cv.stamp_problem(msg.header.stamp)
+        self._result(TOPICS["inject_wrench"], t_ns, bad or self.player.inject_wrench(ns_to_s(t_ns), f, m, frame))
 
 
 def main(args=None) -> int:

@@ -34,6 +34,7 @@ max_position_deviation_m : float (1.0), max_attitude_deviation_rad : float (2.0)
 """
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -144,13 +145,23 @@ class PhysicsNode(Node):
                       f"integrated; applied from {ns_to_s(self.now_ns()):.6g} s",
                       topic=topic, stamp_s=repr(ns_to_s(t_ns)), applied_at_s=repr(ns_to_s(self.now_ns())))
 
+    def _bad_stamp(self, topic: str, msg) -> bool:
+        bad = cv.stamp_problem(msg.header.stamp)
+        if bad is not None:
+            self._perturbation(topic, cv.stamp_ns(msg), (bad, False))
+        return bad is not None
+
     def on_kick(self, msg: TwistStamped) -> None:
         t_ns, frame, lin, ang = cv.twist_from_msg(msg)
+        if self._bad_stamp(TOPICS["perturbation_velocity_kick"], msg):
+            return
         self._perturbation(TOPICS["perturbation_velocity_kick"], t_ns,
                            self.stepper.add_kick(ns_to_s(t_ns), lin, ang, frame))
 
     def on_wind(self, msg: Vector3Stamped) -> None:
         t_ns, frame, v = cv.vector3_from_msg(msg)
+        if self._bad_stamp(TOPICS["perturbation_wind"], msg):
+            return
         if frame != cv.WORLD:
             self._perturbation(TOPICS["perturbation_wind"], t_ns, (f"wind: frame_id must be 'world', got {frame!r}", False))
             return
@@ -158,6 +169,8 @@ class PhysicsNode(Node):
 
     def on_wrench(self, msg: WrenchStamped) -> None:
         t_ns, frame, f, m = cv.wrench_from_msg(msg)
+        if self._bad_stamp(TOPICS["perturbation_wrench"], msg):
+            return
         if frame != cv.BODY:
             self._perturbation(TOPICS["perturbation_wrench"], t_ns, (f"wrench: frame_id must be 'body', got {frame!r}", False))
             return
@@ -229,7 +242,7 @@ class PhysicsNode(Node):
                   strokes=sp.stroke, wall_s=repr(wall), real_time_factor=repr(sim / wall if wall > 0 else math.inf),
                   timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
                   wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),
-                  wall_publish_s=repr(self.wall_publish))
+                  wall_publish_s=repr(self.wall_publish), published=json.dumps(self.out.published()))
         wait_all_acked(self.out.reliable() + [self.diag.pub])
         return self.exit_code
 

@@ -5,12 +5,18 @@
 Raw subscriptions (no deserialisation, :class:`flap_ros.ros.raw_recorder.RawTopicRecorder`) write into
 a crash-safe :class:`flap_ros.ros.bag_writer.BagWriter` (small chunks flushed as it goes,
 ``metadata.yaml`` rewritten while recording: a SIGKILL loses at most the last unflushed chunk). The
-bag closes on SIGINT/SIGTERM, or by itself ``finish_grace_s`` (wall time) after the physics' ``run``
-diagnostic says the scenario finished or stopped (``stop_on_finish``). On exit one JSON line goes to
+bag closes on SIGINT/SIGTERM, or by itself once the physics' ``run`` diagnostic said the scenario finished or
+stopped (``stop_on_finish``) and no message arrived for ``finish_grace_s`` (wall time). On exit one JSON line goes to
 stdout: ``{"bag": ..., "messages": {topic: count}, "wall_s": ...}``.
 
 The bag's ``custom_data`` carries ``flap_ros.scenario``, ``flap_ros.seed``, ``flap_ros.stroke_period_s``
-(read by :mod:`flap_ros.bags.metrics`).
+(read by :mod:`flap_ros.bags.metrics`), and at the close ``flap_ros.received_counts`` (JSON ``{topic: messages
+received}``) and ``flap_ros.published_counts`` (the physics' own counts, from its final ``run`` diagnostic), which
+:mod:`flap_ros.bags.completeness` checks against the bag and the stroke grid.
+
+Nothing is dropped on the recorder's side: its subscriptions to the reliable topics are keep-all (a recorder
+behind the run holds the backlog in its readers), and after the physics' final diagnostic it closes only once
+no message arrived for ``finish_grace_s``.
 
 Parameters
 ----------
@@ -19,6 +25,8 @@ scenario : str (``hover``), seed : int (-1), insect : str ('')   for custom_data
 stop_on_finish : bool (true)
 finish_grace_s : float (1.0)
 chunk_size_bytes : int (32768)
+write_delay_s : float (0.0)   fault injection: sleep this long (wall time) after each message written, a
+                              recorder made slow on purpose (the overrun test)
 """
 from __future__ import annotations
 
@@ -33,8 +41,8 @@ from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from flap_ros.ros.bag_writer import BagWriter  # noqa: E402
-from flap_ros.ros.node_common import (QOS, TOPIC_TYPES, TOPICS, best_effort, load_node_inputs,  # noqa: E402
-                                      spin)
+from flap_ros.ros.node_common import (QOS, TOPIC_TYPES, TOPICS, best_effort, keep_all_like,  # noqa: E402
+                                      load_node_inputs, spin)
 from flap_ros.ros.raw_recorder import RawTopicRecorder  # noqa: E402
 
 
@@ -51,6 +59,7 @@ class RecorderNode(Node):
         self.declare_parameter("stop_on_finish", True)
         self.declare_parameter("finish_grace_s", 1.0)
         self.declare_parameter("chunk_size_bytes", 32 * 1024)
+        self.declare_parameter("write_delay_s", 0.0)
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         sc, insect = load_node_inputs(g("scenario"), g("insect"), seed)
@@ -62,10 +71,14 @@ class RecorderNode(Node):
         self.writer.open()
         import os
         events = os.environ.get("FLAP_ROS_EXECUTOR", "events") != "single"
-        self.rec = RawTopicRecorder(self, self.writer, log_clock="node", message_info=not events)
+        delay = float(g("write_delay_s"))
+        self.last_message = time.monotonic()
+        self.rec = RawTopicRecorder(self, self.writer, log_clock="node", message_info=not events,
+                                    on_message=self._slow(delay))
         for key, topic in TOPICS.items():
             # /clock is best effort: take it with a deep queue (compatible) so a burst is not dropped
-            sub_qos = best_effort(1000) if key == "clock" else QOS[key]
+            # the others: reliable keep-all, so a recorder behind the run never drops from its own queue
+            sub_qos = best_effort(1000) if key == "clock" else keep_all_like(QOS[key])
             self.rec.add(topic, TOPIC_TYPES[key], qos=sub_qos, offered_fallback=QOS[key])
         self.stop_on_finish = bool(g("stop_on_finish"))
         self.grace_s = float(g("finish_grace_s"))
@@ -75,22 +88,40 @@ class RecorderNode(Node):
         self._timer = None
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
 
+    def _slow(self, delay_s: float):
+        def on_message(_topic: str) -> None:
+            if delay_s > 0:
+                time.sleep(delay_s)
+            self.last_message = time.monotonic()
+        return on_message
+
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
-        if not self.stop_on_finish or self._timer is not None:
+        if self._timer is not None:
             return
         for st in msg.status:
             if st.name.endswith("/physics/run") and st.message != "started":
-                self.get_logger().info(f"physics: {st.message}; closing the bag in {self.grace_s:g} s")
+                published = next((kv.value for kv in st.values if kv.key == "published"), None)
+                if published:
+                    self.writer.custom_data["flap_ros.published_counts"] = published
+                if not self.stop_on_finish:
+                    return
+                self.get_logger().info(f"physics: {st.message}; closing the bag {self.grace_s:g} s after its last "
+                                       f"message")
                 # wall-clock one-shot after the end of the loop (sim time stands still by then)
                 self._timer = self.create_timer(self.grace_s, self._finish, clock=self._wall)
 
     def _finish(self) -> None:
+        # drain: a recorder behind the run (busy, slow disk) still holds messages in its readers; close
+        # only after ``finish_grace_s`` without any message
+        if time.monotonic() - self.last_message < self.grace_s:
+            return
         self.finished = True
         self._timer.cancel()
 
     def close(self) -> dict:
         """Close the bag (idempotent) and return the summary."""
         self.rec.destroy()
+        self.writer.custom_data["flap_ros.received_counts"] = json.dumps(self.rec.received)
         self.writer.close()
         return {"bag": str(self.writer.path), "messages": dict(self.rec.received),
                 "wall_s": round(time.monotonic() - self.t0, 3), "finished": self.finished}

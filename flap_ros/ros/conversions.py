@@ -25,7 +25,7 @@ __all__ = [
     "WORLD", "BODY", "WING_JOINT_NAMES", "COMMAND_NAMES", "set_time", "time_ns", "stamp_ns", "clock_msg",
     "fill_state", "state_from_odometry", "state_from_cdr", "CdrTemplate", "state_template",
     "wing_joints_template", "wrench_template", "fill_wing_joints", "fill_wrench", "wrench_from_msg", "fill_stroke_power",
-    "fill_wing_command", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "fill_twist",
+    "fill_wing_command", "fill_wing_command_unlimited", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "fill_twist",
     "twist_from_msg", "fill_vector3", "vector3_from_msg", "diagnostic_array", "diagnostic_from_msg",
 ]
 
@@ -46,6 +46,16 @@ def set_time(t: Time, t_ns: int) -> Time:
 def time_ns(t: Time) -> int:
     """builtin_interfaces/Time -> integer ns."""
     return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def stamp_problem(t: Time) -> str | None:
+    """Why a builtin_interfaces/Time is not a valid stamp (None if it is): ``nanosec`` must be below 1e9 (a
+    non-normalised stamp such as ``{sec: 1, nanosec: 4e9}`` would silently mean 5 s)."""
+    if int(t.nanosec) >= 1_000_000_000:
+        return f"header.stamp.nanosec = {int(t.nanosec)} is not normalised (must be < 1000000000)"
+    if int(t.sec) < 0:
+        return f"header.stamp.sec = {int(t.sec)} is negative"
+    return None
 
 
 def stamp_ns(msg) -> int:
@@ -271,15 +281,24 @@ def wrench_template(frame: str = BODY) -> CdrTemplate:
 
 # ----------------------------------------------------------------------------- command
 def fill_wing_command(msg: JointState, t_ns: int, applied, unlimited) -> JointState:
-    """/flap/wing_command: position = applied, velocity = unlimited, effort = 1.0 where they differ."""
+    """/flap/wing_command: position = applied, velocity empty (it is no rate), effort = 1.0 where the limits
+    changed the command (``msg_docs/wing_command.md``)."""
     set_time(msg.header.stamp, t_ns)
     msg.header.frame_id = ""
     msg.name = list(COMMAND_NAMES)
     a = np.asarray(applied, float)
     u = np.asarray(unlimited, float)
     msg.position = a.tolist()
-    msg.velocity = u.tolist()
+    msg.velocity = []
     msg.effort = [1.0 if ai != ui else 0.0 for ai, ui in zip(a.tolist(), u.tolist())]
+    return msg
+
+
+def fill_wing_command_unlimited(msg: JointState, t_ns: int, applied, unlimited) -> JointState:
+    """/flap/wing_command/unlimited: position = the control law's command before the limits, effort as on
+    /flap/wing_command (``msg_docs/wing_command_unlimited.md``)."""
+    fill_wing_command(msg, t_ns, applied, unlimited)
+    msg.position = np.asarray(unlimited, float).tolist()
     return msg
 
 

@@ -23,7 +23,7 @@ from flap_ros.core.exit_codes import EXIT_USAGE
 from flap_ros.core.topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
-__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort",
+__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
            "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier",
            "wait_for_graph", "Diagnostics", "wait_all_acked"]
 
@@ -40,13 +40,20 @@ def latched(depth: int) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
 
 
+def keep_all_like(profile: QoSProfile) -> QoSProfile:
+    """``profile`` with KEEP_ALL history: a reader that must not drop a sample while its process is busy
+    (the recorder; the reader's queue grows instead)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=max(1, int(profile.depth)), reliability=profile.reliability,
+                      durability=profile.durability)
+
+
 def best_effort(depth: int) -> QoSProfile:
     """Best effort, volatile, keep-last ``depth`` (a subscriber that must not drop a burst of /clock)."""
     return QoSProfile(depth=int(depth), reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 
 
-_DEPTH = {"state": 1000, "wing_joints": 1000, "aero_wrench": 1000, "stroke_power": 100, "wing_command": 100,
+_DEPTH = {"state": 1000, "wing_joints": 1000, "aero_wrench": 1000, "stroke_power": 100, "wing_command": 100, "wing_command_unlimited": 100,
           "haltere": 1000, "vision": 1000, "inject_velocity_kick": 100, "inject_wind": 100, "inject_wrench": 100,
           "perturbation_velocity_kick": 1000, "perturbation_wind": 1000, "perturbation_wrench": 1000,
           "perturbation_horizon": 100, "applied_velocity_kick": 100, "applied_wind": 1000, "applied_wrench": 100}

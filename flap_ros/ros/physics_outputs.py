@@ -35,21 +35,32 @@ class PhysicsOutputs:
         self.enc_joints = cv.wing_joints_template()
         self.enc_wrench = cv.wrench_template()
         self.m_power = Vector3Stamped()
+        #: messages published per contract topic (the ``published`` value of the final ``run`` diagnostic)
+        self.count = {k: 0 for k in self.pub}
+        self._names = {k: node.resolve_topic_name(TOPICS[k]) for k in self.pub}
+
+    def published(self) -> dict:
+        """``{full topic name: messages published}`` (``/clock`` is best effort and left out)."""
+        return {self._names[k]: n for k, n in self.count.items() if k != "clock"}
+
+    def _pub(self, key: str, msg) -> None:
+        self.pub[key].publish(msg)
+        self.count[key] += 1
 
     def reliable(self) -> list:
         """The publishers whose messages must be acknowledged before the process exits (all but /clock)."""
         return [p for k, p in self.pub.items() if k != "clock"]
 
     def clock(self, t_ns: int) -> None:
-        self.pub["clock"].publish(cv.clock_msg(t_ns, self.m_clock))
+        self._pub("clock", cv.clock_msg(t_ns, self.m_clock))
 
     def start(self, x0, tau0, aero0) -> None:
         """t = 0: /clock 0, the initial sample (so a lone physics node is seen to publish), no wind or wrench."""
         self.clock(0)
         self.samples(-1, [0.0], np.asarray(x0)[None, :], np.asarray(tau0)[None, :], np.asarray(aero0)[None, :],
                      stamps=[0])
-        self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), 0, cv.WORLD, np.zeros(3)))
-        self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), 0, np.zeros(6)))
+        self._pub("applied_wind", cv.fill_vector3(Vector3Stamped(), 0, cv.WORLD, np.zeros(3)))
+        self._pub("applied_wrench", cv.fill_wrench(WrenchStamped(), 0, np.zeros(6)))
 
     def samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux")) -> None:
         """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples."""
@@ -60,6 +71,7 @@ class PhysicsOutputs:
             ps, enc = self.pub["state"], self.enc_state.encode
             for t_ns, row in zip(st, x[:, SL.body].tolist()):
                 ps.publish(enc(t_ns, row))
+            self.count["state"] += len(st)
         if "aux" in what:
             pj, pw = self.pub["wing_joints"], self.pub["aero_wrench"]
             ej, ew = self.enc_joints.encode, self.enc_wrench.encode
@@ -67,6 +79,8 @@ class PhysicsOutputs:
             for t_ns, jr, wr in zip(st, rows, np.asarray(aero, float).tolist()):
                 pj.publish(ej(t_ns, jr))
                 pw.publish(ew(t_ns, wr))
+            self.count["wing_joints"] += len(st)
+            self.count["aero_wrench"] += len(st)
 
     def stroke(self, n: int, res) -> None:
         """Everything of stroke ``n`` (a :class:`~flap_ros.core.physics_stepper.StrokeResult`), in the order of
@@ -74,12 +88,12 @@ class PhysicsOutputs:
         self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("state",))
         self.clock(stroke_stamp_ns(n + 1, self.T))
         self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",))
-        self.pub["stroke_power"].publish(cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
+        self._pub("stroke_power", cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
                                                               res.power_aero_mean_W, res.power_positive_mean_W))
         for k in res.kicks:
-            self.pub["applied_velocity_kick"].publish(cv.fill_twist(TwistStamped(), s_to_ns(k.t_s), cv.BODY,
+            self._pub("applied_velocity_kick", cv.fill_twist(TwistStamped(), s_to_ns(k.t_s), cv.BODY,
                                                                     k.delta_v_B_m_s, k.delta_w_B_rad_s))
         for t, v in res.wind_changes:
-            self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), s_to_ns(t), cv.WORLD, v))
+            self._pub("applied_wind", cv.fill_vector3(Vector3Stamped(), s_to_ns(t), cv.WORLD, v))
         for t, w in res.wrench_changes:
-            self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), s_to_ns(t), w))
+            self._pub("applied_wrench", cv.fill_wrench(WrenchStamped(), s_to_ns(t), w))

@@ -102,6 +102,14 @@ def summarize_bag(bag_path: Path, scenario=None) -> dict:
             out["dofs_error"] = f"{type(exc).__name__}: {exc}"
         out["messages"] = {t: i.message_count for t, i in sorted(bag.topics.items())}
         out["recovery"] = None if bag.recovery.complete else bag.recovery.as_dict()
+        from flap_ros.bags.completeness import recording_check
+
+        T = bm.stroke_period(bag)["period_s"]
+        out["recording"] = recording_check(bag, T, bm.TOPICS,
+                                           runs=[d for d in diags if d["name"].endswith("/physics/run")],
+                                           custom=bm.custom_data(bag))
+        ev = bm.diagnostic_events(bag, period_s=T) if diags else {"accepted": [], "run": []}
+        out["unapplied"] = bm.unapplied_perturbations(ev["accepted"], ev["run"], T)
     return out
 
 
@@ -279,6 +287,8 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
         report["rejected_events"] = [{"t_s": d["t_s"], "message": d["message"]} for d in s["rejected"][:20]]
         report["messages"] = s["messages"]
         report["bag_recovery"] = s["recovery"]
+        report["recording"] = s["recording"]
+        report["unapplied_perturbations"] = s["unapplied"]
         if s["started"] is not None and report.get("sim_wall_s") is not None:
             report["startup_s"] = None   # filled below from the process start times
         if s["divergence"] is not None:
@@ -306,6 +316,19 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
         if not keep_going or "recorder" in exited:
             reason = "; ".join(msgs)
             exit_code = exit_code or EXIT_FAILED
+    if report.get("recording"):
+        from flap_ros.bags.completeness import describe_gaps
+
+        # a topic whose publisher exited during the run was not published: no recording gap (said above)
+        from flap_ros.core.topics import NODE_TOPICS, absolute
+
+        for g in report["recording"]["gaps"]:
+            by = [n for n in exited if any(absolute(k) == g["topic"] for k in NODE_TOPICS.get(n, {}).get("pub", []))]
+            if by:
+                g["explained"] = f"{by[0]} exited during the run"
+        report.setdefault("notes", []).extend(describe_gaps(report["recording"]))
+    for u in report.get("unapplied_perturbations") or []:
+        report.setdefault("notes", []).append(u["message"])
     if report.get("bag_recovery"):
         report.setdefault("notes", []).append(
             f"the recorder did not close its bag: `flap-ros repair {bag_path}` writes what it holds as a closed bag "

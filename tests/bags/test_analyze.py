@@ -405,6 +405,17 @@ def test_analyze_against_a_baseline_bag(flight, tmp_path, capsys):
     i = int(np.argmax(np.abs(d)))
     assert r["dofs"]["x"]["peak"] == pytest.approx(d[i], rel=0.03)
     assert r["dofs"]["pitch"]["value_before"] == pytest.approx(0.0, abs=1e-9)    # hover pitch cancels
+    # the figure's curves are what the table measures: the deviation from the baseline, not the raw pose
+    from flap_ros.bags.metrics import analyze_bag, cycle_average
+
+    a = analyze_bag(flight.path, baseline=slow.path)
+    s = a.series
+    assert s["baseline"] == str(slow.path)
+    after = s["t_s"] >= a.report["perturbation"]["t_s"]
+    for dof in ("x", "pitch"):
+        drawn = cycle_average(s["t_s"], s["values"][dof], T_S) - a.report["dofs"][dof]["value_before"]
+        assert np.nanmax(np.abs(drawn[after])) == pytest.approx(abs(a.report["dofs"][dof]["peak"]), rel=1e-9)
+    assert np.max(np.abs(s["values"]["pitch"])) < 0.1          # not the -45 deg hover pitch
     rc, out, err = run_cli(capsys, "analyze", str(flight.path), "--baseline", str(tmp_path / "nope"))
     assert rc != 0 and "--baseline" in err and "nope" in err
     rc, out, err = run_cli(capsys, "analyze", str(flight.path), "--baseline", str(flight.path))
