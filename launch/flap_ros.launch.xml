@@ -50,6 +50,6 @@
     <param name="strokes" value="$(var strokes)"/>
     <param name="samples_per_stroke" value="$(var samples_per_stroke)"/>
     <param name="command_timeout_s" value="$(var command_timeout_s)"/>
-    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:2;flap/wing_joints:1:1;flap/aero_wrench:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:1;flap/applied/wind:1:1;flap/applied/wrench:1:1;flap/diagnostics:4:2"/>
+    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:2;flap/wing_joints:1:1;flap/aero_wrench:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/wing_command/unlimited:1:1;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:1;flap/applied/wind:1:1;flap/applied/wrench:1:1;flap/diagnostics:4:2"/>
   </node>
 </launch>

@@ -26,6 +26,7 @@ from pathlib import Path
 from flap_ros.bags.compare import compare_reports
 from flap_ros.bags.export import write_csv
 from flap_ros.bags.plots import DOF_DISPLAY, format_value, plot_analysis, plot_compare
+from flap_ros.cli.output import recording_line, table
 from flap_ros.core.exit_codes import EXIT_FAILED
 
 #: ``--plot`` without a file name: a name made from the bag (:func:`_plot_path`)
@@ -173,18 +174,6 @@ def _scaled(v, k: float):
     return None if v is None else v * k
 
 
-def table(header: list[list[str]], rows: list[list[str]], left: int = 1) -> list[str]:
-    """Rows of text cells as aligned columns: each column as wide as its widest cell, two spaces between
-    columns (cells never run together), the first ``left`` columns left-aligned, the others right-aligned."""
-    cols = max(len(r) for r in header + rows)
-    width = [max(len(r[j]) for r in header + rows if j < len(r)) for j in range(cols)]
-    out = []
-    for r in header + rows:
-        cells = [(c.ljust(width[j]) if j < left else c.rjust(width[j])) for j, c in enumerate(r)]
-        out.append("  ".join(cells).rstrip())
-    return out
-
-
 def dof_table(dofs: dict) -> list[str]:
     """The per-DoF table. A DoF whose deviation is below the resolution (it never moved) prints ``-`` in every
     column but its value before; a missing value prints ``-``."""
@@ -268,6 +257,7 @@ def format_analysis(r: dict) -> str:
         lines.append(f"omitted {key}: {why}")
     for n in r.get("notes", []):
         lines.append(f"note: {n}")
+    lines.append(recording_line(r.get("recording")))
     if r.get("recovery"):
         lines.append(f"RECOVERED: {r['recovery']['warning']}")
     if r.get("plot"):

@@ -49,3 +49,25 @@ def fail(message: str, code: int = EXIT_USAGE) -> int:
     """Report an error on stderr and return the exit code."""
     sys.stderr.write(f"flap-ros: error: {message}\n")
     return code
+
+
+def table(header: list[list[str]], rows: list[list[str]], left: int = 1) -> list[str]:
+    """Rows of text cells as aligned columns: each column as wide as its widest cell, two spaces between
+    columns (cells never run together), the first ``left`` columns left-aligned, the others right-aligned."""
+    cols = max(len(r) for r in header + rows)
+    width = [max(len(r[j]) for r in header + rows if j < len(r)) for j in range(cols)]
+    out = []
+    for r in header + rows:
+        cells = [(c.ljust(width[j]) if j < left else c.rjust(width[j])) for j, c in enumerate(r)]
+        out.append("  ".join(cells).rstrip())
+    return out
+
+
+def recording_line(check) -> str:
+    """One line on whether the bag holds everything published (:func:`flap_ros.bags.completeness.recording_check`)."""
+    if not check or check.get("complete") is None:
+        return "recording: not checked (the bag does not say what was published)"
+    if check["complete"]:
+        n = sum(r["recorded"] for r in check["topics"].values())
+        return f"recording: complete ({n} lockstep messages, every one published is in the bag)"
+    return f"recording: INCOMPLETE, {len(check['gaps'])} topic(s) lost messages (notes below)"

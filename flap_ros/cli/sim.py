@@ -18,13 +18,14 @@ import math
 import sys
 from pathlib import Path
 
+from flap_ros.cli.output import recording_line, table
 from flap_ros.ros.sim import run_simulation
 
 
-def _fmt(v, unit="", scale=1.0, digits=3) -> str:
+def _fmt(v, unit="", scale=1.0, digits=3, fixed=False) -> str:
     if v is None:
         return "-"
-    return f"{v * scale:.{digits}g}{unit}"
+    return f"{v * scale:.{digits}{'f' if fixed else 'g'}}{unit}"
 
 
 def human(r: dict) -> str:
@@ -32,19 +33,26 @@ def human(r: dict) -> str:
     lines = [f"scenario {r['scenario']}  ({r.get('strokes_done', '?')} of {r['strokes']} strokes, seed {r['seed']})"]
     dofs = r.get("dofs") or {}
     if dofs:
-        lines.append(f"{'dof':6} {'peak':>12} {'t_peak [strokes]':>17} {'restored [strokes]':>19} {'overshoot':>10}")
+        rows = []
         for k in ("x", "y", "z", "roll", "pitch", "yaw"):
             m = dofs.get(k)
             if not m:
                 continue
             unit, scale = (" mm", 1e3) if k in ("x", "y", "z") else (" deg", 180.0 / math.pi)
+            if m.get("deviated") is False:              # never moved: nothing to measure
+                rows.append([k, "-", "-", "-", "-"])
+                continue
             tr = m.get("t_restore_strokes")
-            lines.append(f"{k:6} {_fmt(m.get('peak'), unit, scale):>12} {_fmt(m.get('t_peak_strokes')):>17} "
-                         f"{(_fmt(tr) if tr is not None else 'not restored'):>19} {_fmt(m.get('overshoot')):>10}")
+            rows.append([k, _fmt(m.get("peak"), unit, scale), _fmt(m.get("t_peak_strokes"), digits=1, fixed=True),
+                         _fmt(tr, digits=1, fixed=True) if tr is not None else "not restored",
+                         _fmt(m.get("overshoot"), " %", 100.0, digits=1, fixed=True)])
+        lines += table([["dof", "peak", "t_peak [strokes]", "restored [strokes]", "overshoot"]], rows)
     elif r.get("dofs_error"):
         lines.append(f"per-DoF metrics unavailable: {r['dofs_error']}")
     lines.append(f"real-time factor {_fmt(r.get('real_time_factor'))} (after start-up {_fmt(r.get('startup_s'), ' s')})")
     lines.append(f"lockstep timeouts {r.get('timeouts')}, rejected perturbations {r.get('rejected')}")
+    if "recording" in r:
+        lines.append(recording_line(r["recording"]))
     lines.append(f"bag {r['bag']}   (logs {r['logs']})")
     for note in r.get("notes", []):
         lines.append(f"note: {note}")
