@@ -6,8 +6,11 @@ strokes with ``S`` samples per stroke,
 - ``/flap/state``, ``/flap/wing_joints``, ``/flap/aero_wrench``: the sample at t = 0, then ``S`` samples per
   stroke ``n``, stamped in ``(n T, (n + 1) T]`` (the last one the boundary stamp);
 - ``/flap/stroke_power``: one per stroke, stamped ``n T``, ``n = 0 .. N - 1``;
-- ``/flap/haltere``, ``/flap/vision``, ``/flap/wing_command``: one per stroke boundary, stamped ``n T``,
-  ``n = 0 .. N`` (the reading at the last boundary and the command it produces are published too).
+- ``/flap/haltere``, ``/flap/vision``, ``/flap/wing_command``, ``/flap/wing_command/unlimited``: one per
+  stroke boundary, stamped ``n T``, ``n = 0 .. N`` (the reading at the last boundary and the command it
+  produces are published too).
+
+A topic the bag does not have at all (a bag of an older flap_ros, or of another tool) is not checked.
 
 ``N`` and ``S`` come from the physics' ``run`` diagnostics (``started``: ``samples_per_stroke``; the final one:
 ``strokes`` and, since the recorder counts, ``published``, the physics' own count of every message it sent).
@@ -33,7 +36,8 @@ __all__ = ["recording_check", "describe_gaps", "stroke_ranges", "GRID_TOPICS", "
 
 #: contract topic -> its grid: ``samples`` (t = 0 + S per stroke), ``strokes`` (n T, n < N), ``boundaries`` (n T, n <= N)
 GRID_TOPICS = {"state": "samples", "wing_joints": "samples", "aero_wrench": "samples", "stroke_power": "strokes",
-               "haltere": "boundaries", "vision": "boundaries", "wing_command": "boundaries"}
+               "haltere": "boundaries", "vision": "boundaries", "wing_command": "boundaries",
+               "wing_command_unlimited": "boundaries"}
 
 #: the topics the physics counts (its final ``run`` diagnostic, value ``published``)
 PHYSICS_TOPICS = ("state", "wing_joints", "aero_wrench", "stroke_power", "applied_velocity_kick", "applied_wind",
@@ -143,6 +147,8 @@ def recording_check(bag: br.Bag, period_s: float | None, topics: Mapping[str, st
     checked = 0
     for key in list(GRID_TOPICS) + [k for k in PHYSICS_TOPICS if k not in GRID_TOPICS]:
         name = tp[key]
+        if name not in bag.topics and name not in published:
+            continue          # not recorded at all (a bag of an older flap_ros or another tool): analyze names it
         rec = bag.topics[name].message_count if name in bag.topics else 0
         row: dict[str, Any] = {"recorded": rec}
         if name in published:
