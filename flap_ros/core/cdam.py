@@ -52,6 +52,17 @@ Variants (docs/model.md "Aerodynamics"):
   axis, ``dF_x = -1/2 rho c C_tan |v_n| v_x dr - rho C_tan_rot c^3 w_y^2 sgn(v_x) dr``: a
   translational drag-like term and a rotational one (the public CFD case shows a chordwise force
   toward the trailing edge peaking during the fast feathering rotation at stroke reversal).
+  Two pitching moments about the feathering axis (wing y) complete it: the rotational damping of the
+  chordwise strip and its added inertia,
+
+      dM_y,rd = -C_m_rd rho/8 |w_y| w_y (f_l^4 + f_t^4) dr
+      dM_y,am = -C_m_am pi rho/4 c^2 (c^2/32 + x_m^2) wdot_y dr,     x_m = (f_l + f_t)/2:
+
+  the first integrates the drag ``1/2 rho C (w_y x)|w_y x|`` of the point at chord coordinate x (it
+  moves normal to the wing at ``-w_y x``) times its lever ``-x`` over the chord; the second is the
+  classical added moment of inertia of a flat plate pitching about an axis ``x_m`` from its mid-chord
+  (``pi rho b^2 (b^2/8 + a^2)`` per unit span, b = c/2; e.g. Sedov, or Theodorsen's non-circulatory
+  moment). With ``C_m_rd = C_m_am = 0`` the extended variant of earlier coefficient files is unchanged.
 """
 from __future__ import annotations
 
@@ -63,6 +74,8 @@ import numpy as np
 
 WING_TERMS = ("C_T", "C_R", "C_D", "C_rd", "A_1", "A_2")
 VARIANTS = ("thesis", "extended")
+#: coefficients that act only in the ``extended`` variant
+EXTENDED_TERMS = ("cp_d0", "cp_d1", "C_tan", "C_tan_rot", "C_m_rd", "C_m_am")
 
 
 @dataclass(frozen=True)
@@ -71,7 +84,8 @@ class WingCoefficients:
 
     ``C_T, C_R, C_D, C_rd, A_1, A_2`` as in eq. 2.20; ``cp_d0, cp_d1`` (centre of pressure, fraction of
     the local chord from the edge meeting the flow) and ``C_tan`` (chordwise force) only act in the
-    ``extended`` variant, as does ``C_tan_rot`` (rotational chordwise force).
+    ``extended`` variant, as do ``C_tan_rot`` (rotational chordwise force) and ``C_m_rd, C_m_am``
+    (rotational damping and added-inertia moments about the feathering axis; module docstring).
     """
 
     C_T: float = 0.0
@@ -85,6 +99,8 @@ class WingCoefficients:
     cp_d1: float = 0.0
     C_tan: float = 0.0
     C_tan_rot: float = 0.0
+    C_m_rd: float = 0.0
+    C_m_am: float = 0.0
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -106,7 +122,7 @@ class WingCoefficients:
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         if self.variant == "thesis":
-            for k in ("cp_d0", "cp_d1", "C_tan", "C_tan_rot"):
+            for k in EXTENDED_TERMS:
                 d.pop(k)
         return d
 
@@ -222,6 +238,30 @@ def centre_of_pressure_basis(geom, kin: ElementKinematics):
     return e, s * c, s * c * at
 
 
+def feathering_moment_basis(geom, kin: ElementKinematics, rho: float) -> np.ndarray:
+    """Moments about the feathering axis per unit ``C_m_rd`` and per unit ``C_m_am``, shape (2, n) (N m).
+
+    ``[-rho/8 |w_y| w_y sum (f_l^4 + f_t^4) dr, -pi rho/4 wdot_y sum c^2 (c^2/32 + x_m^2) dr]``
+    (extended variant, module docstring).
+    """
+    k_rd, k_am = feathering_moment_factors(geom, rho)
+    w = kin.w_y[:, 0]
+    return np.stack([k_rd * np.abs(w) * w, k_am * kin.wdot_y[:, 0]])
+
+
+def feathering_moment_factors(geom, rho: float) -> tuple[float, float]:
+    """Geometric factors of the two feathering-axis moments (module docstring), both kg m^2 (N m s^2):
+    ``-rho/8 sum (f_l^4 + f_t^4) dr`` (times ``|w_y| w_y``) and ``-pi rho/4 sum c^2 (c^2/32 + x_m^2) dr``
+    (times ``wdot_y``: minus the flat plate's added moment of inertia about the axis)."""
+    c = np.asarray(geom.chord_m, float)
+    dr = np.asarray(geom.dr_m, float)
+    fl = np.asarray(geom.x_le_m, float)
+    ft = np.asarray(geom.x_te_m, float)
+    xm = 0.5 * (fl + ft)
+    return (-(rho / 8.0) * float(((fl ** 4 + ft ** 4) * dr).sum()),
+            -(np.pi * rho / 4.0) * float((c * c * (c * c / 32.0 + xm * xm) * dr).sum()))
+
+
 def chordwise_force_basis(geom, kin: ElementKinematics, rho: float) -> np.ndarray:
     """Per-element chordwise force per unit C_tan and per unit C_tan_rot, shape (2, n, N).
 
@@ -303,6 +343,9 @@ def wing_loads(geom, coeffs: WingCoefficients, v_hinge_air_W, a_hinge_W, omega_W
         e, g0, g1 = centre_of_pressure_basis(geom, kin)
         x_cp = e + coeffs.cp_d0 * g0 + coeffs.cp_d1 * g1
         M[:, 1] = -(x_cp * dF_N).sum(axis=1)
+        if coeffs.C_m_rd or coeffs.C_m_am:
+            bm = feathering_moment_basis(geom, kin, rho)
+            M[:, 1] += coeffs.C_m_rd * bm[0] + coeffs.C_m_am * bm[1]
         bx = chordwise_force_basis(geom, kin, rho)
         dF_x = coeffs.C_tan * bx[0] + coeffs.C_tan_rot * bx[1]
         F[:, 0] = dF_x.sum(axis=1)

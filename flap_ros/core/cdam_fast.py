@@ -18,13 +18,14 @@ from numba import njit
 from flap_ros.core import cdam
 
 #: layout of the coefficient vector passed to the kernel
-COEFF_LAYOUT = cdam.WING_TERMS + ("cp_d0", "cp_d1", "C_tan", "C_tan_rot", "extended")
+COEFF_LAYOUT = cdam.WING_TERMS + ("cp_d0", "cp_d1", "C_tan", "C_tan_rot", "extended", "C_m_rd", "C_m_am")
 
 
 def coefficient_vector(co: cdam.WingCoefficients) -> np.ndarray:
     """Kernel coefficient vector (see :data:`COEFF_LAYOUT`)."""
     return np.array([getattr(co, k) for k in cdam.WING_TERMS]
-                    + [co.cp_d0, co.cp_d1, co.C_tan, co.C_tan_rot, 1.0 if co.variant == "extended" else 0.0])
+                    + [co.cp_d0, co.cp_d1, co.C_tan, co.C_tan_rot, 1.0 if co.variant == "extended" else 0.0,
+                       co.C_m_rd, co.C_m_am])
 
 
 @njit(cache=True, fastmath=False)
@@ -112,6 +113,8 @@ def wing_sample_loads(r, dr, c, fl, ft, co, rho, v, a, w, wd, Fw, Mw):
     Mz = 0.0
     wy = w[1]
     wdy = wd[1]
+    g_rd = 0.0     # sum (f_l^4 + f_t^4) dr and sum c^2 (c^2/32 + x_m^2) dr (cdam.feathering_moment_factors)
+    g_am = 0.0
     for j in range(r.shape[0]):
         rj = r[j]
         cj = c[j]
@@ -136,6 +139,11 @@ def wing_sample_loads(r, dr, c, fl, ft, co, rho, v, a, w, wd, Fw, Mw):
             fX = co[8] * (-0.5 * rho * cj * drj * sp * vx) + co[9] * (-rho * cj * cj * cj * drj * wy * wy * sgn)
             Fx += fX
             Mz -= rj * fX
+            xm = 0.5 * (fl[j] + ft[j])
+            g_rd += (fl[j] ** 4 + ft[j] ** 4) * drj
+            g_am += cj * cj * (cj * cj / 32.0 + xm * xm) * drj
+    if extended:
+        My += co[11] * (-(rho / 8.0) * g_rd) * abs(wy) * wy + co[12] * (-(math.pi * rho / 4.0) * g_am) * wdy
     Fw[0] = Fx
     Fw[1] = 0.0
     Fw[2] = Fz

@@ -413,6 +413,7 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
                 myA = 0.0
                 myAr = 0.0
                 myB = 0.0
+                g_am = 0.0
                 for j in range(r.shape[0]):
                     vx = vW[0] - oW[2] * r[j]
                     vz = vW[2] + oW[0] * r[j]
@@ -421,9 +422,12 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
                     myA -= xcp * amA[wing, j]
                     myAr -= xcp * amA[wing, j] * r[j]
                     myB -= xcp * amB[wing, j]
+                    xm = 0.5 * (fl[j] + ft[j])
+                    g_am += ch[j] * ch[j] * (ch[j] * ch[j] / 32.0 + xm * xm) * dr[j]
                 AW[4, 2] = myA
                 AW[4, 3] = myAr
-                AW[4, 4] = myB
+                # the added inertia about the feathering axis (cdam: C_m_am term)
+                AW[4, 4] = myB + cow[12] * (-(math.pi * rho / 4.0) * g_am)
             # to body components: A = R6 AW R6^T, W0 = R6 [Fw; Mw]
             R6 = wk.R6
             for a in range(6):

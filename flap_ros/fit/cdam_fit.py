@@ -11,7 +11,15 @@ cases at several velocities one set is fitted per velocity and a Kriging model i
 The ``extended`` variant keeps those normal-force coefficients and adds, each by its own linear
 least squares: the chordwise force coefficients ``C_tan, C_tan_rot`` against the CFD's chordwise
 force, and the
-centre-of-pressure parameters ``cp_d0, cp_d1`` against the CFD's moment about the span axis.
+centre-of-pressure parameters ``cp_d0, cp_d1`` with the rotational-damping and added-inertia moments
+``C_m_rd, C_m_am`` (:mod:`flap_ros.core.cdam`) against the CFD's moment about the span axis through
+the pivot, i.e. the feathering axis (``moments_{left,right}wing.t``: moment about the wing's pivot,
+global frame, turned into the wing frame here).
+
+Validation (:func:`evaluate`) reports, per wing, r2 of the normal force, of the chordwise force
+(extended) and of the feathering-axis moment ``r2_feathering_moment`` (both variants: the thesis
+variant applies the force on the axis, so its moment is zero and its r2 is about 0), with the mean
+and the peak |moment| of model and CFD (``feathering_moment``).
 
 Everything is evaluated in the case's normalised units (rho = R = f = 1); the coefficients are
 dimensionless and carry over to SI unchanged.
@@ -115,7 +123,9 @@ def fit_normal(geom, samples: list[WingSamples]):
 
 
 def fit_extended(geom, samples: list[WingSamples], I: np.ndarray):
-    """Chordwise force coefficients and centre of pressure of the extended variant (given I)."""
+    """Chordwise force coefficients, centre of pressure and feathering-axis moments of the extended variant
+    (given I): ``C_tan, C_tan_rot`` against the CFD's chordwise force; ``cp_d0, cp_d1, C_m_rd, C_m_am``
+    jointly against the CFD's moment about the feathering axis (wing y through the pivot)."""
     ax, bx, wx = [], [], []
     am, bm = [], []
     for s in samples:
@@ -124,7 +134,8 @@ def fit_extended(geom, samples: list[WingSamples], I: np.ndarray):
         ax.append(cdam.chordwise_force_basis(geom, kin, 1.0).sum(axis=2).T)     # (n, 2)
         bx.append(s.force_W[:, 0])
         e, g0, g1 = cdam.centre_of_pressure_basis(geom, kin)
-        am.append(np.stack([-(g0 * dF_N).sum(1), -(g1 * dF_N).sum(1)], -1))
+        bm_rd, bm_am = cdam.feathering_moment_basis(geom, kin, 1.0)
+        am.append(np.stack([-(g0 * dF_N).sum(1), -(g1 * dF_N).sum(1), bm_rd, bm_am], -1))
         bm.append(s.moment_W[:, 1] + (e * dF_N).sum(1))
         wx.append(s.weights)
     w = np.sqrt(np.concatenate(wx))
@@ -132,7 +143,8 @@ def fit_extended(geom, samples: list[WingSamples], I: np.ndarray):
     c_tan, *_ = np.linalg.lstsq(a, np.concatenate(bx) * w, rcond=None)
     Am = np.vstack(am) * w[:, None]
     d, *_ = np.linalg.lstsq(Am, np.concatenate(bm) * w, rcond=None)
-    return {"C_tan": float(c_tan[0]), "C_tan_rot": float(c_tan[1]), "cp_d0": float(d[0]), "cp_d1": float(d[1])}
+    return {"C_tan": float(c_tan[0]), "C_tan_rot": float(c_tan[1]), "cp_d0": float(d[0]), "cp_d1": float(d[1]),
+            "C_m_rd": float(d[2]), "C_m_am": float(d[3])}
 
 
 def _mean(x, weights):
@@ -158,7 +170,7 @@ def evaluate(geom, coeffs: cdam.WingCoefficients, case: CfdCase, wingbeat: int) 
         raise CfdDataError(f"{case.path}: wingbeat {wingbeat} has only {int(mask.sum())} samples (need >= 50)")
     t = case.t[mask]
     wts = trapezoid_weights(t)
-    out = {"r2_normal_force": {}, "r2_chordwise_force": {}}
+    out = {"r2_normal_force": {}, "r2_chordwise_force": {}, "r2_feathering_moment": {}, "feathering_moment": {}}
     F_model = np.zeros((t.size, 3))
     F_cfd = np.zeros((t.size, 3))
     Fn_model = np.zeros((t.size, 3))
@@ -170,6 +182,11 @@ def evaluate(geom, coeffs: cdam.WingCoefficients, case: CfdCase, wingbeat: int) 
         out["r2_normal_force"][side] = _r2(loads.F_W[:, 2], s.force_W[:, 2], wts)
         if coeffs.variant == "extended":
             out["r2_chordwise_force"][side] = _r2(loads.F_W[:, 0], s.force_W[:, 0], wts)
+        My_model, My_cfd = loads.M_hinge_W[:, 1], s.moment_W[:, 1]
+        out["r2_feathering_moment"][side] = _r2(My_model, My_cfd, wts)
+        out["feathering_moment"][side] = {
+            "mean_model": float(_mean(My_model, wts)), "mean_cfd": float(_mean(My_cfd, wts)),
+            "peak_abs_model": float(np.abs(My_model).max()), "peak_abs_cfd": float(np.abs(My_cfd).max())}
         F_model += np.einsum("nij,nj->ni", s.R_GW, loads.F_W)
         F_cfd += np.einsum("nij,nj->ni", s.R_GW, s.force_W)
         nz = s.R_GW[:, :, 2]
@@ -286,7 +303,7 @@ def _average_blocks(blocks: list[dict]) -> dict:
     out = {}
     for k, v in blocks[0].items():
         if isinstance(v, dict):
-            out[k] = {s: float(np.mean([b[k][s] for b in blocks])) for s in v}
+            out[k] = _average_blocks([b[k] for b in blocks])
         elif isinstance(v, (int, float)):
             out[k] = float(np.mean([b[k] for b in blocks]))
         else:
@@ -313,7 +330,7 @@ def coefficient_file(result: dict, case_dirs, command: str) -> dict:
             "units_note": "coefficients are dimensionless; flight_velocity_B_hat is in units of R f",
         },
         "models": {name: {"coefficients": m["coefficients"],
-                          "test": {k: m["test"][k] for k in ("r2_normal_force", "mean_force_rel_error",
+                          "test": {k: m["test"][k] for k in ("r2_normal_force", "r2_feathering_moment", "mean_force_rel_error",
                                                              "mean_normal_force_rel_error",
                                                              "mean_power_rel_error")} if "test" in m else None}
                    for name, m in result["models"].items()},

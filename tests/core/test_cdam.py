@@ -171,3 +171,30 @@ def test_shipped_coefficient_file_loads(tmp_path):
     bad.write_text("models:\n  thesis:\n    coefficients: {C_T: 1, C_R: 1, C_D: 1, C_rd: 1, A_1: 1, A2: 1}\n")
     with pytest.raises(ConfigError, match=r"models.thesis.coefficients.A2: unknown"):
         cdam.load_wing_coefficients(bad, "thesis")
+
+
+def test_feathering_moments_match_chordwise_strip_integrals():
+    """The extended variant's two feathering-axis moments against an independent chordwise quadrature:
+    the drag of each chord point moving normal to the wing at -w_y x (lever -x), and the flat plate's
+    added moment of inertia about an axis off its mid-chord (pi rho b^2 (b^2/8 + a^2) per span)."""
+    g = rect_wing(le=0.3)
+    co = cdam.WingCoefficients(variant="extended", C_m_rd=1.7, C_m_am=0.6)
+    c = g.chord_m[0]
+    x = np.linspace(-(1 - 0.3) * c, 0.3 * c, 20001)
+    span = float(g.dr_m.sum())
+    for w_y in (-900.0, 350.0):
+        loads = cdam.wing_loads(g, co, zeros(), zeros(), np.array([[0.0, w_y, 0.0]]), zeros(), RHO)
+        # dF_z(x) = +1/2 rho C (w_y x)|w_y x| opposes the point's normal velocity -w_y x; M_y = -int x dF_z
+        dFz = 0.5 * RHO * co.C_m_rd * (w_y * x) * np.abs(w_y * x)
+        expect = -np.trapezoid(x * dFz, x) * span
+        assert np.isclose(loads.M_hinge_W[0, 1], expect, rtol=1e-6)
+        assert loads.M_hinge_W[0, 1] * w_y < 0            # it opposes the rotation: dissipative
+    wdot = 2.0e5
+    loads = cdam.wing_loads(g, co, zeros(), zeros(), zeros(), np.array([[0.0, wdot, 0.0]]), RHO)
+    b, a = c / 2, (0.3 - 0.5) * c
+    I_added = np.pi * RHO * b ** 2 * (b ** 2 / 8 + a ** 2) * span
+    assert np.isclose(loads.M_hinge_W[0, 1], -co.C_m_am * I_added * wdot, rtol=1e-12)
+    # the thesis variant has neither (force on the axis)
+    th = cdam.WingCoefficients(variant="thesis")
+    assert cdam.wing_loads(g, th, zeros(), zeros(), np.array([[0.0, 500.0, 0.0]]), zeros(), RHO).M_hinge_W[0, 1] == 0
+    assert "C_m_rd" not in th.as_dict() and co.as_dict()["C_m_am"] == 0.6

@@ -80,7 +80,9 @@ def test_shipped_default_is_what_the_fit_computes(fit):
         fresh = fit["models"][variant]["coefficients"]
         for k, v in shipped.items():
             if k != "variant":
-                assert np.isclose(v, fresh[k], rtol=2e-3, atol=1e-3), (variant, k, v, fresh[k])
+                # the shipped file was fitted on 40 elements, this fit on 30: a discretisation difference
+                # (C_m_rd, from the fourth power of the chord, moves by 0.3 %)
+                assert np.isclose(v, fresh[k], rtol=5e-3, atol=1e-3), (variant, k, v, fresh[k])
 
 
 def test_cli_json_contract_and_no_output_on_bad_data(tmp_path):
@@ -157,3 +159,38 @@ def test_the_default_cfd_case_is_documented_and_missing_is_a_clear_error(tmp_pat
     given = subprocess.run(exe + ["--cfd", str(src)], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300)
     assert by_env.returncode == 0 and given.returncode == 0, by_env.stderr + given.stderr
     assert json.loads(by_env.stdout)["models"] == json.loads(given.stdout)["models"]
+
+
+def test_feathering_moment_against_the_cfd_pivot_moments(fit):
+    """Issue 20: the moment about the feathering axis against moments_{left,right}wing.t on the held-out
+    wingbeat. The thesis variant puts the force on the axis (no moment: r2 about 0); the extended one,
+    with its centre of pressure, rotational damping and added-inertia moments, reaches r2 >= 0.8."""
+    for side in ("right", "left"):
+        th = fit["models"]["thesis"]["test"]
+        assert abs(th["r2_feathering_moment"][side]) < 0.01
+        assert th["feathering_moment"][side]["peak_abs_model"] == 0
+        ex = fit["models"]["extended"]["test"]
+        assert ex["r2_feathering_moment"][side] >= 0.8, ex["r2_feathering_moment"]
+        fm = ex["feathering_moment"][side]
+        assert abs(fm["peak_abs_model"] / fm["peak_abs_cfd"] - 1) < 0.2
+    co = fit["models"]["extended"]["coefficients"]
+    assert co["C_m_rd"] > 0 and co["C_m_am"] > 0          # dissipative, and a positive added inertia
+
+
+def test_extended_moment_fit_recovers_known_coefficients(fit):
+    """Synthetic round trip: moments made by the model itself give back its moment coefficients."""
+    from tests.conftest import CFD_CASE
+
+    case = load_case(CFD_CASE)
+    geom = cdam_fit.case_geometry(case, 20)
+    truth = cdam.WingCoefficients(C_T=1.3, C_R=1.7, C_D=3.1, C_rd=2.0, A_1=0.8, A_2=0.2, variant="extended",
+                                  cp_d0=0.4, cp_d1=0.1, C_tan=0.2, C_tan_rot=0.05, C_m_rd=2.2, C_m_am=0.7)
+    samples = []
+    for side in F.SIDES:
+        s = cdam_fit.wing_samples(case, side, case.wingbeat_mask(2))
+        loads = cdam.wing_loads(geom, truth, *s.kin_inputs, rho=1.0)
+        s.force_W, s.moment_W = loads.F_W.copy(), loads.M_hinge_W.copy()
+        samples.append(s)
+    ext = cdam_fit.fit_extended(geom, samples, truth.normal_vector)
+    for k, v in ext.items():
+        assert np.isclose(v, getattr(truth, k), rtol=1e-8), (k, v)
