@@ -273,6 +273,14 @@ class PlanformParams:
         Fourier wing file (absolute after :func:`load_insect`).
     length_m : float or None
         Wing length the nondimensional file is scaled to, m.
+    wing_mass : {'table', 'planform'}
+        Source of the wing's centre of mass and inertia: ``table`` (default) the morphology's
+        ``wing_cg_W_m`` and ``wing_inertia_W_kg_m2`` (Table 2.1); ``planform`` computed from this
+        planform with the morphology's ``wing_mass_kg`` and the areal mass distribution of
+        :mod:`flap_ros.core.wing_mass` (:func:`with_planform_mass`), so that the inertia belongs to the
+        wing whose edges lie where the aerodynamics puts them relative to the feathering axis.
+    leading_edge_mass_bias : float
+        ``b`` of that distribution, in [0, 1): 0 is a uniform membrane.
     """
 
     kind: Literal["parametric", "fourier_file"] = field_spec(doc="planform source")
@@ -282,6 +290,8 @@ class PlanformParams:
     n_elements: int = field_spec(50, minimum=5)
     path: str | None = None
     length_m: float | None = field_spec(None, positive=True)
+    wing_mass: Literal["table", "planform"] = field_spec("table", doc="source of the wing's CoM and inertia")
+    leading_edge_mass_bias: float = field_spec(0.0, nonnegative=True, maximum=0.99)
 
     def validate(self) -> None:
         if self.kind == "parametric":
@@ -524,6 +534,27 @@ def _resolve(base: Path, p: str) -> Path:
     return q if q.is_absolute() else (base / q)
 
 
+def with_planform_mass(params: InsectParams, n_strips: int = 200) -> InsectParams:
+    """The insect with the wing's centre of mass and inertia computed from its planform when
+    ``planform.wing_mass == 'planform'`` (:func:`flap_ros.core.wing_mass.planform_mass_properties` on
+    ``n_strips`` strips, mass ``morphology.wing_mass_kg``); unchanged for ``'table'``."""
+    if params.planform.wing_mass != "planform":
+        return params
+    from flap_ros.core import wing_geometry as wg
+    from flap_ros.core.wing_mass import planform_mass_properties
+
+    pf, m = params.planform, params.morphology
+    if pf.kind == "parametric":       # as flap_ros.core.insect_model.wing_geometry builds it
+        geom = wg.parametric_planform(m.wing_length_m, m.mean_chord_m, r2_hat=pf.r2_hat, le_fraction=pf.le_fraction,
+                                      root_offset_hat=pf.root_offset_hat, n_elements=n_strips)
+    else:
+        geom = wg.blade_elements(wg.load_fourier_wing(pf.path), n_strips, length_m=pf.length_m or m.wing_length_m)
+    mp = planform_mass_properties(geom, m.wing_mass_kg, pf.leading_edge_mass_bias)
+    morph = dataclasses.replace(params.morphology, wing_cg_W_m=tuple(mp.cg_W_m),
+                                wing_inertia_W_kg_m2=tuple(mp.inertia_cg_W_kg_m2))
+    return dataclasses.replace(params, morphology=morph)
+
+
 def load_insect(path: str | Path | None = None, *, stale_trim: str = "error") -> InsectParams:
     """Load an insect YAML file strictly (unknown, missing, mistyped or non-physical values rejected).
 
@@ -560,6 +591,10 @@ def load_insect(path: str | Path | None = None, *, stale_trim: str = "error") ->
         planform = dataclasses.replace(planform, path=str(wing_file))
     cdam = dataclasses.replace(params.cdam, coefficients_file=str(_resolve(base, params.cdam.coefficients_file)))
     params = dataclasses.replace(params, planform=planform, cdam=cdam)
+    try:
+        params = with_planform_mass(params)
+    except ValueError as exc:
+        raise ConfigError(str(path), "planform.wing_mass", str(exc)) from None
     if params.hover_trim_file is not None:
         trim_path = _resolve(base, params.hover_trim_file)
         params = dataclasses.replace(params, hover_trim_file=str(trim_path))
