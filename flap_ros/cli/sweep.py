@@ -1,7 +1,26 @@
-"""``flap-ros sweep``: parameter sweeps on local processes or a Dask cluster (flap_ros/studies/sweep.py)."""
+"""``flap-ros sweep``: parameter sweeps on local processes or a Dask cluster (flap_ros/studies/sweep.py).
+
+``sweep hinge`` flies, by default, the wing of the public CFD case: ``$FLAP_ROS_WING_SHAPE`` when set, else
+``../shared/data/wing_shapes/bumblebee.ini`` (from the working directory; WABBIT/FLUSI Fourier format,
+edges relative to the feathering axis), scaled to the insect's wing length, with its inertia from the
+planform (:mod:`flap_ros.core.wing_mass`). ``--wing config`` uses the insect YAML's own planform (the
+shipped bumblebee's is the parametric one).
+"""
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
+
+#: the default wing of ``sweep hinge``, relative to the working directory (module docstring)
+DEFAULT_WING = "../shared/data/wing_shapes/bumblebee.ini"
+#: chordwise mass bias of the default wing (flap_ros/core/wing_mass.py; an assumption, docs/hinge_study.md)
+DEFAULT_LEADING_EDGE_MASS_BIAS = 0.3
+
+
+def default_wing() -> str:
+    """The wing ``sweep hinge`` flies without ``--wing``."""
+    return os.environ.get("FLAP_ROS_WING_SHAPE") or DEFAULT_WING
 
 
 def _common(p) -> None:
@@ -109,7 +128,10 @@ def _register_hinge(sub) -> None:
                     "START:STOP:N, START:STOP:N:log or a comma list. A point with stiffness <= 0 or a diverging "
                     "simulation is recorded as failed with its reason.")
     h.add_argument("--k-theta", required=True, metavar="RANGE", help="elevation-spring stiffness / k0")
-    h.add_argument("--k-eta", default="1", metavar="RANGE", help="feathering-spring stiffness / k0 (default 1)")
+    h.add_argument("--k-eta", default=None, metavar="RANGE",
+                   help="feathering-spring stiffness / k0 (default: eq. 3.2's k_eta = 5.27e-6 N m = 2.02 k0, "
+                        "config/hinges_ttswhm.yaml; the single-spring model of section 3.3 is --k-eta 1 "
+                        "--damping-eta 0 --eta-rest-deg 90)")
     h.add_argument("--medium", choices=("air", "vacuum", "both"), default="both", help="default: both")
     h.add_argument("--max-strokes", type=int, default=80, help="strokes at most per point (default 80)")
     h.add_argument("--fft-strokes", type=int, default=16,
@@ -121,10 +143,26 @@ def _register_hinge(sub) -> None:
     h.add_argument("--variant", choices=("extended", "thesis"), default="extended",
                    help="CDAM variant (default extended: the thesis form has no aerodynamic feathering moment)")
     h.add_argument("--damping-theta", type=float, default=0.0, help="elevation damping, N m s/rad (default 0)")
-    h.add_argument("--damping-eta", type=float, default=0.0,
-                   help="feathering damping, N m s/rad (default 0; eq. 3.2 fits 8.51e-10)")
+    h.add_argument("--damping-eta", type=float, default=None,
+                   help="feathering damping, N m s/rad (default: eq. 3.2's C_eta = 8.51e-10)")
+    h.add_argument("--eta-rest-deg", type=float, default=None,
+                   help="feathering spring's rest angle, deg, ours (90 = perpendicular to the stroke plane; "
+                        "default: eq. 3.2's eta_0, 88.3)")
     h.add_argument("--theta0-deg", type=float, default=2.0, help="initial elevation pluck, deg (default 2)")
     h.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
+    h.add_argument("--wing", metavar="FILE.ini|config", default=None,
+                   help="wing planform: a digitized wing in the WABBIT/FLUSI Fourier format (edges relative to the "
+                        f"feathering axis), scaled to the insect's wing length; default $FLAP_ROS_WING_SHAPE, else "
+                        f"{DEFAULT_WING} (the public CFD case's wing); 'config': the insect YAML's planform "
+                        "(the shipped one is parametric)")
+    h.add_argument("--wing-mass", choices=("planform", "table"), default="planform",
+                   help="wing centre of mass and inertia: from the planform with the insect's wing mass and a "
+                        "uniform (or --leading-edge-mass-bias) areal density (default), or Table 2.1's as in the YAML")
+    h.add_argument("--leading-edge-mass-bias", type=float, default=DEFAULT_LEADING_EDGE_MASS_BIAS, metavar="B",
+                   help="areal density 1 + B (2 xi - 1) across the chord (xi: 0 trailing, 1 leading edge), "
+                        f"0 <= B < 1 (default {DEFAULT_LEADING_EDGE_MASS_BIAS}: the leading-edge veins make the "
+                        "membrane 1.86 times as dense there as at the trailing edge, an assumption, "
+                        "docs/hinge_study.md; 0: uniform)")
     h.add_argument("--plot", metavar="FILE.png", help="write the figure (after the thesis' Fig. 3.5-3.6)")
     h.add_argument("--ttswhm", action="store_true",
                    help="add the rigid-vs-elastic power comparison of the three-spring hinge (section 3.2, "
@@ -179,16 +217,35 @@ def cmd_hinge(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         return fail(f"--workers must be >= 1, got {args.workers}")
     try:
+        feather = hs.feathering_defaults()
+    except (ValueError, OSError) as exc:
+        return fail(f"config/hinges_ttswhm.yaml: {exc}")
+    try:
         kt = sweep.parse_range(args.k_theta, "--k-theta")
-        ke = sweep.parse_range(args.k_eta, "--k-eta")
+        ke = sweep.parse_range(args.k_eta, "--k-eta") if args.k_eta is not None else [feather["k_eta_k0"]]
     except sweep.SweepError as exc:
         return fail(str(exc))
     media = ("air", "vacuum") if args.medium == "both" else (args.medium,)
     fixed = dict(max_strokes=args.max_strokes, fft_strokes=args.fft_strokes, tol_deg=args.tol_deg,
                  steps_per_stroke=args.steps_per_stroke, n_elements=args.n_elements, variant=args.variant,
-                 damping_theta=args.damping_theta, damping_eta=args.damping_eta, theta0_deg=args.theta0_deg)
+                 damping_theta=args.damping_theta,
+                 damping_eta=feather["damping_eta"] if args.damping_eta is None else args.damping_eta,
+                 eta_rest_deg=feather["eta_rest_deg"] if args.eta_rest_deg is None else args.eta_rest_deg,
+                 theta0_deg=args.theta0_deg, wing_mass=args.wing_mass,
+                 leading_edge_mass_bias=args.leading_edge_mass_bias)
     if args.config:
         fixed["insect"] = str(args.config)
+    wing = default_wing() if args.wing is None else args.wing
+    if wing != "config":
+        if not Path(wing).is_file():
+            return fail(f"no wing file at {wing}" + (" (the default, or $FLAP_ROS_WING_SHAPE)" if args.wing is None else "")
+                        + ": give --wing FILE.ini (shared/data/wing_shapes/bumblebee.ini or b_ignitus.ini) or "
+                          "--wing config for the insect YAML's planform")
+        fixed["wing"] = str(Path(wing).resolve())
+    try:      # reject a bad wing or mass setting once, before any point runs
+        hs.check_study_insect(fixed.get("insect"), fixed.get("wing"), args.wing_mass, args.leading_edge_mass_bias)
+    except hs.HingeStudyError as exc:
+        return fail(str(exc))
     points = hs.study_points(kt, ke, media, **fixed)
     try:
         res = sweep.run_sweep(hs.POINT_FUNCTION, points, args.out, workers=args.workers, scheduler=args.scheduler,
@@ -200,7 +257,9 @@ def cmd_hinge(args: argparse.Namespace) -> int:
         try:
             out["elastic_vs_rigid"] = hs.ttswhm_power_comparison(insect=fixed.get("insect"), variant=args.variant,
                                                                  n_elements=args.n_elements,
-                                                                 steps_per_stroke=args.steps_per_stroke)
+                                                                 steps_per_stroke=args.steps_per_stroke,
+                                                                 wing=fixed.get("wing"), wing_mass=args.wing_mass,
+                                                                 leading_edge_mass_bias=args.leading_edge_mass_bias)
         except (ValueError, OSError) as exc:
             return fail(f"three-spring comparison: {exc}")
     if args.plot:

@@ -96,7 +96,7 @@ __all__ = [
     "MEDIA", "K0_N_M", "HingeStudyError", "hinge_point", "simulate_hinge", "HingeRun", "analyse_run",
     "wing_hinge_inertia", "natural_frequencies", "rigid_hover", "TtswhmConfig", "load_ttswhm",
     "default_ttswhm_path", "ttswhm_power_comparison", "study_points",
-    "POINT_FUNCTION", "resonance_stiffness_k0",
+    "POINT_FUNCTION", "resonance_stiffness_k0", "feathering_defaults", "WING_MASS_SOURCES",
 ]
 
 MEDIA = ("air", "vacuum")
@@ -266,10 +266,67 @@ def load_ttswhm(path: str | Path | None = None) -> TtswhmConfig:
 # the insect, inertias, natural frequencies
 
 
+WING_MASS_SOURCES = ("table", "planform")
+
+
+def check_study_insect(insect: str | None = None, wing: str | None = None, wing_mass: str | None = None,
+                       leading_edge_mass_bias: float | None = None) -> None:
+    """Raise :class:`HingeStudyError` with the reason if the study's insect cannot be built (see :func:`_insect`)."""
+    from flap_ros.core.config import ConfigError
+    try:
+        _insect(insect, wing, wing_mass, leading_edge_mass_bias)
+    except (ConfigError, ValueError, OSError) as exc:
+        if isinstance(exc, HingeStudyError):
+            raise
+        raise HingeStudyError(str(exc)) from None
+
+
 @functools.lru_cache(maxsize=8)
-def _insect(path: str | None):
-    from flap_ros.core.params import load_insect
-    return load_insect(path)
+def _insect(path: str | None, wing: str | None = None, wing_mass: str | None = None,
+            leading_edge_mass_bias: float | None = None):
+    """The study's insect: the YAML ``path`` (default the shipped bumblebee), optionally on another wing.
+
+    ``wing``: a digitized planform in the Fourier radius format (WABBIT/FLUSI ``.ini``, edges relative to
+    the feathering axis; e.g. ``shared/data/wing_shapes/b_ignitus.ini``), scaled to the morphology's wing
+    length; None keeps the file's own planform (the shipped parametric one). ``wing_mass``: the source
+    of the wing's centre of mass and inertia, ``'table'`` (Table 2.1 as in the YAML) or ``'planform'``
+    (computed from the planform, :mod:`flap_ros.core.wing_mass`); default: ``'planform'`` with a
+    ``wing``, else the YAML's ``planform.wing_mass``. ``leading_edge_mass_bias``: that distribution's
+    ``b`` (default the YAML's).
+    """
+    import dataclasses as dc
+
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.params import load_insect, with_planform_mass
+
+    ins = load_insect(path)
+    if wing is None and wing_mass is None and leading_edge_mass_bias is None:
+        return ins
+    pf = ins.planform
+    if wing is not None:
+        wpath = Path(wing).expanduser()
+        if not wpath.is_file():
+            raise HingeStudyError(f"wing file not found: {wpath}")
+        pf = dc.replace(pf, kind="fourier_file", path=str(wpath.resolve()), length_m=ins.morphology.wing_length_m,
+                        wing_mass="planform")
+    if wing_mass is not None:
+        if wing_mass not in WING_MASS_SOURCES:
+            raise HingeStudyError(f"wing_mass must be one of {WING_MASS_SOURCES}, got {wing_mass!r}")
+        pf = dc.replace(pf, wing_mass=wing_mass)
+    if leading_edge_mass_bias is not None:
+        b = _check_finite("leading_edge_mass_bias", leading_edge_mass_bias)
+        if not 0.0 <= b < 1.0:
+            raise HingeStudyError(f"leading_edge_mass_bias must be in [0, 1), got {b!r}")
+        pf = dc.replace(pf, leading_edge_mass_bias=b)
+    ins = dc.replace(ins, planform=pf)
+    if pf.wing_mass == "table":
+        return ins
+    try:
+        from flap_ros.core.insect_model import wing_geometry
+        wing_geometry(ins, 5)
+        return with_planform_mass(ins)
+    except (ValueError, OSError, ConfigError) as exc:
+        raise HingeStudyError(f"cannot use the wing {pf.path}: {exc}") from None
 
 
 def wing_hinge_inertia(source) -> dict:
@@ -393,11 +450,27 @@ def _check_finite(name: str, value) -> float:
     return finite_number(name, value, HingeStudyError)
 
 
-def simulate_hinge(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air", *, max_strokes: int = 80,
+def feathering_defaults(config: str | None = None) -> dict:
+    """The feathering hinge of eq. 3.2 (``config/hinges_ttswhm.yaml``) in the study's parameters:
+    ``k_eta_k0`` (k_eta / k_0), ``damping_eta`` (C_eta, N m s/rad), ``eta_rest_deg`` (eta_0, our angle)."""
+    cfg = load_ttswhm(config)
+    tv = cfg.thesis_values
+    return {"k_eta_k0": tv.k_eta_N_m_per_rad / K0_N_M, "damping_eta": tv.C_eta_N_m_s_per_rad,
+            "eta_rest_deg": math.degrees(cfg.eta_0_rad)}
+
+
+def _feathering(k_eta_k0, damping_eta, eta_rest_deg):
+    d = feathering_defaults()
+    return (d["k_eta_k0"] if k_eta_k0 is None else k_eta_k0, d["damping_eta"] if damping_eta is None else damping_eta,
+            d["eta_rest_deg"] if eta_rest_deg is None else eta_rest_deg)
+
+
+def simulate_hinge(k_theta_k0: float, k_eta_k0: float | None = None, medium: str = "air", *, max_strokes: int = 80,
                    min_strokes: int = 6, fft_strokes: int = 16, tol_deg: float = 1e-3, steps_per_stroke: int = 100,
                    n_elements: int = 20, variant: str = "extended", damping_theta: float = 0.0,
-                   damping_eta: float = 0.0, theta0_deg: float = 2.0, eta_rest_deg: float = 90.0,
-                   insect: str | None = None) -> HingeRun:
+                   damping_eta: float | None = None, theta0_deg: float = 2.0, eta_rest_deg: float | None = None,
+                   insect: str | None = None, wing: str | None = None, wing_mass: str | None = None,
+                   leading_edge_mass_bias: float | None = None) -> HingeRun:
     """Run the tethered hover with passive elevation and feathering to a periodic state.
 
     Parameters
@@ -429,6 +502,8 @@ def simulate_hinge(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air"
         Resting feathering angle, deg (90 = perpendicular to the stroke plane, the thesis' 0).
     insect : str, optional
         Insect YAML (default: the shipped bumblebee).
+    wing, wing_mass, leading_edge_mass_bias : optional
+        Another (digitized) planform and the source of the wing's inertia (see :func:`_insect`).
 
     Returns
     -------
@@ -444,6 +519,7 @@ def simulate_hinge(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air"
     from flap_ros.core.dynamics_fast import FastDynamics
     from flap_ros.core.integrator import IntegrationError
 
+    k_eta_k0, damping_eta, eta_rest_deg = _feathering(k_eta_k0, damping_eta, eta_rest_deg)
     k_th = _check_positive("elevation-spring stiffness k_theta", k_theta_k0) * K0_N_M
     k_et = _check_positive("feathering-spring stiffness k_eta", k_eta_k0) * K0_N_M
     if medium not in MEDIA:
@@ -461,7 +537,7 @@ def simulate_hinge(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air"
             raise HingeStudyError(f"{name} must be finite and >= 0, got {c!r}")
     th0 = math.radians(_check_finite("theta0_deg", theta0_deg))
     eta_rest = math.radians(_check_finite("eta_rest_deg", eta_rest_deg))
-    ins = _insect(insect)
+    ins = _insect(insect, wing, wing_mass, leading_edge_mass_bias)
     hinges = WingHinges(theta=HingeJoint.spring(k_th, float(damping_theta), 0.0),
                         eta=HingeJoint.spring(k_et, float(damping_eta), eta_rest))
     try:
@@ -500,14 +576,16 @@ def simulate_hinge(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air"
 
 @functools.lru_cache(maxsize=16)
 def rigid_hover(medium: str = "air", variant: str = "extended", n_elements: int = 20, steps_per_stroke: int = 100,
-                insect: str | None = None, strokes: int = 3) -> dict:
+                insect: str | None = None, strokes: int = 3, wing: str | None = None, wing_mass: str | None = None,
+                leading_edge_mass_bias: float | None = None) -> dict:
     """The prescribed (rigid-hinge) trimmed hover in the same setting: its mean vertical force (N) and
     mean positive power of both wings (W), over the last of ``strokes`` strokes (cached per process)."""
     from flap_ros.core.dynamics import initial_state
     from flap_ros.core.insect_model import params_from_insect
     from flap_ros.core.dynamics_fast import FastDynamics
 
-    par = params_from_insect(_insect(insect), aerodynamics=(medium == "air"), variant=variant, tethered=True,
+    par = params_from_insect(_insect(insect, wing, wing_mass, leading_edge_mass_bias), aerodynamics=(medium == "air"),
+                             variant=variant, tethered=True,
                              steps_per_stroke=steps_per_stroke, n_elements=n_elements)
     N = par.steps_per_stroke
     tr = FastDynamics(par).integrate(initial_state(par), 0.0, strokes * N)
@@ -611,11 +689,12 @@ def analyse_run(run: HingeRun, stroke_spring: Any = None, spectrum_harmonics: in
     return out
 
 
-def hinge_point(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air", max_strokes: int = 80,
+def hinge_point(k_theta_k0: float, k_eta_k0: float | None = None, medium: str = "air", max_strokes: int = 80,
                 min_strokes: int = 6, fft_strokes: int = 16, tol_deg: float = 1e-3, steps_per_stroke: int = 100,
                 n_elements: int = 20, variant: str = "extended", damping_theta: float = 0.0,
-                damping_eta: float = 0.0, theta0_deg: float = 2.0, eta_rest_deg: float = 90.0,
-                insect: str | None = None, spectrum_harmonics: int = 10) -> dict:
+                damping_eta: float | None = None, theta0_deg: float = 2.0, eta_rest_deg: float | None = None,
+                insect: str | None = None, spectrum_harmonics: int = 10, wing: str | None = None,
+                wing_mass: str | None = None, leading_edge_mass_bias: float | None = None) -> dict:
     """One point of the hinge study (section 3.3, Fig. 3.5-3.6): a pure function of its inputs.
 
     Parameters are those of :func:`simulate_hinge` (stiffnesses in units of k_0 = 2.61e-6 N m / rad)
@@ -632,15 +711,18 @@ def hinge_point(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air", m
         Stiffness <= 0 or not finite, an unknown medium, bad numerical settings, or a diverging
         simulation (with the reason).
     """
+    k_eta_k0, damping_eta, eta_rest_deg = _feathering(k_eta_k0, damping_eta, eta_rest_deg)
     run = simulate_hinge(k_theta_k0, k_eta_k0, medium, max_strokes=max_strokes, min_strokes=min_strokes,
                          fft_strokes=fft_strokes, tol_deg=tol_deg, steps_per_stroke=steps_per_stroke,
                          n_elements=n_elements, variant=variant, damping_theta=damping_theta,
-                         damping_eta=damping_eta, theta0_deg=theta0_deg, eta_rest_deg=eta_rest_deg, insect=insect)
+                         damping_eta=damping_eta, theta0_deg=theta0_deg, eta_rest_deg=eta_rest_deg, insect=insect,
+                         wing=wing, wing_mass=wing_mass, leading_edge_mass_bias=leading_edge_mass_bias)
     out = analyse_run(run, spectrum_harmonics=_check_int("spectrum_harmonics", spectrum_harmonics, 1))
     if not all(math.isfinite(v) for v in (out["elevation_amplitude_deg"], out["feathering_amplitude_deg"],
                                           out["vertical_force_N"], out["power_W"])):
         raise HingeStudyError("the periodic part holds non-finite values (the simulation diverged)")
-    rig = rigid_hover(medium, variant, int(n_elements), int(steps_per_stroke), insect)
+    rig = rigid_hover(medium, variant, int(n_elements), int(steps_per_stroke), insect, wing=wing, wing_mass=wing_mass,
+                      leading_edge_mass_bias=leading_edge_mass_bias)
     out["power_rigid_hover_W"] = rig["power_W"]
     out["vertical_force_rigid_hover_N"] = rig["vertical_force_N"]
     out["k_theta_N_m"] = float(k_theta_k0) * K0_N_M
@@ -655,7 +737,8 @@ def hinge_point(k_theta_k0: float, k_eta_k0: float = 1.0, medium: str = "air", m
 
 def ttswhm_power_comparison(insect: str | None = None, variant: str = "extended", n_elements: int = 20,
                             steps_per_stroke: int = 100, strokes: int = 3, config: str | None = None,
-                            eta_0_deg: float | None = None) -> dict:
+                            eta_0_deg: float | None = None, wing: str | None = None, wing_mass: str | None = None,
+                            leading_edge_mass_bias: float | None = None) -> dict:
     """Rigid against elastic hinge on the trimmed hover kinematics (section 3.2, Fig. 3.4).
 
     All three angles follow the prescribed (trimmed) hover kinematics, tethered, in air. The rigid hinge
@@ -679,6 +762,8 @@ def ttswhm_power_comparison(insect: str | None = None, variant: str = "extended"
         TTSWHM file (default ``config/hinges_ttswhm.yaml``).
     eta_0_deg : float, optional
         Override the mapped feathering rest angle (deg), e.g. to test the sign of the thesis' offset.
+    wing, wing_mass, leading_edge_mass_bias : optional
+        Another planform and the source of the wing's inertia (:func:`_insect`).
 
     Returns
     -------
@@ -696,7 +781,7 @@ def ttswhm_power_comparison(insect: str | None = None, variant: str = "extended"
     from flap_ros.core.dynamics_fast import FastDynamics
 
     cfg = load_ttswhm(config)
-    ins = _insect(insect)
+    ins = _insect(insect, wing, wing_mass, leading_edge_mass_bias)
     strokes = _check_int("strokes", strokes, 1)
     e0 = None if eta_0_deg is None else math.radians(_check_finite("eta_0_deg", eta_0_deg))
 
@@ -746,13 +831,15 @@ def ttswhm_power_comparison(insect: str | None = None, variant: str = "extended"
 # sweeps and figures
 
 
-def study_points(k_theta_k0: Sequence[float], k_eta_k0: Sequence[float] = (1.0,), media: Sequence[str] = ("air",),
+def study_points(k_theta_k0: Sequence[float], k_eta_k0: Sequence[float] | None = None, media: Sequence[str] = ("air",),
                  **fixed) -> list[dict]:
     """Points of the hinge study for :func:`flap_ros.studies.sweep.run_sweep` with
     :data:`POINT_FUNCTION`: medium, then k_eta, then k_theta (fastest); ``fixed`` are further keyword
     arguments of :func:`hinge_point` given to every point (explicit values make a resumed sweep's
     identity independent of changed defaults)."""
     pts = []
+    if k_eta_k0 is None:
+        k_eta_k0 = (feathering_defaults()["k_eta_k0"],)
     for m in media:
         for ke in k_eta_k0:
             for kt in k_theta_k0:

@@ -40,7 +40,8 @@ def test_vacuum_deviation_frequency_is_the_natural_frequency():
     k_c = (I_H[0, 0] - I_H[1, 1]) * phid2
     assert 15 * K0_N_M < k_c < 20 * K0_N_M                          # ~18 k0 for our hover
     # stiff: k_c / k < 1 %, the plain formula holds within one bin
-    r = hs.hinge_point(2000.0, 100.0, "vacuum", max_strokes=24, fft_strokes=16, steps_per_stroke=200)
+    single = dict(damping_eta=0.0, eta_rest_deg=90.0)                # the single-spring model of section 3.3
+    r = hs.hinge_point(2000.0, 100.0, "vacuum", max_strokes=24, fft_strokes=16, steps_per_stroke=200, **single)
     df = r["fft_resolution_hz"]
     assert math.isclose(df, f / 16, rel_tol=1e-9)
     f_plain = math.sqrt(2000 * K0_N_M / I) / (2 * math.pi)
@@ -48,7 +49,7 @@ def test_vacuum_deviation_frequency_is_the_natural_frequency():
     assert abs(r["f_theta_dominant_hz"] - f_plain) <= df, (r["f_theta_dominant_hz"], f_plain, df)
     assert not r["periodic"]                                        # undamped: the free oscillation persists
     # soft: the stroke's centrifugal stiffness moves the frequency by ~16 %
-    r = hs.hinge_point(50.0, 100.0, "vacuum", max_strokes=24, fft_strokes=16)
+    r = hs.hinge_point(50.0, 100.0, "vacuum", max_strokes=24, fft_strokes=16, **single)
     f_plain = math.sqrt(50 * K0_N_M / I) / (2 * math.pi)
     f_stiff = math.sqrt((50 * K0_N_M + k_c) / I) / (2 * math.pi)
     assert math.isclose(r["f_theta_natural_stiffened_hz"], f_stiff, rel_tol=1e-3)
@@ -114,7 +115,7 @@ def test_cli_json_contract(tmp_path, capsys):
     png = tmp_path / "hinge.png"
     code = main(["sweep", "hinge", "--k-theta=-1,190,400", "--medium", "air", "--max-strokes", "24",
                  "--fft-strokes", "8", "--n-elements", "12", "--json", "--out", str(tmp_path / "out"),
-                 "--plot", str(png), "--workers", "1"])
+                 "--plot", str(png), "--workers", "1", "--wing", "config"])
     out = capsys.readouterr().out
     assert code == 0
     doc = json.loads(out)                                            # exactly one JSON object
@@ -131,13 +132,23 @@ def test_cli_json_contract(tmp_path, capsys):
                     "f_theta_natural_hz", "fft_resolution_hz", "stroke_change_deg"):
             assert isinstance(v[key], float) and math.isfinite(v[key]), key
         assert isinstance(v["periodic"], bool) and isinstance(v["theta_spectrum_deg"], list)
-        assert r["point"]["medium"] == "air" and r["point"]["k_eta_k0"] == 1.0
+        # the default hinge is the thesis' whole feathering model, eq. 3.2 (spring, damper, rest angle)
+        d = hs.feathering_defaults()
+        assert r["point"]["medium"] == "air" and r["point"]["k_eta_k0"] == pytest.approx(5.27e-6 / K0_N_M)
+        assert (r["point"]["damping_eta"], r["point"]["eta_rest_deg"]) == (8.51e-10, d["eta_rest_deg"])
+        assert "wing" not in r["point"] and r["point"]["wing_mass"] == "planform"
     assert doc["plot"] == str(png) and png.stat().st_size > 20_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # an invalid range is refused before anything runs
     assert main(["sweep", "hinge", "--k-theta", "1:2", "--json"]) == 2
     err = capsys.readouterr()
     assert err.out == "" and "--k-theta" in err.err and "START:STOP:N" in err.err
+    # a missing wing file is refused before anything runs, naming the file and the way out
+    assert main(["sweep", "hinge", "--k-theta", "190", "--wing", str(tmp_path / "absent.ini"), "--json"]) == 2
+    err = capsys.readouterr()
+    assert err.out == "" and "absent.ini" in err.err and "--wing config" in err.err
+    assert main(["sweep", "hinge", "--k-theta", "190", "--wing", "config", "--leading-edge-mass-bias", "1.5"]) == 2
+    assert "leading_edge_mass_bias" in capsys.readouterr().err
 
 
 def test_ttswhm_config_mapping_and_power_saving(tmp_path):
@@ -172,12 +183,33 @@ def test_hinge_sweep_on_a_dask_cluster_on_loopback(tmp_path, capsys):
     from flap_ros.cli.main import main
 
     argv = ["sweep", "hinge", "--k-theta=-1,400", "--medium", "air", "--max-strokes", "24", "--fft-strokes", "8",
-            "--n-elements", "12", "--json"]
+            "--n-elements", "12", "--json", "--wing", "config"]
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None, protocol="tcp") as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         assert main(argv + ["--scheduler", cluster.scheduler_address]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["summary"]["backend"] == "dask" and doc["summary"]["failed"] == 1
-    direct = hs.hinge_point(400.0, 1.0, "air", max_strokes=24, fft_strokes=8, n_elements=12)
+    direct = hs.hinge_point(**doc["rows"][1]["point"])
     assert doc["rows"][1]["results"] == json.loads(json.dumps(direct))
+
+
+def test_passive_wing_supports_the_weight_on_the_cfd_wing_and_why():
+    """Issue 20 / section 3.3 at 190 k0 on the public CFD case's digitized wing with eq. 3.2's feathering
+    hinge: the passive feathering stays in the bumblebee's range and the wings carry the weight when the
+    wing's inertia comes from its planform (centre of mass behind the feathering axis); with Table 2.1's
+    centre of mass (0.9 mm AHEAD of the axis) the same wing rotates late and carries a fraction of it."""
+    from tests.conftest import require_shared
+    from flap_ros.cli.sweep import DEFAULT_LEADING_EDGE_MASS_BIAS, DEFAULT_WING
+    from pathlib import Path
+
+    wing = str(require_shared(Path(__file__).resolve().parents[2] / DEFAULT_WING))
+    kw = dict(max_strokes=40, fft_strokes=8, wing=wing)
+    ins = hs._insect(None, wing, "planform", DEFAULT_LEADING_EDGE_MASS_BIAS)
+    assert ins.morphology.wing_cg_W_m[0] < 0                         # behind the feathering axis
+    r = hs.hinge_point(190.0, medium="air", leading_edge_mass_bias=DEFAULT_LEADING_EDGE_MASS_BIAS, **kw)
+    assert r["periodic"]
+    assert 90 <= r["feathering_amplitude_deg"] <= 140, r["feathering_amplitude_deg"]
+    assert r["vertical_force_per_weight"] >= 0.9, r["vertical_force_per_weight"]
+    table = hs.hinge_point(190.0, medium="air", wing_mass="table", **kw)
+    assert table["vertical_force_per_weight"] < 0.5 * r["vertical_force_per_weight"]
