@@ -9,14 +9,17 @@ Two studies, both on the wing-body dynamics of :mod:`flap_ros.core.dynamics` (co
    prescribed (the trimmed hover kinematics of ``insect.hover()``: active stroke), elevation and
    feathering passive: one torsional spring each (eq. 2.47-2.48, ``k_theta`` and ``k_eta`` in units of
    ``k_0 = 2.61e-6 N m``, optional dampings). The motion is run until it is periodic, then analysed
-   over whole strokes (see *Periodic state*, *Results*).
+   over whole strokes (see *Periodic state*, *Results*). Optionally on another wing: a digitized
+   planform (``wing``, Fourier format, edges relative to the feathering axis) with its inertia computed
+   from the planform (``wing_mass = 'planform'``, :mod:`flap_ros.core.wing_mass`; see :func:`_insect`).
 2. :func:`ttswhm_power_comparison` — section 3.2, Fig. 3.4: the three-torsional-spring model
    (eq. 3.1-3.4, constants in ``config/hinges_ttswhm.yaml``, read by :func:`load_ttswhm`) as springs
    in parallel with the prescribed hover motion: the motion is unchanged, the springs take their part
    of the hinge torque, and the actuator's mean positive power is compared with the rigid hinge's.
 
 Aerodynamics. The study uses the CDAM ``extended`` variant by default (fitted chordwise centre of
-pressure, ``config/cdam_coefficients.yaml``). The ``thesis`` variant applies the normal force on the
+pressure with the rotational-damping and added-inertia moments about the feathering axis,
+``config/cdam_coefficients.yaml``, checked against the CFD's pivot moments). The ``thesis`` variant applies the normal force on the
 feathering axis: it has no aerodynamic feathering moment, so passive feathering is then driven by
 the wing's inertia alone and is chaotic (``tests/core/test_dynamics_convergence.py``). ``medium =
 'vacuum'`` switches the aerodynamics off (gravity stays).
@@ -31,19 +34,22 @@ from. If the criterion is not met within ``max_strokes - fft_strokes`` strokes, 
 (nothing dissipates; its free oscillation at the natural frequency persists, which is what Fig. 3.5a
 measures). ``stroke_change_deg`` is the largest ``delta`` within the analysed strokes.
 
-Damping. Defaults are zero, as the single-spring model of section 3.3 (the k_0 of Kolomenskiy et al.
-2019 was fitted without damping, Fig. 3.3b). In air the aerodynamic damping of pitch and deviation
-makes the motion periodic (``delta`` falls below the tolerance within a few tens of strokes;
-docs/hinge_study.md).
-In vacuum a feathering damping makes it periodic, e.g. the thesis' own ``C_eta = 8.51e-10 N m s`` of
-eq. 3.2 (damping ratio about 0.2 with k_0), but then the free oscillation decays and only harmonics of
-the flapping frequency remain; the default keeps vacuum undamped.
+Feathering hinge and damping. By default (``k_eta_k0``, ``damping_eta``, ``eta_rest_deg`` None) the
+feathering hinge is the thesis' whole eq. 3.2 (:func:`feathering_defaults`, from
+``config/hinges_ttswhm.yaml``): ``k_eta = 5.27e-6 N m`` (2.02 k_0), ``C_eta = 8.51e-10 N m s``, rest at
+``eta_0`` (88.3 deg ours). The single-spring model of section 3.3 (k_0 of Kolomenskiy et al. 2019,
+fitted without damping, Fig. 3.3b) is ``k_eta_k0 = 1, damping_eta = 0, eta_rest_deg = 90``. The
+elevation has no damping by default (eq. 3.4's dampings belong to the active steering). In air the
+aerodynamic damping makes the motion periodic (``delta`` falls below the tolerance within a few tens
+of strokes; docs/hinge_study.md). In vacuum only the feathering damper dissipates: the pitch settles,
+the undamped deviation keeps its free oscillation (``damping_theta = 0``), which is what Fig. 3.5a
+measures.
 
 Frequencies. The natural frequency of the deviation is ``f_theta = (1/2 pi) sqrt(k_theta / I_theta)``
 (Fig. 3.5a) with ``I_theta`` the wing's moment of inertia about the elevation axis through the hinge
 at the perpendicular feathering position (eta = 90 deg: ``I_zz`` of the wing about its hinge, 9.1e-11
-kg m^2 for Table 2.1's wing; the thesis' ``k_theta* = 64 pi^2 f^2 I_zz`` at 190 k_0 implies it used
-4.1e-11, the tabled central value). The stroke adds a centrifugal stiffness: for a wing turning about
+kg m^2 for Table 2.1's wing, 6.1e-11 for the CFD case's digitized wing with its planform inertia; the
+thesis' ``k_theta* = 64 pi^2 f^2 I_zz`` at 190 k_0 implies it used 4.1e-11, the tabled central value). The stroke adds a centrifugal stiffness: for a wing turning about
 the stroke-plane normal at ``phi'``, Lagrange's equation of the elevation at eta = 90 deg reads
 ``I_theta theta'' = -k_theta theta + phi'^2 ((I_yy - I_xx) sin theta cos theta + I_xy cos 2 theta)``
 (hinge inertias, wing frame), so the stiffness seen by a small deviation is
