@@ -53,6 +53,8 @@ planform:
   n_elements: 50                 # blade elements; wing_geometry's default (r2 converged to 5e-5)
   # For a digitized wing instead: kind: fourier_file, path: <file.ini> (relative to this folder),
   # length_m: <R> (default: morphology.wing_length_m).
+  # wing_mass: table (default: the CoM and inertia of morphology, Table 2.1) or planform (computed from
+  # this planform with wing_mass_kg, flap_ros/core/wing_mass.py; leading_edge_mass_bias: 0 uniform).
 
 hover_kinematics:
   # Parametric hover kinematics (docs/model.md); the thesis' measured hover kinematics

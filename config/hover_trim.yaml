@@ -16,7 +16,7 @@ base:
   body_pitch_deg: 45.0
   stroke_plane_deg: 0.0
   cdam_variant: thesis
-  cdam_coefficients_sha256: 88f462bbdd0e381925a804e8e406423c8b428d736fb78f55b5c39db4823da4f3
+  cdam_coefficients_sha256: a744d654b0f6eb1b4df72f70e2280e8084de7512bc489ea322cb92bd26abf1b5
 offsets:
   amplitude_deg: -1.0367274049466053
   mean_positional_deg: 0.4747159391463858

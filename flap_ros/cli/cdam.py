@@ -54,14 +54,16 @@ def _human(res: dict) -> str:
         lines.append(f"  condition number {fit['condition_number']:.3g} (column-scaled "
                      f"{fit['condition_number_scaled']:.3g}); term shares: "
                      + ", ".join(f"{k} {v:.0%}" for k, v in fit["term_share"].items()))
-        lines.append(f"  {'block':8s} {'wingbeat':>8s} {'r2 right':>9s} {'r2 left':>8s} {'mean F err':>10s} "
-                     f"{'mean Fn err':>11s} {'power err':>9s}")
+        lines.append(f"  {'block':8s} {'wingbeat':>8s} {'r2 right':>9s} {'r2 left':>8s} {'r2 My R':>8s} {'r2 My L':>8s} "
+                     f"{'mean F err':>10s} {'mean Fn err':>11s} {'power err':>9s}")
         for block in ("train", "test", "startup"):
             if block in m:
                 b = m[block]
                 lines.append(f"  {block:8s} {b['wingbeat']!s:>8s} {b['r2_normal_force']['right']:9.4f} "
-                             f"{b['r2_normal_force']['left']:8.4f} {b['mean_force_rel_error']:10.1%} "
+                             f"{b['r2_normal_force']['left']:8.4f} {b['r2_feathering_moment']['right']:8.4f} "
+                             f"{b['r2_feathering_moment']['left']:8.4f} {b['mean_force_rel_error']:10.1%} "
                              f"{b['mean_normal_force_rel_error']:11.1%} {b['mean_power_rel_error']:9.1%}")
+    lines.append("  (r2 My: moment about the feathering axis against the CFD's pivot moments)")
     if res.get("out"):
         lines.append(f"wrote {res['out']}")
     return "\n".join(lines)

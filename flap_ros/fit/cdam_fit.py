@@ -11,7 +11,8 @@ cases at several velocities one set is fitted per velocity and a Kriging model i
 The ``extended`` variant keeps those normal-force coefficients and adds, each by its own linear
 least squares: the chordwise force coefficients ``C_tan, C_tan_rot`` against the CFD's chordwise
 force, and the
-centre-of-pressure parameters ``cp_d0, cp_d1`` with the rotational-damping and added-inertia moments
+centre-of-pressure parameters ``cp_d0, cp_d1`` (with ``cp_d0 + cp_d1 = 1/2``: mid-chord when broadside)
+with the rotational-damping and added-inertia moments
 ``C_m_rd, C_m_am`` (:mod:`flap_ros.core.cdam`) against the CFD's moment about the span axis through
 the pivot, i.e. the feathering axis (``moments_{left,right}wing.t``: moment about the wing's pivot,
 global frame, turned into the wing frame here).
@@ -35,6 +36,9 @@ import numpy as np
 from flap_ros.fit.cfd_wabbit import CfdCase, CfdDataError, load_case
 from flap_ros.core import cdam
 from flap_ros.core import frames as F
+
+#: centre of pressure at alpha = pi/2, fraction of the chord from either edge (``cp_d0 + cp_d1``)
+CP_BROADSIDE = 0.5
 
 DATA_ORIGIN = ("adaptive-cfd/QSM-insects example_CFD_data (commit 6b1ef030), WABBIT solver; "
                "tethered bumblebee BB1, forward flight 2.5 m/s, Engels et al. PRL 2016 kinematics")
@@ -125,7 +129,10 @@ def fit_normal(geom, samples: list[WingSamples]):
 def fit_extended(geom, samples: list[WingSamples], I: np.ndarray):
     """Chordwise force coefficients, centre of pressure and feathering-axis moments of the extended variant
     (given I): ``C_tan, C_tan_rot`` against the CFD's chordwise force; ``cp_d0, cp_d1, C_m_rd, C_m_am``
-    jointly against the CFD's moment about the feathering axis (wing y through the pivot)."""
+    jointly against the CFD's moment about the feathering axis (wing y through the pivot), with the
+    centre of pressure held at mid-chord when the wing moves broadside (``cp_d0 + cp_d1 = 1/2``: a flat
+    plate at alpha = pi/2 is symmetric fore and aft, and the moment stays continuous where the edge
+    meeting the flow switches, which a time-stepping integrator needs)."""
     ax, bx, wx = [], [], []
     am, bm = [], []
     for s in samples:
@@ -135,16 +142,17 @@ def fit_extended(geom, samples: list[WingSamples], I: np.ndarray):
         bx.append(s.force_W[:, 0])
         e, g0, g1 = cdam.centre_of_pressure_basis(geom, kin)
         bm_rd, bm_am = cdam.feathering_moment_basis(geom, kin, 1.0)
-        am.append(np.stack([-(g0 * dF_N).sum(1), -(g1 * dF_N).sum(1), bm_rd, bm_am], -1))
-        bm.append(s.moment_W[:, 1] + (e * dF_N).sum(1))
+        # x_cp = e + d0 g0 + (1/2 - d0) g1: mid-chord when broadside (continuous at alpha = pi/2)
+        am.append(np.stack([-((g0 - g1) * dF_N).sum(1), bm_rd, bm_am], -1))
+        bm.append(s.moment_W[:, 1] + (e * dF_N).sum(1) + 0.5 * (g1 * dF_N).sum(1))
         wx.append(s.weights)
     w = np.sqrt(np.concatenate(wx))
     a = np.vstack(ax) * w[:, None]
     c_tan, *_ = np.linalg.lstsq(a, np.concatenate(bx) * w, rcond=None)
     Am = np.vstack(am) * w[:, None]
     d, *_ = np.linalg.lstsq(Am, np.concatenate(bm) * w, rcond=None)
-    return {"C_tan": float(c_tan[0]), "C_tan_rot": float(c_tan[1]), "cp_d0": float(d[0]), "cp_d1": float(d[1]),
-            "C_m_rd": float(d[2]), "C_m_am": float(d[3])}
+    return {"C_tan": float(c_tan[0]), "C_tan_rot": float(c_tan[1]), "cp_d0": float(d[0]),
+            "cp_d1": float(CP_BROADSIDE - d[0]), "C_m_rd": float(d[1]), "C_m_am": float(d[2])}
 
 
 def _mean(x, weights):
