@@ -16,7 +16,7 @@ base:
   body_pitch_deg: 45.0
   stroke_plane_deg: 0.0
   cdam_variant: thesis
-  cdam_coefficients_sha256: 454342d1d76bf077f19aff2ed1ceedcff91e747cf5001323887d9e0351e6e354
+  cdam_coefficients_sha256: a744d654b0f6eb1b4df72f70e2280e8084de7512bc489ea322cb92bd26abf1b5
 offsets:
   amplitude_deg: -1.0367274049466053
   mean_positional_deg: 0.4747159391463858
