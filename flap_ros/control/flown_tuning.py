@@ -127,11 +127,11 @@ def _fly(args):
     """Worker: ``(PoseSeries, period_s, diverged)`` of one run (top level: picklable)."""
     from flap_ros.bags.metrics import pose_arrays
     from flap_ros.core.closed_loop import run_closed_loop
-    from flap_ros.core.controller import gains_from_mapping
     from flap_ros.core.dynamics import SL
+    from flap_ros.core.laws import gains_from_data
 
     scenario, gains, strokes, insect = args
-    g = gains_from_mapping(gains, source="tuned gains")
+    g = gains_from_data(gains, source="tuned gains")
     r = run_closed_loop(scenario, gains=g, strokes=strokes, insect=insect)
     # the conversion the bags' state gets (a kick's pre/post pair is 1 ns apart there too)
     return pose_arrays(r.t_ns / 1e9, r.x[:, SL.p], r.x[:, SL.q]), r.period_s, r.divergence is not None

@@ -33,7 +33,8 @@ from typing import NamedTuple
 import numpy as np
 
 from flap_ros.core.commands import N_COMMAND
-from flap_ros.core.controller import ControllerOutput, HierarchicalPD, load_controller_gains
+from flap_ros.core.controller import ControllerOutput
+from flap_ros.core.laws import load_gains, make_controller
 from flap_ros.core.dynamics import SL
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
 from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, quat_conj, quat_exp, quat_log,
@@ -153,18 +154,24 @@ class LoopController:
 
     Parameters
     ----------
-    gains : ControllerGains
+    gains : ControllerGains or PredictiveGains
+        Either law (:mod:`flap_ros.core.laws`).
     insect : InsectParams
     enabled : bool
         False: every command is zero (the open-loop runs of a scenario with ``controller.enabled: false``).
+    reference_pose : (p_W (3,), q_WB (4,)), optional
+        Position and attitude to hold. Default: taken from the first reading (a run that starts at rest
+        at the reference). A run started on the periodic hover (:mod:`flap_ros.core.periodic_hover`)
+        passes the pose the hover is held about, which the first reading is not (the PD's periodic
+        hover sits off its reference by the PD's steady-state error).
 
     The delays of the readings are the ones the sensor declares (:meth:`declare_sensor`, from
     :meth:`LoopSensor.declaration`; the haltere node publishes it on ``/flap/diagnostics``): the controller
     compares them with its gains' design delays and notes a mismatch (:meth:`new_notes`).
     """
 
-    def __init__(self, gains, insect, enabled: bool = True):
-        self.pd = HierarchicalPD.from_insect(gains, insect)
+    def __init__(self, gains, insect, enabled: bool = True, reference_pose=None):
+        self.pd = make_controller(gains, insect)
         self.period_s = insect.period_s
         self.rate_delay_s = math.nan
         self.position_delay_s = math.nan
@@ -174,6 +181,10 @@ class LoopController:
         self.q_WB0: np.ndarray | None = None
         self.reference_t_ns: int | None = None
         self.n_notes = 0
+        if reference_pose is not None:
+            p, q = (np.asarray(a, float) for a in reference_pose)
+            self.q_WB0 = q / np.linalg.norm(q)
+            self.pd.set_reference(p)
 
     def declare_sensor(self, declaration) -> None:
         """The sensor's declaration (``rate_delay_s``, ``position_delay_s``): its delays are checked against
@@ -190,9 +201,10 @@ class LoopController:
     def reading(self, w: WireReading) -> SensorReading:
         """The controller's reading from a wire reading (the first one sets ``q_WB0`` and the reference position)."""
         q = np.asarray(w.q_WB, float)
+        if self.reference_t_ns is None:
+            self.reference_t_ns = int(w.t_ns)
         if self.q_WB0 is None:
             self.q_WB0 = q.copy()
-            self.reference_t_ns = int(w.t_ns)
             self.pd.set_reference(w.p_W_m)
         att = quat_log(quat_mul(quat_conj(self.q_WB0), q))
         return SensorReading(ns_to_s(w.t_ns), np.asarray(w.w_B_rad_s, float), att, q, att, yaw_of(q),
@@ -259,7 +271,8 @@ class ClosedLoopResult:
 def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = None, insect=None,
                     samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                     lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, gains=None,
-                    max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0) -> ClosedLoopResult:
+                    max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
+                    start: str | None = None) -> ClosedLoopResult:
     """Run a scenario through the nodes' cores in one process (module docstring).
 
     Parameters
@@ -272,8 +285,12 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     insect : InsectParams or path, optional
     samples_per_stroke, wind_samples_per_stroke, lookahead_strokes : int
         As the node parameters.
-    gains : ControllerGains, optional
+    gains : ControllerGains or PredictiveGains, optional
         Default the scenario's gains file, else the shipped one.
+    insect : InsectParams or path, optional
+        Default the scenario's ``insect``, else the shipped one.
+    start : {'periodic', 'rest'}, optional
+        Default the scenario's ``start`` (:mod:`flap_ros.core.periodic_hover`).
     """
     from flap_ros.core.params import load_insect
     from flap_ros.core.perturbation_player import PerturbationPlayer
@@ -283,8 +300,13 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     if not hasattr(scenario, "events"):
         scenario = load_scenario(scenario)
     scenario = scenario_with_seed(scenario, seed)
+    if insect is None:
+        insect = scenario.insect_path()
     if insect is None or not hasattr(insect, "morphology"):
         insect = load_insect(insect)
+    start = scenario.start if start is None else start
+    if start not in ("periodic", "rest"):
+        raise ValueError(f"start must be 'periodic' or 'rest', got {start!r}")
     n_strokes = int(strokes if strokes is not None else scenario.strokes)
     stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
                                          max_position_deviation_m=max_position_deviation_m,
@@ -293,8 +315,15 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     player = PerturbationPlayer(scenario.timeline(T), T, wind_samples_per_stroke)
     sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"))
     if gains is None:
-        gains = load_controller_gains(scenario.gains_path())
-    ctrl = LoopController(gains, insect, scenario.controller.enabled)
+        gains = load_gains(scenario.gains_path())
+    pose = None
+    if start == "periodic":
+        from flap_ros.core.periodic_hover import periodic_hover
+
+        ph = periodic_hover(insect, gains, samples_per_stroke=samples_per_stroke, enabled=scenario.controller.enabled)
+        stepper.x, stepper.x0, stepper.u_prev = ph.x0.copy(), ph.x0.copy(), ph.command.copy()
+        pose = (ph.reference_p_W_m, ph.reference_q_WB)
+    ctrl = LoopController(gains, insect, scenario.controller.enabled, reference_pose=pose)
     ctrl.declare_sensor(sensor.declaration())           # the haltere node's start-up diagnostic
 
     def deliver(outs):

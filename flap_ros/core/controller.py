@@ -237,6 +237,9 @@ class ControllerGains:
 
     Attributes
     ----------
+    law : {'thesis_pd'}
+        The controller law (optional; absent = ``thesis_pd``). A file with ``law: predictive`` is the
+        other law's (:mod:`flap_ros.core.predictive`; :func:`flap_ros.core.laws.load_gains` reads both).
     layout : {'six_dof', 'longitudinal'}
         Eq. 5.29 + 5.32, or eq. 5.15 (see :data:`LAYOUTS`).
     state_convention : {'body_flu', 'thesis'}
@@ -259,6 +262,7 @@ class ControllerGains:
     direct: DirectGains
     indirect: Any = None           # IndirectGains or None (see _optional)
     limits: ControllerLimits = dataclasses.field(default_factory=ControllerLimits)
+    law: Literal["thesis_pd"] = "thesis_pd"
 
     def __post_init__(self):
         object.__setattr__(self, "indirect", _optional(IndirectGains, self.indirect, "indirect"))
@@ -369,6 +373,9 @@ def load_controller_gains(path: str | Path | None = None) -> ControllerGains:
     """
     path = Path(path) if path is not None else default_gains_path()
     data = load_yaml(path)
+    if isinstance(data, Mapping) and data.get("law", "thesis_pd") != "thesis_pd":
+        raise ConfigError(str(path), "law", f"{data.get('law')!r} is not the thesis PD's gains file (read any law's "
+                                            f"with flap_ros.core.laws.load_gains)")
     try:
         return gains_from_mapping(data, source=str(path))
     except ConfigError as exc:
@@ -529,6 +536,14 @@ class HierarchicalPD:
                     f"about {INDIRECT_ATTITUDE_LATENCY_STROKES:g} (attitude response, eq. 5.30-5.31) + "
                     f"{position_delay_s / self.period_s:.3g} (vision delay) = {want:.3g} strokes")
         return self.notes[before:]
+
+    def steady_command(self, reading) -> np.ndarray:
+        """The command of a constant reading (the PD law is static: one update of a copy; unlimited), rad."""
+        import copy
+
+        c = copy.deepcopy(self)
+        c.last_stroke = None
+        return c.update(reading).command_unlimited
 
     def _hold(self, reason: str, stroke) -> ControllerOutput:
         n = len(self.layout.states)

@@ -16,6 +16,14 @@ key, e.g. ``events[0].delta_v_m_s``)::
         frame: world
     sensor: {...}                       # optional SensorConfig overrides (flap_ros.core.sensor)
     controller: {enabled: true, gains_file: null}   # optional
+    insect: null                        # optional insect YAML (path), default the shipped bumblebee
+    start: periodic                     # periodic (default) | rest
+
+Start. ``periodic`` (default): the run starts on the periodic hover of the trimmed, controlled insect
+(:mod:`flap_ros.core.periodic_hover`: the stroke-boundary state to which the controlled hover returns
+after every stroke, solved by Newton shooting on the one-stroke map), so a perturbation at stroke 10
+meets the hover, not a start-up transient. ``rest``: at rest in the nominal hover attitude, with the
+trimmed kinematics (the start-up transient moves x by about 4 mm before the hover settles).
 
 Time. Strokes are the primary unit (``at_stroke``, ``duration_strokes``, ``until_stroke``): the loop
 runs in lockstep per stroke and the thesis states its cases in stroke cycles; stroke ``n`` starts at
@@ -36,7 +44,7 @@ Event kinds (fields besides the times; see :mod:`flap_ros.core.gusts` for the mo
 ``wrench_pulse``           ``force_B_N``, ``torque_B_N_m`` (3,) body frame; at_*, duration_*
 =========================  ==================================================================
 
-Files. A path the scenario names (``controller.gains_file``) is looked for as given when absolute, else
+Files. A path the scenario names (``controller.gains_file``, ``insect``) is looked for as given when absolute, else
 relative to the scenario file's folder, then to the working directory; :func:`load_scenario` checks that
 it exists and loads, and its error names every place it tried.
 
@@ -288,6 +296,10 @@ class Scenario:
     events : tuple of events
     sensor : SensorConfig
     controller : ControllerOverrides
+    insect : str or None
+        Insect YAML of the run (a path, resolved as ``gains_file``; :meth:`insect_path`); default the shipped one.
+    start : {'periodic', 'rest'}
+        Initial state (module docstring).
     file : str
         The file it was loaded from ('' if built in Python); set by :func:`load_scenario`.
     """
@@ -300,6 +312,8 @@ class Scenario:
     events: tuple[Any, ...] = ()
     sensor: Any = None
     controller: ControllerOverrides = dataclasses.field(default_factory=ControllerOverrides)
+    insect: str | None = None
+    start: Literal["periodic", "rest"] = "periodic"
     file: str = dataclasses.field(default="", init=False, compare=False)
 
     def __post_init__(self):
@@ -336,6 +350,13 @@ class Scenario:
         if g is None:
             return None
         cands = self.file_candidates(g)
+        return next((c for c in cands if c.is_file()), cands[0])
+
+    def insect_path(self) -> Path | None:
+        """``insect`` resolved by :meth:`file_candidates` (as :meth:`gains_path`); None: the shipped insect."""
+        if self.insect is None:
+            return None
+        cands = self.file_candidates(self.insect)
         return next((c for c in cands if c.is_file()), cands[0])
 
     def with_strokes(self, strokes: int | None, period_s: float = BUMBLEBEE_PERIOD_S) -> "Scenario":
@@ -448,19 +469,26 @@ def load_scenario(name_or_path: str | Path, period_s: float | None = None) -> Sc
     return sc
 
 
-def _check_named_files(sc: Scenario) -> None:
-    """Every file the scenario names exists and loads (before any process starts): ConfigError naming the
-    key and every place tried."""
-    g = sc.controller.gains_file
-    if g is None:
-        return
-    from flap_ros.core.controller import load_controller_gains
-
-    cands = sc.file_candidates(g)
+def _find_named(sc: Scenario, key: str, name: str) -> Path:
+    cands = sc.file_candidates(name)
     found = [c for c in cands if c.is_file()]
     if not found:
-        labels = (["as given"] if Path(g).expanduser().is_absolute()
+        labels = (["as given"] if Path(name).expanduser().is_absolute()
                   else (["relative to the scenario file"] if sc.file else []) + ["relative to the working directory"])
         where = " and ".join(f"{c} ({label})" for c, label in zip(cands, labels))
-        raise ConfigError(sc.file or "<scenario>", "controller.gains_file", f"no file {g!r}: tried {where}")
-    load_controller_gains(found[0])
+        raise ConfigError(sc.file or "<scenario>", key, f"no file {name!r}: tried {where}")
+    return found[0]
+
+
+def _check_named_files(sc: Scenario) -> None:
+    """Every file the scenario names exists and loads (before any process starts): ConfigError naming the
+    key and every place tried (an error inside the named file names that file and its key)."""
+    g = sc.controller.gains_file
+    if g is not None:
+        from flap_ros.core.laws import load_gains
+
+        load_gains(_find_named(sc, "controller.gains_file", g))
+    if sc.insect is not None:
+        from flap_ros.core.params import load_insect
+
+        load_insect(_find_named(sc, "insect", sc.insect))

@@ -82,7 +82,7 @@ class ControllerNode(Node):
             self.step(n, t_ns, got["haltere"], got["vision"])
 
     def step(self, n: int, t_ns: int, imu: Imu, vision: Odometry) -> None:
-        first = self.core.q_WB0 is None
+        first = self.core.reference_t_ns is None
         out = self.core.on_reading(n, cv.wire_from_msgs(imu, vision))
         self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
         if first and t_ns != 0:

@@ -152,6 +152,10 @@ class StrokeMap:
         Stroke of the controlled hover run the map is taken at.
     rel_change : float
         Relative change of the map when the finite-difference steps are halved.
+    x_ref : (25,) or None
+        The state the map is taken at (the linearisation point, SI, :mod:`flap_ros.core.dynamics` layout).
+    u_ref, u_prev_ref : (5,) or None
+        The command of that stroke and of the one before (rad).
     """
 
     sub: list
@@ -161,6 +165,9 @@ class StrokeMap:
     R_WB0: np.ndarray
     reference_stroke: int
     rel_change: float
+    x_ref: np.ndarray | None = None
+    u_ref: np.ndarray | None = None
+    u_prev_ref: np.ndarray | None = None
 
     time_s = LinearHover.time_s
     kick_state = LinearHover.kick_state
@@ -260,4 +267,5 @@ def identified_stroke_map(insect=None, reference_stroke: int = 60, samples_per_s
     hover = insect.hover()
     T = 1.0 / hover.frequency_hz / Tu
     return StrokeMap(sub=sub, t_stroke=T, length_m=L, velocity_m_s=U, R_WB0=R0,
-                     reference_stroke=int(reference_stroke), rel_change=rel)
+                     reference_stroke=int(reference_stroke), rel_change=rel, x_ref=x_ref, u_ref=u_ref,
+                     u_prev_ref=u_prev_ref)

@@ -1,0 +1,350 @@
+r"""The delay-compensating (predictive) controller law: efference copy + forward model, once per stroke.
+
+Why. The nodes' loop reads states one stroke old and holds one command per stroke, so a command acts
+on average 1.5 strokes after the state it came from; no PD of the readings restores the fast DoFs
+within the thesis' 10 strokes in that timing (docs/validation.md: 14.3 strokes for any PD cascade on
+the canonical plant, 17.6 for any static feedback of the bumblebee's readings). An insect can do what
+a PD cannot: predict. This law keeps a copy of the commands it sent (an efference copy) and a forward
+model of the hovering insect, predicts the present state from the stroke-old reading, and feeds the
+prediction back (the Smith-predictor idea; ``flap-ros design bound --feedback predicted`` is the same
+loop, linearised). The sensor delay stays one stroke.
+
+Model (nondimensional, the thesis' units: length ``c_m``, velocity ``U_ref``, time ``c_m/U_ref``)
+---------------------------------------------------------------------------------------------
+Deviation state ``s = (x, y, z, theta_x, theta_y, theta_z, v_x, v_y, v_z, w_x, w_y, w_z)``
+(:data:`flap_ros.control.sampled_loop.STATES`) of a reading from the hover the model was identified
+at: position from the reference position (world W, / c_m), attitude ``theta_B = log(q_h^-1 q_WB)``
+(body-axis rotation vector from the hover's stroke-boundary attitude ``q_h``), CoM velocity
+``(v_W - v_h,W) / U_ref``, body rate ``(w_B - w_h,B) c_m / U_ref``. Command deviation
+``du = u - u_h`` from the hover command ``u_h`` (rad, :mod:`flap_ros.core.commands` layout).
+
+Forward model: the per-stroke map of the nodes' physics at that hover, identified by central
+differences (:func:`flap_ros.control.sampled_loop.identified_stroke_map`; it includes the wing
+inertia, the within-stroke forces and the 0.1 T blending of each command from the one before)::
+
+    s_{n+1} = A s_n + B0 du_n + B1 du_{n-1}
+
+The reading of stroke ``n`` carries ``s_{n-1}`` (one-stroke delay); the commands ``du_{n-1}``,
+``du_{n-2}`` are the efference copy. The prediction and the law::
+
+    s_hat_n = s_{n-1} + beta_n c_n,        c_n = (A - I) s_{n-1} + B0 du_{n-1} + B1 du_{n-2}
+    u_n = u_h - G s_hat_n                  (G: 5 x 12, any static feedback; limits of section 5.3.3)
+
+Bounded correction (``prediction.max_correction``): large perturbations leave the linear model's
+range, where a wrong prediction can push harder than the reading alone. The correction ``c_n`` is
+scaled by ``beta_n = min(1, r / |c_n|_inf)`` (``r`` = ``max_correction``, per nondimensional state
+unit, after each state is divided by its ``prediction.state_scale``): within the range the prediction
+is the model's, beyond it its size is capped (its direction kept). The efference copy holds the
+commands as applied (after the limits), so a saturated stroke is predicted with what the wings did.
+
+The hover the model was identified at is in the gains file (``hover``: the stroke-boundary attitude,
+velocity, rate and command, and the wingbeat frequency, amplitude, ``c_m``, ``U_ref`` it was made
+for); a gains file whose hover does not match the insect (another frequency, amplitude or unit
+system: the map's time base and commands would mean something else) is refused with the key named
+(:meth:`PredictiveController.from_insect`). Another mass or CDAM is not refused: that is model
+mismatch, which the law must tolerate (docs/validation.md measures it).
+
+Interface: the same per-stroke step as :class:`flap_ros.core.controller.HierarchicalPD` (a reading
+in, a :class:`~flap_ros.core.controller.ControllerOutput` out, its own state), so every loop
+(``LoopController``, the nodes, a fast in-process loop) calls either law once per stroke.
+
+Pure numpy; no ROS import.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Literal
+
+import numpy as np
+
+from flap_ros.core.commands import N_COMMAND, apply_limits
+from flap_ros.core.config import ConfigError, field_spec, from_mapping
+from flap_ros.core.controller import ControllerLimits, ControllerOutput, NondimUnits, _NO_SAT
+from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
+
+__all__ = ["N_STATE_REDUCED", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
+           "Provenance", "PredictiveGains", "PredictiveController", "reduced_deviation"]
+
+N_STATE_REDUCED = 12
+
+Matrix = tuple[tuple[float, ...], ...]
+Vec3 = tuple[float, float, float]
+
+#: relative tolerance of the hover match (frequency, amplitude, units) between gains and insect
+HOVER_MATCH_RTOL = 1e-6
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictiveHover:
+    """The hover the forward model was identified at (module docstring), SI.
+
+    frequency_hz, phi_amplitude_rad : the insect's trimmed hover kinematics (wingbeat frequency,
+    peak-to-peak positional amplitude); mean_chord_m, reference_velocity_m_s : the units ``c_m``,
+    ``U_ref``; q_WB : (4,) stroke-boundary attitude (w, x, y, z), world frame; v_WB_W_m_s : (3,)
+    stroke-boundary CoM velocity, world frame; w_WB_B_rad_s : (3,) stroke-boundary body rate;
+    command_rad : (5,) the command held there (offsets to the trimmed kinematics).
+    """
+
+    frequency_hz: float = field_spec(positive=True)
+    phi_amplitude_rad: float = field_spec(positive=True)
+    mean_chord_m: float = field_spec(positive=True)
+    reference_velocity_m_s: float = field_spec(positive=True)
+    q_WB: tuple[float, float, float, float] = field_spec()
+    v_WB_W_m_s: Vec3 = field_spec()
+    w_WB_B_rad_s: Vec3 = field_spec()
+    command_rad: tuple[float, float, float, float, float] = field_spec()
+
+
+@dataclasses.dataclass(frozen=True)
+class ForwardModel:
+    """``s_{n+1} = A s_n + B0 du_n + B1 du_{n-1}`` (module docstring): A (12, 12), B0 and B1 (12, 5).
+    ``rate_delay_strokes``: the sensor delay it predicts over (one stroke)."""
+
+    kind: Literal["identified_stroke_map"]
+    A: Matrix
+    B0: Matrix
+    B1: Matrix
+    rate_delay_strokes: float = field_spec(1.0, positive=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictiveFeedback:
+    """``u = u_h - G s_hat``; ``G`` (5, 12), rows the command entries, columns the deviation states."""
+
+    structure: Literal["static"]
+    G: Matrix
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictionBound:
+    """Bound of the prediction's correction (module docstring).
+
+    state_scale : (12,) nondimensional scale of each deviation state (the correction is measured in it);
+    max_correction : largest ``|c / state_scale|_inf`` used as the model gives it (larger ones are
+    scaled down to it); ``.inf`` for an unbounded prediction.
+    """
+
+    state_scale: tuple[float, ...] = field_spec(positive=True)
+    max_correction: float = field_spec(math.inf, positive=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class Provenance:
+    """Where a predictive gains file comes from: the command, the plant it was designed on, the date."""
+
+    command: str
+    plant: str
+    date: str
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictiveGains:
+    """Contents of a gains file with ``law: predictive`` (strict schema; module docstring)."""
+
+    law: Literal["predictive"]
+    units: Literal["thesis_nondimensional"]
+    source: str
+    hover: PredictiveHover
+    model: ForwardModel
+    feedback: PredictiveFeedback
+    prediction: PredictionBound
+    provenance: Any = None         # Provenance (required; loaded with its dotted key)
+    limits: ControllerLimits = dataclasses.field(default_factory=ControllerLimits)
+
+    def __post_init__(self):
+        if isinstance(self.provenance, dict):
+            object.__setattr__(self, "provenance", from_mapping(Provenance, self.provenance, source="",
+                                                                prefix="provenance"))
+
+    def validate(self) -> None:
+        if not self.source.strip():
+            raise ConfigError("", "source", "must name where the gains come from (non-empty)")
+        if self.provenance is None:
+            raise ConfigError("", "provenance", "missing required key (command, plant, date)")
+        n, m = N_STATE_REDUCED, N_COMMAND
+        for key, M, shape in (("model.A", self.model.A, (n, n)), ("model.B0", self.model.B0, (n, m)),
+                              ("model.B1", self.model.B1, (n, m)), ("feedback.G", self.feedback.G, (m, n))):
+            a = _matrix(key, M)
+            if a.shape != shape:
+                raise ConfigError("", key, f"must be a {shape[0]}x{shape[1]} matrix, got shape {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ConfigError("", key, "has non-finite entries")
+        if len(self.prediction.state_scale) != n:
+            raise ConfigError("", "prediction.state_scale", f"must have {n} entries, got "
+                                                            f"{len(self.prediction.state_scale)}")
+        q = np.array(self.hover.q_WB, float)
+        if not abs(np.linalg.norm(q) - 1.0) < 1e-6:
+            raise ConfigError("", "hover.q_WB", f"must be a unit quaternion, got norm {np.linalg.norm(q):.6g}")
+        lim = self.limits
+        if lim.amplitude_min_ratio > lim.amplitude_max_ratio:
+            raise ConfigError("", "limits.amplitude_min_ratio",
+                              f"must be <= amplitude_max_ratio ({lim.amplitude_max_ratio})")
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B0, B1, G)`` as arrays."""
+        return (np.array(self.model.A, float), np.array(self.model.B0, float), np.array(self.model.B1, float),
+                np.array(self.feedback.G, float))
+
+
+def _matrix(key: str, M) -> np.ndarray:
+    try:
+        a = np.array(M, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError("", key, "must be a matrix of numbers (rows of equal length)") from None
+    return a if a.ndim == 2 else a.reshape(0, 0) if a.size == 0 else a.reshape(1, -1) if a.ndim == 1 else a
+
+
+def predictive_gains_from_mapping(data, source: str = "gains") -> PredictiveGains:
+    """:class:`PredictiveGains` from a mapping, strictly, and validated (errors name the dotted key)."""
+    g = from_mapping(PredictiveGains, data, source=source)
+    try:
+        g.validate()
+    except ConfigError as exc:
+        raise ConfigError(source, exc.key, str(exc).split(": ", 2)[-1]) from None
+    return g
+
+
+def reduced_deviation(p_W_m, q_WB, v_W_m_s, w_B_rad_s, p_ref_W_m, hover: PredictiveHover) -> np.ndarray:
+    """Deviation state ``s`` (12,) of a reading from the hover (module docstring), nondimensional."""
+    L, U = hover.mean_chord_m, hover.reference_velocity_m_s
+    s = np.empty(N_STATE_REDUCED)
+    s[0:3] = (np.asarray(p_W_m, float) - np.asarray(p_ref_W_m, float)) / L
+    s[3:6] = quat_log(quat_mul(quat_conj(np.asarray(hover.q_WB, float)), np.asarray(q_WB, float)))
+    s[6:9] = (np.asarray(v_W_m_s, float) - np.asarray(hover.v_WB_W_m_s, float)) / U
+    s[9:12] = (np.asarray(w_B_rad_s, float) - np.asarray(hover.w_WB_B_rad_s, float)) * (L / U)
+    return s
+
+
+class PredictiveController:
+    """The predictive law (module docstring), SI in and out; the interface of ``HierarchicalPD``.
+
+    Parameters
+    ----------
+    gains : PredictiveGains
+    units : NondimUnits
+    hover_amplitude_rad : float
+        Peak-to-peak positional amplitude of the trimmed hover (for the limits).
+    p_ref_W_m : array_like (3,)
+        Position to hold, world frame, m.
+    period_s : float, optional
+        Stroke period (s), to compare the sensor's delays with the model's.
+
+    State
+    -----
+    The efference copy (the last two applied commands; before the first, the hover command), the
+    last stroke index, consecutive saturated strokes, notes.
+    """
+
+    def __init__(self, gains: PredictiveGains, units: NondimUnits, hover_amplitude_rad: float,
+                 p_ref_W_m=(0.0, 0.0, 0.0), period_s: float | None = None):
+        gains.validate()
+        if not (math.isfinite(hover_amplitude_rad) and hover_amplitude_rad > 0):
+            raise ValueError(f"hover_amplitude_rad must be finite and > 0, got {hover_amplitude_rad!r}")
+        self.gains = gains
+        self.units = units
+        self.hover_amplitude_rad = float(hover_amplitude_rad)
+        self.A, self.B0, self.B1, self.G = gains.arrays()
+        self.A_minus_I = self.A - np.eye(N_STATE_REDUCED)
+        self.u_h = np.array(gains.hover.command_rad, float)
+        self.scale = np.array(gains.prediction.state_scale, float)
+        self.max_correction = float(gains.prediction.max_correction)
+        self.command_limits = gains.limits.command_limits()
+        self.period_s = None if period_s is None else float(period_s)
+        self.set_reference(p_ref_W_m)
+        self.last_command = self.u_h.copy()
+        self.prev_command = self.u_h.copy()
+        self.last_stroke: int | None = None
+        self.consecutive_saturated = 0
+        self.last_correction_scale = 1.0
+        self.notes: list[str] = []
+        self._checked_delays = False
+
+    @classmethod
+    def from_insect(cls, gains: PredictiveGains, insect, p_ref_W_m=(0.0, 0.0, 0.0)) -> "PredictiveController":
+        """From :class:`flap_ros.core.params.InsectParams`; refuses gains whose ``hover`` was made for another
+        wingbeat (frequency, amplitude) or another unit system (``c_m``, ``U_ref``), naming the key."""
+        hover = insect.hover()
+        m = insect.morphology
+        for key, want in (("frequency_hz", float(hover.frequency_hz)), ("phi_amplitude_rad", float(hover.phi_amplitude)),
+                          ("mean_chord_m", float(m.mean_chord_m)),
+                          ("reference_velocity_m_s", float(m.reference_velocity_m_s))):
+            got = float(getattr(gains.hover, key))
+            if not abs(got - want) <= HOVER_MATCH_RTOL * abs(want):
+                raise ConfigError("", f"hover.{key}", f"{got!r} does not match the insect's {want!r}: the forward "
+                                                      f"model was identified on another hover (redesign with "
+                                                      f"`flap-ros design pd --law predictive`)")
+        return cls(gains, NondimUnits.from_morphology(m), float(hover.phi_amplitude), p_ref_W_m,
+                   period_s=insect.period_s)
+
+    def set_reference(self, p_ref_W_m) -> None:
+        """Set the position to hold (world frame, m)."""
+        p = np.array(p_ref_W_m, float).reshape(-1)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"p_ref_W_m must be a finite (3,) vector, got {p_ref_W_m!r}")
+        self.p_ref_W_m = p
+
+    def check_sensor_delays(self, rate_delay_s: float, position_delay_s: float) -> list[str]:
+        """Notes (and returns) a sensor delay other than the one-stroke delay the model predicts over."""
+        self._checked_delays = True
+        if self.period_s is None:
+            return []
+        before = len(self.notes)
+        d = self.gains.model.rate_delay_strokes
+        for what, dl in (("rate", rate_delay_s), ("position", position_delay_s)):
+            if abs(dl - d * self.period_s) > 1e-9 * self.period_s:
+                self.notes.append(f"sensor {what} delay {dl / self.period_s:.3g} strokes differs from the "
+                                  f"{d:.3g} stroke(s) the predictive law's forward model predicts over")
+        return self.notes[before:]
+
+    def deviation(self, reading) -> np.ndarray:
+        """Deviation state of a :class:`flap_ros.core.sensor.SensorReading` (module docstring)."""
+        return reduced_deviation(reading.p_WB_W_m, reading.q_WB, reading.v_WB_W_m_s, reading.w_WB_B_rad_s,
+                                 self.p_ref_W_m, self.gains.hover)
+
+    def _predict(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray) -> tuple[np.ndarray, float]:
+        c = self.A_minus_I @ s + self.B0 @ du1 + self.B1 @ du2
+        size = float(np.max(np.abs(c / self.scale)))
+        beta = 1.0 if size <= self.max_correction else self.max_correction / size
+        return s + beta * c, beta
+
+    def steady_command(self, reading) -> np.ndarray:
+        """The command a constant reading settles to (``u_n = u_{n-1} = u_{n-2}``; unlimited), rad: solves
+        ``du = -G (A s + (B0 + B1) du)`` (the periodic-hover solver's law at a fixed point)."""
+        s = self.deviation(reading)
+        M = np.eye(N_COMMAND) + self.G @ (self.B0 + self.B1)
+        du = np.linalg.solve(M, -self.G @ (self.A @ s))
+        return self.u_h + du
+
+    def _hold(self, reason: str, stroke) -> ControllerOutput:
+        nan = np.full(6, np.nan)
+        return ControllerOutput(self.last_command.copy(), self.last_command.copy(), _NO_SAT, False,
+                                self.consecutive_saturated, 0.0, 0.0, nan, nan, False, reason, stroke)
+
+    def update(self, reading, stroke: int | None = None) -> ControllerOutput:
+        """Command for the next stroke from a sensor reading (once per stroke); the contract of
+        :meth:`flap_ros.core.controller.HierarchicalPD.update` (``error``: the predicted position and
+        attitude deviation (6,), ``error_rate``: the predicted velocity and rate deviation (6,))."""
+        if stroke is not None:
+            if self.last_stroke is not None and not stroke > self.last_stroke:
+                raise ValueError(f"controller updated twice for stroke {stroke} (last {self.last_stroke})")
+            self.last_stroke = int(stroke)
+        if reading.p_WB_W_m is None or reading.v_WB_W_m_s is None:
+            return self._hold("the reading has no position/velocity (vision channel)", stroke)
+        vals = [np.asarray(v, float) for v in (reading.q_WB, reading.w_WB_B_rad_s, reading.p_WB_W_m,
+                                                 reading.v_WB_W_m_s)]
+        if not all(np.all(np.isfinite(v)) for v in vals):
+            return self._hold("non-finite sensor reading", stroke)
+        if not self._checked_delays:
+            self.check_sensor_delays(reading.rate_delay_s, reading.position_delay_s)
+        s = self.deviation(reading)
+        s_hat, beta = self._predict(s, self.last_command - self.u_h, self.prev_command - self.u_h)
+        self.last_correction_scale = beta
+        u = self.u_h - self.G @ s_hat
+        if not np.all(np.isfinite(u)):
+            return self._hold("non-finite command from the predictive law", stroke)
+        u_applied, sat = apply_limits(u, self.hover_amplitude_rad, self.command_limits)
+        self.consecutive_saturated = self.consecutive_saturated + 1 if sat.any else 0
+        self.prev_command, self.last_command = self.last_command, u_applied
+        return ControllerOutput(u_applied.copy(), u, sat, sat.any, self.consecutive_saturated, 0.0, 0.0,
+                                s_hat[0:6].copy(), s_hat[6:12].copy(), True, "", stroke)
