@@ -1,17 +1,13 @@
 # Scenario kick_vy_large (flap_ros.core.scenario; strict schema, see its module docstring).
 # Times are in wing strokes (primary; stroke n starts at n T, T = 1/139 s for the bumblebee) unless a
 # key ends in _s. Frames: world W x forward, y left, z up; body B x head, y left, z dorsal.
-# The kick comes after 150 strokes of controlled hover. The run starts at rest with the trimmed
-# kinematics. Measured in the nodes' loop (run_closed_loop), the start-up transient moves x by
-# -4.1 mm, z by -0.08 mm and pitch by +1 deg; x still moves 12 um between strokes 60 and 100 (the
-# slow indirect loop) and less than 0.2 um after stroke 100. With the kick at stroke 60 (before),
-# that drift was more than 5 % of the x, z and pitch peaks of the lateral kicks, and the bag alone
-# (`flap-ros sim`'s summary, `flap-ros analyze BAG`) read them "not restored"; from stroke 150 the
-# hover is steady and the bag alone gives what the comparison with the hover run gives
-# (`--baseline HOVER_BAG`). (The thesis' "periodic state after several stroke cycles", Fig. 5.7,
-# holds for z and the attitude.) The run lasts 150 strokes after the kick: z and the attitude
-# should be restored within 10 strokes, x and y within 100 (issue 5 targets; the thesis reports x,
-# y stable "up to more than 50 stroke cycles"), with margin to see them settle.
+# The run starts on the periodic hover of the controlled insect (start: periodic, the default;
+# flap_ros.core.periodic_hover: the stroke-boundary state the controlled hover returns to after every
+# stroke), so the kick at stroke 20 meets the hover, not a start-up transient (from rest, the start-up
+# moved x by 4 mm over the first hundred strokes: the kick came at stroke 20 before issue 16). The run
+# lasts 150 strokes after the kick: z and the attitude should be restored within 10 strokes, x and y
+# within 100 (issue 5 targets; the thesis reports x, y stable "up to more than 50 stroke cycles"),
+# with margin to see them settle.
 # Magnitude: "about 0.03 m/s (0.025 U_ref)" (section 5.3.2). The two do not agree with Table 2.1's
 # U_ref = 10.05 m/s (0.025 U_ref = 0.25 m/s); 0.03 m/s as printed (and as issue 5 asks) is used.
 # Direction and sign: the thesis shows forward, lateral and vertical kicks without signs; we kick
@@ -20,13 +16,13 @@
 
 name: kick_vy_large
 description: >-
-  Controlled hover, then a large (10x) lateral (left) velocity kick of 0.3 m/s (world frame) at stroke 150;
+  Controlled hover, then a large (10x) lateral (left) velocity kick of 0.3 m/s (world frame) at stroke 20;
   the hierarchical PD controller restores hover.
 source: "Thesis (Chiba 2021) section 5.3.3, Fig. 5.10b (lateral (left) perturbation); issue 5"
-strokes: 300
+strokes: 170
 seed: 0
 events:
   - kind: velocity_kick
-    at_stroke: 150
+    at_stroke: 20
     delta_v_m_s: [0.0, 0.3, 0.0]
     frame: world

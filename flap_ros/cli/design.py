@@ -3,7 +3,8 @@
 ``flap-ros design siso``  single-axis delayed PD (eq. 4.4): closed-loop-time optimum, restoring-time
                           optima (constrained, unconstrained), P-only, and optionally given gains.
 ``flap-ros design modal`` modal design of chapter 5 from a damping matrix D and an effect matrix W.
-``flap-ros design pd``    the whole pipeline to the controller gains file.
+``flap-ros design pd``    the whole pipeline to the controller gains file (``--law predictive``: the
+                          delay-compensating law, control/predictive_design.py).
 ``flap-ros design bound`` the best restoring times found for any static feedback of the readings in
                           the loop the nodes run (what the loop timing allows, whatever the gains).
 ``flap-ros design cascade`` the best attitude restoring time of any delayed PD cascade (attitude PD
@@ -68,6 +69,15 @@ def register(subparsers) -> None:
                                                  "config/controller_gains.yaml is this with --loop sampled, "
                                                  "then `design tune`)")
     d.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
+    d.add_argument("--law", choices=("thesis_pd", "predictive"), default="thesis_pd",
+                   help="thesis_pd (default): the hierarchical PD of section 5.3; predictive: efference copy + "
+                        "the identified stroke map predicting the present state, any static feedback of it "
+                        "(CMA-ES on the linear loop, --evaluations per run, --restarts runs per block, --seed; "
+                        "--gains: the PD whose hover the map is identified at; core/predictive.py)")
+    d.add_argument("--gains", metavar="FILE", help="--law predictive: thesis-PD gains holding the hover (default: shipped)")
+    d.add_argument("--restarts", type=int, default=3, help="--law predictive: CMA-ES runs per block (default 3)")
+    d.add_argument("--max-correction", type=float, default=None,
+                   help="--law predictive: the prediction's correction bound, in small-kick state scales (default 3)")
     _add_delays(d, float, 1.0, "sensor delay of the direct loop (strokes)",
                 "delay of the position channel (strokes); the indirect loop is designed for 2 + this")
     d.add_argument("--criterion", choices=("restoring", "closed_loop"), default="restoring",
@@ -391,7 +401,7 @@ def _write_gains(out, header: list[str], gains: dict) -> str | None:
     import yaml
 
     from flap_ros.core.config import ConfigError
-    from flap_ros.core.controller import load_controller_gains
+    from flap_ros.core.laws import load_gains
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -400,7 +410,7 @@ def _write_gains(out, header: list[str], gains: dict) -> str | None:
         fh.write("\n".join(header) + "\n")
         yaml.safe_dump(gains, fh, sort_keys=False, width=110, default_flow_style=None)
     try:
-        load_controller_gains(tmp)          # the file must be one the controller accepts
+        load_gains(tmp)                     # the file must be one the controller accepts
     except ConfigError as exc:
         os.unlink(tmp)
         return f"generated gains rejected by the controller schema: {exc}"
@@ -408,8 +418,75 @@ def _write_gains(out, header: list[str], gains: dict) -> str | None:
     return None
 
 
+def _human_predictive(r: dict) -> str:
+    from flap_ros.control.design_pd import format_strokes
+
+    b = r["bound"]
+    lines = ["predictive law: feedback of the present state predicted by the identified stroke map "
+             "(efference copy of the commands sent)",
+             f"linear loop, six small kicks: worst restoring time z/roll/pitch/yaw "
+             f"{format_strokes(b['worst_fast_strokes'])}, x/y {format_strokes(b['worst_slow_strokes'])}; "
+             f"spectral radius {b['spectral_radius']:.4f}"]
+    lines += _kick_rows(b["restoring_strokes"])
+    if r.get("out"):
+        lines.append(f"wrote {r['out']}")
+    return "\n".join(lines)
+
+
+def _pd_predictive(args) -> int:
+    import shlex
+    import sys
+    from pathlib import Path
+
+    from flap_ros.cli.output import emit, fail
+    from flap_ros.control.predictive_design import DEFAULT_MAX_CORRECTION, design_predictive
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.controller import load_controller_gains
+    from flap_ros.core.params import load_insect
+
+    for name in ("evaluations", "restarts"):
+        if getattr(args, name) < 1:
+            return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    mc = DEFAULT_MAX_CORRECTION if args.max_correction is None else args.max_correction
+    if not (math.isfinite(mc) and mc > 0):
+        return fail(f"--max-correction must be finite and > 0, got {args.max_correction}")
+    if (args.rate_delay_strokes, args.position_delay_strokes) != (1.0, 1.0):
+        return fail("--law predictive predicts over the one-stroke sensor delay: --rate-delay-strokes and "
+                    "--position-delay-strokes must be 1")
+    cmd = "flap-ros design pd " + " ".join(shlex.quote(a) for a in sys.argv[2:] if a != "--json") \
+        if len(sys.argv) > 2 and sys.argv[1] == "design" else \
+        (f"flap-ros design pd --law predictive --evaluations {args.evaluations} --restarts {args.restarts} "
+         f"--seed {args.seed}")
+    try:
+        insect = load_insect(args.config)
+        start = load_controller_gains(args.gains) if args.gains else None
+        res = design_predictive(insect, start, evaluations=args.evaluations, restarts=args.restarts, seed=args.seed,
+                                objective=args.objective, max_correction=mc, command=cmd)
+    except (ConfigError, ValueError, OSError) as exc:
+        return fail(str(exc))
+    if args.out:
+        b = res["bound"]
+        header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
+                  "# pd --law predictive`; loaded by the controller node. Regenerate, do not edit.",
+                  f"# `{cmd}`",
+                  "# Forward model: the stroke map identified from the nodes' physics at the controlled hover; feedback of",
+                  "# the predicted present state. On that linear loop, six small kicks: worst restoring time of",
+                  f"# z/roll/pitch/yaw {b['worst_fast_strokes']:.1f} strokes, x/y {b['worst_slow_strokes']:.1f} strokes "
+                  "(flown: docs/validation.md)."]
+        err = _write_gains(Path(args.out), header, res["gains"])
+        if err:
+            return fail(err)
+        res["out"] = str(args.out)
+    emit({"law": "predictive", "bound": res["bound"], "gains": res["gains"], **({"out": res["out"]} if "out" in res else {})},
+         args.json, _human_predictive)
+    return 0
+
+
 def _pd(args) -> int:
     from pathlib import Path
+
+    if args.law == "predictive":
+        return _pd_predictive(args)
 
     from flap_ros.flight.cycle import CycleAverager
     from flap_ros.control.design_pd import design_pd, format_strokes

@@ -2,7 +2,8 @@
 
 ::
 
-    flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--json]
+    flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--gains FILE] [--insect FILE]
+                 [--start periodic|rest] [--json]
 
 The run itself is :func:`flap_ros.ros.sim.run_simulation`; this module parses the arguments and prints
 the summary (a table, or with ``--json`` one object with the keys ``dofs`` (as ``flap-ros analyze``),
@@ -61,6 +62,14 @@ def register(subparsers) -> None:
     p.add_argument("--strokes", type=int, default=None, help="run length in strokes (default: the scenario's)")
     p.add_argument("--bag", default=None, help="bag directory to create (default flap_ros_runs/<scenario>-<time>)")
     p.add_argument("--seed", type=int, default=None, help="seed of every random stream (default: the scenario's)")
+    p.add_argument("--gains", default=None, metavar="FILE",
+                   help="controller gains of either law (law: thesis_pd | predictive); default the scenario's "
+                        "controller.gains_file, else config/controller_gains.yaml")
+    p.add_argument("--insect", default=None, metavar="FILE",
+                   help="insect YAML; default the scenario's insect:, else config/bumblebee.yaml")
+    p.add_argument("--start", choices=("periodic", "rest"), default=None,
+                   help="start on the periodic hover of the controlled insect, or at rest (default: the scenario's "
+                        "start:, periodic unless it says otherwise)")
     p.add_argument("--samples-per-stroke", type=int, default=10, help="state samples per stroke (default 10)")
     p.add_argument("--timeout", type=float, default=2.0, help="lockstep timeout per stroke, wall s (default 2)")
     p.add_argument("--report", default=None, help="also write the JSON report to this file")
@@ -88,7 +97,8 @@ def _main(args) -> int:
     try:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
-                             domain_id=args.domain_id, keep_going=args.keep_going,
+                             domain_id=args.domain_id, keep_going=args.keep_going, gains_file=args.gains,
+                             insect=args.insect, start=args.start,
                              say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))
     except (ConfigError, FileExistsError, ValueError) as exc:
         return fail(str(exc))

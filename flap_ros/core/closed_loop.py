@@ -304,9 +304,9 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         insect = scenario.insect_path()
     if insect is None or not hasattr(insect, "morphology"):
         insect = load_insect(insect)
-    start = scenario.start if start is None else start
-    if start not in ("periodic", "rest"):
-        raise ValueError(f"start must be 'periodic' or 'rest', got {start!r}")
+    from flap_ros.core.periodic_hover import resolve_start
+
+    start = resolve_start(scenario, start)
     n_strokes = int(strokes if strokes is not None else scenario.strokes)
     stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
                                          max_position_deviation_m=max_position_deviation_m,

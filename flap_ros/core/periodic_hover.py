@@ -18,9 +18,9 @@ command), and the residual is one stroke of the nodes' physics
     F(z) = reduced(Phi(x(z), u*(z), u_prev = u*(z))) - z = 0
 
 solved by Newton's method with a central-difference Jacobian, kept over a few iterations (the
-chord method; the residual falls by orders of magnitude per iteration) (least squares: an uncontrolled run's
-position and heading are neutral, so the Jacobian is singular there and the minimum-norm step keeps
-them at the start). The controller holds the nominal pose (origin, nominal hover attitude), which
+chord method; the residual falls by orders of magnitude per iteration; least-squares steps). An
+uncontrolled insect has no such orbit (the cycle-averaged trim does not balance the free-flight
+stroke exactly, and nothing corrects it): its runs start at rest. The controller holds the nominal pose (origin, nominal hover attitude), which
 the PD's orbit misses by its steady-state error (positions and attitude offsets are part of ``z``):
 the controller of a periodic start therefore takes the nominal pose as its reference, not its first
 reading (:class:`flap_ros.core.closed_loop.LoopController` ``reference_pose``).
@@ -43,7 +43,22 @@ from flap_ros.core.commands import N_COMMAND
 from flap_ros.core.dynamics import SL, initial_state
 from flap_ros.core.sensor import SensorReading, quat_conj, quat_exp, quat_log, quat_mul
 
-__all__ = ["PeriodicHover", "periodic_hover", "nominal_pose"]
+__all__ = ["PeriodicHover", "periodic_hover", "nominal_pose", "START_MODES", "resolve_start"]
+
+#: how a run starts (scenario ``start:``, ``flap-ros sim --start``)
+START_MODES = ("periodic", "rest")
+
+
+def resolve_start(scenario, override: str | None = None) -> str:
+    """The start of a run: ``override`` ('' or None = the scenario's ``start``; a scenario that does not say
+    starts on the periodic hover when its controller is enabled, at rest when not), checked."""
+    start = override or scenario.start or ("periodic" if scenario.controller.enabled else "rest")
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {START_MODES}, got {start!r}")
+    if start == "periodic" and not scenario.controller.enabled:
+        raise ValueError("start periodic: an uncontrolled insect (controller.enabled: false) has no periodic hover "
+                         "to start on (nothing holds its position and attitude); start it at rest (start: rest)")
+    return start
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,7 +113,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     samples_per_stroke : int
         As the physics node's (the integration does not depend on it; the stepper checks it).
     enabled : bool
-        False: the uncontrolled insect (command 0).
+        False: the uncontrolled insect, which has no periodic hover (ValueError).
     tol : float
         Newton stops when the largest |F| (nondimensional) is below it.
 
@@ -111,6 +126,9 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     from flap_ros.core.laws import make_controller
     from flap_ros.core.physics_stepper import PhysicsStepper
 
+    if not enabled:
+        raise ValueError("an uncontrolled insect has no periodic hover (nothing holds its position and attitude): "
+                         "start it at rest")
     try:
         key = (insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations), float(step))
         hit = _CACHE.get(key)
@@ -120,7 +138,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
         return hit
     params = params_from_insect(insect)
     p0, q0 = nominal_pose(insect, params)
-    ctrl = make_controller(gains, insect, p0) if enabled else None
+    ctrl = make_controller(gains, insect, p0)
     m = insect.morphology
     L, U = float(m.mean_chord_m), float(m.reference_velocity_m_s)
     Tu = L / U
@@ -140,8 +158,6 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
                                F.quat_to_R(q) @ x[SL.v] / U, x[SL.w] * Tu])
 
     def command(z):
-        if ctrl is None:
-            return np.zeros(N_COMMAND)
         return np.asarray(ctrl.steady_command(_reading(state(z, np.zeros(N_COMMAND)), q0, T)), float)
 
     def one_stroke(z):

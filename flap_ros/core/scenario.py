@@ -17,13 +17,13 @@ key, e.g. ``events[0].delta_v_m_s``)::
     sensor: {...}                       # optional SensorConfig overrides (flap_ros.core.sensor)
     controller: {enabled: true, gains_file: null}   # optional
     insect: null                        # optional insect YAML (path), default the shipped bumblebee
-    start: periodic                     # periodic (default) | rest
+    start: periodic                     # periodic | rest (default: periodic, rest when uncontrolled)
 
-Start. ``periodic`` (default): the run starts on the periodic hover of the trimmed, controlled insect
+Start. ``periodic`` (the default with the controller enabled): the run starts on the periodic hover of the trimmed, controlled insect
 (:mod:`flap_ros.core.periodic_hover`: the stroke-boundary state to which the controlled hover returns
 after every stroke, solved by Newton shooting on the one-stroke map), so a perturbation at stroke 10
-meets the hover, not a start-up transient. ``rest``: at rest in the nominal hover attitude, with the
-trimmed kinematics (the start-up transient moves x by about 4 mm before the hover settles).
+meets the hover, not a start-up transient. ``rest`` (the default of an uncontrolled run, which has no periodic hover): at rest in
+the nominal hover attitude, with the trimmed kinematics (the start-up transient moves x by about 4 mm before the hover settles).
 
 Time. Strokes are the primary unit (``at_stroke``, ``duration_strokes``, ``until_stroke``): the loop
 runs in lockstep per stroke and the thesis states its cases in stroke cycles; stroke ``n`` starts at
@@ -298,8 +298,9 @@ class Scenario:
     controller : ControllerOverrides
     insect : str or None
         Insect YAML of the run (a path, resolved as ``gains_file``; :meth:`insect_path`); default the shipped one.
-    start : {'periodic', 'rest'}
-        Initial state (module docstring).
+    start : {'periodic', 'rest'} or None
+        Initial state (module docstring); None: periodic when the controller is enabled, rest when not
+        (:func:`flap_ros.core.periodic_hover.resolve_start`).
     file : str
         The file it was loaded from ('' if built in Python); set by :func:`load_scenario`.
     """
@@ -313,7 +314,7 @@ class Scenario:
     sensor: Any = None
     controller: ControllerOverrides = dataclasses.field(default_factory=ControllerOverrides)
     insect: str | None = None
-    start: Literal["periodic", "rest"] = "periodic"
+    start: Literal["periodic", "rest"] | None = None
     file: str = dataclasses.field(default="", init=False, compare=False)
 
     def __post_init__(self):

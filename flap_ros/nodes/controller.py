@@ -16,8 +16,10 @@ from the design (``config``): the delays are the ones the haltere declares on ``
 Parameters
 ----------
 scenario : str (``hover``)       controller overrides (enabled, gains file)
-gains_file : str ('' = the scenario's, else the shipped one)
-insect : str ('' = shipped)
+gains_file : str ('' = the scenario's, else the shipped one)   either law (``law:``, :mod:`flap_ros.core.laws`)
+insect : str ('' = the scenario's, else shipped)
+start : str ('' = the scenario's)   ``periodic``: hold the nominal pose the periodic hover is solved about
+                                    (not the first reading's, :mod:`flap_ros.core.periodic_hover`); ``rest``
 """
 from __future__ import annotations
 
@@ -41,15 +43,19 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
-        from flap_ros.core.controller import default_gains_path, load_controller_gains
+        from flap_ros.core.controller import default_gains_path
+        from flap_ros.core.laws import load_gains
+        from flap_ros.core.periodic_hover import nominal_pose, resolve_start
 
         self.declare_parameter("scenario", "hover")
         self.declare_parameter("gains_file", "")
         self.declare_parameter("insect", "")
+        self.declare_parameter("start", "")
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         sc, insect = load_node_inputs(g("scenario"), g("insect"))
-        gains = load_controller_gains(g("gains_file") or sc.gains_path() or default_gains_path())
-        self.core = LoopController(gains, insect, sc.controller.enabled)
+        gains = load_gains(g("gains_file") or sc.gains_path() or default_gains_path())
+        pose = nominal_pose(insect) if resolve_start(sc, g("start")) == "periodic" else None
+        self.core = LoopController(gains, insect, sc.controller.enabled, reference_pose=pose)
         self.T = self.core.period_s
         self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
         self.m_cmd = JointState()

@@ -23,7 +23,10 @@ Parameters
 scenario : str (``hover``)          name of a shipped scenario or a path (length, seed)
 strokes : int (0 = the scenario's)  run length
 seed : int (-1 = the scenario's)    (physics draws no random numbers; reported in diagnostics)
-insect : str ('' = shipped)         insect YAML
+insect : str ('' = the scenario's, else shipped)   insect YAML
+gains_file : str ('' = the scenario's, else shipped)   the controller's gains (for the periodic start)
+start : str ('' = the scenario's)   ``periodic`` (the periodic hover of the controlled insect,
+                                    :mod:`flap_ros.core.periodic_hover`) or ``rest``
 samples_per_stroke : int (10)       state/joint/wrench samples per stroke (divides the RK4 steps)
 command_timeout_s : float (2.0)     wall time to wait for a stroke's command / horizon
 wait_for_injector : bool (true)     also wait for the gust injector's horizon
@@ -57,7 +60,8 @@ from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
 
 
 #: the node's parameters and their defaults (module docstring)
-PARAMETERS = {"scenario": "hover", "strokes": 0, "seed": -1, "insect": "", "samples_per_stroke": 10,
+PARAMETERS = {"scenario": "hover", "strokes": 0, "seed": -1, "insect": "", "gains_file": "", "start": "",
+              "samples_per_stroke": 10,
               "command_timeout_s": 2.0, "wait_for_injector": True, "start_barrier": [""], "start_timeout_s": 30.0,
               "start_settle_s": 0.5, "max_position_deviation_m": 1.0, "max_attitude_deviation_rad": 2.0}
 
@@ -78,6 +82,17 @@ class PhysicsNode(Node):
             insect, samples_per_stroke=int(g("samples_per_stroke")),
             max_position_deviation_m=float(g("max_position_deviation_m")),
             max_attitude_deviation_rad=float(g("max_attitude_deviation_rad")))
+        from flap_ros.core.periodic_hover import periodic_hover, resolve_start
+
+        self.start = resolve_start(self.scenario, g("start"))
+        if self.start == "periodic":
+            from flap_ros.core.controller import default_gains_path
+            from flap_ros.core.laws import load_gains
+
+            gains = load_gains(g("gains_file") or self.scenario.gains_path() or default_gains_path())
+            ph = periodic_hover(insect, gains, samples_per_stroke=int(g("samples_per_stroke")),
+                                enabled=self.scenario.controller.enabled)
+            self.stepper.x, self.stepper.x0, self.stepper.u_prev = ph.x0.copy(), ph.x0.copy(), ph.command.copy()
         self.T = self.stepper.period_s
         self.n_strokes = int(g("strokes")) or self.scenario.strokes
         self.timeout_s = float(g("command_timeout_s"))

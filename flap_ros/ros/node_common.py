@@ -125,13 +125,14 @@ def scenario_path(name_or_path: str):
 
 
 def load_node_inputs(scenario: str, insect: str = "", seed: int = -1):
-    """``(scenario, insect)`` for a node: the scenario (seed replaced when ``seed >= 0``) and the insect."""
+    """``(scenario, insect)`` for a node: the scenario (seed replaced when ``seed >= 0``) and the insect (the
+    ``insect`` parameter, else the scenario's ``insect:``, else the shipped one)."""
     from flap_ros.core.closed_loop import scenario_with_seed
     from flap_ros.core.params import load_insect
     from flap_ros.core.scenario import load_scenario
 
     sc = scenario_with_seed(load_scenario(scenario_path(scenario)), seed if seed >= 0 else None)
-    ins = load_insect(insect or None)
+    ins = load_insect(insect or sc.insect_path() or None)
     return sc, ins
 
 

@@ -113,7 +113,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                    summarize: bool = True, start_timeout_s: float = 60.0,
                    node_env: Mapping[str, Mapping[str, str]] | None = None,
                    domain_id: int | None = None, keep_going: bool = False,
-                   say: Callable[[str], None] | None = None) -> SimResult:
+                   say: Callable[[str], None] | None = None, gains_file: str | os.PathLike | None = None,
+                   insect: str | os.PathLike | None = None, start: str | None = None) -> SimResult:
     """Run one scenario through the node processes (module docstring).
 
     Parameters
@@ -126,6 +127,13 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         When a node other than physics exits during the run, fly on (physics keeps the last command and
         reports the lockstep timeouts, as for nodes started by hand); default: stop the run at once (physics
         is interrupted, the bag closed) and report which process exited and how.
+    gains_file : path, optional
+        Controller gains of either law (``law:``), instead of the scenario's ``controller.gains_file`` (default
+        the shipped thesis-PD gains); loaded (strictly) before any process starts.
+    insect : path, optional
+        Insect YAML instead of the scenario's ``insect:`` (default the shipped bumblebee); loaded first too.
+    start : {'periodic', 'rest'}, optional
+        Instead of the scenario's ``start:`` (:mod:`flap_ros.core.periodic_hover`).
     say : callable(str), optional
         Called at once with a one-line message when a node exits during the run (``flap-ros sim`` prints it).
     bag : path, optional
@@ -170,8 +178,20 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     from flap_ros.core.params import load_insect
     from flap_ros.core.scenario import load_scenario
 
+    from flap_ros.core.laws import load_gains
+    from flap_ros.core.periodic_hover import resolve_start
+
     sc = scenario_with_seed(load_scenario(scenario), seed)
-    period_s = load_insect().period_s
+    start = resolve_start(sc, start)
+    insect_path = Path(insect).resolve() if insect is not None else sc.insect_path()
+    ins = load_insect(insect_path)                     # ConfigError naming the file and key, before any process
+    gains_path = Path(gains_file).resolve() if gains_file is not None else sc.gains_path()
+    if gains_path is not None:
+        gains = load_gains(gains_path)
+        from flap_ros.core.laws import make_controller
+
+        make_controller(gains, ins)                    # a predictive hover that does not match the insect: refused
+    period_s = ins.period_s
     sc = sc.with_strokes(strokes or None, period_s)   # a cut that drops an event is an error
     n_strokes = sc.strokes
     bag_path = Path(bag) if bag is not None else _default_bag(sc.name)
@@ -180,12 +200,16 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     bag_path.parent.mkdir(parents=True, exist_ok=True)
     logs = Path(log_dir) if log_dir is not None else bag_path.with_name(bag_path.name + ".logs")
     common = {"scenario": str(Path(sc.file).resolve()), "seed": int(sc.seed)}
+    if insect_path is not None:
+        common["insect"] = str(Path(insect_path).resolve())
+    run_inputs = {"start": start, **({"gains_file": str(Path(gains_path).resolve())} if gains_path is not None else {})}
     params: dict[str, dict[str, Any]] = {
         "recorder": dict(common, bag=str(bag_path.resolve())),
         "haltere": dict(common),
-        "controller": {"scenario": common["scenario"]},
+        "controller": {"scenario": common["scenario"], **({"insect": common["insect"]} if "insect" in common else {}),
+                       **run_inputs},
         "gust_injector": dict(common),
-        "physics": dict(common, strokes=n_strokes, samples_per_stroke=int(samples_per_stroke),
+        "physics": dict(common, **run_inputs, strokes=n_strokes, samples_per_stroke=int(samples_per_stroke),
                         command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(),
                         start_timeout_s=float(start_timeout_s)),
     }
@@ -194,7 +218,9 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     if timeout_s is None:
         timeout_s = start_timeout_s + 60.0 + n_strokes * (float(command_timeout_s) + 0.5)
     report: dict[str, Any] = {"scenario": sc.name, "scenario_file": sc.file, "strokes": n_strokes, "seed": sc.seed,
-                              "bag": str(bag_path), "logs": str(logs)}
+                              "bag": str(bag_path), "logs": str(logs), "start": start,
+                              "gains_file": None if gains_path is None else str(gains_path),
+                              "insect": None if insect_path is None else str(insect_path)}
     t_launch = time.monotonic()
     lock = DomainLock()
     if domain_id is None:       # a domain no other flap_ros run holds: the environment's, else a free one

@@ -22,11 +22,11 @@ SHIPPED = yaml.safe_load((REPO / "config" / "controller_gains.yaml").read_text()
 
 
 def test_shifted_kicks_measure_what_the_shipped_scenarios_measure():
-    """The tuning kicks after 60 strokes of hover instead of 150: against the hover of the same gains
-    the start-up cancels, and every restoring time agrees within 0.2 stroke."""
+    """The tuning kicks after 60 strokes of hover instead of the shipped 20: against the hover of the same
+    gains, every restoring time agrees within 0.2 stroke."""
     names = ("kick_wx", "kick_wy")
     fast = ft.flown_restoring(SHIPPED, names)
-    ref = ft.flown_restoring(SHIPPED, names, hover_strokes=None)             # as shipped: kicks at 150
+    ref = ft.flown_restoring(SHIPPED, names, hover_strokes=None)             # as shipped: kicks at 20
     for kick in names:
         for dof, t in ref[kick].items():
             assert fast[kick][dof] == pytest.approx(t, abs=0.2), (kick, dof, fast[kick][dof], t)

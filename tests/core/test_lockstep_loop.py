@@ -272,13 +272,14 @@ def _estimate_errors(t_kick_s=None, strokes=4, delay_strokes=0.0):
 
 
 def test_the_perturbation_scenarios_perturb_a_steady_hover():
-    """The runs start at rest; the start-up transient (mostly the slow indirect x loop) must be over
-    when a scenario perturbs the hover, or the bag alone (``flap-ros sim``'s summary) measures the
-    kick against a moving hover. From the stroke before the first perturbation of the shipped kick,
-    pulse and gust scenarios to the end of the longest of them, the hover's stroke means stay within
-    20 nm in position and 1e-6 rad in attitude (measured: 1.6 nm, 3.4e-8 rad): far below 5 % of the
-    smallest peak a small kick leaves (x after kick_wx ~6 um, z ~1.5 um, pitch ~1.6e-3 rad). With
-    the kicks at stroke 60 the hover still moved 13 um in x, 0.37 um in z and 2.2e-4 rad in pitch."""
+    """The runs start on the periodic hover (core/periodic_hover.py); from rest, the start-up transient
+    (mostly the slow indirect x loop) had to be over when a scenario perturbs the hover, or the bag alone
+    (``flap-ros sim``'s summary) measures the kick against a moving hover. From the stroke before the
+    first perturbation of the shipped kick, pulse and gust scenarios (stroke 20) to the end of the
+    longest of them, the hover's stroke means stay within 20 nm in position and 1e-6 rad in attitude:
+    far below 5 % of the smallest peak a small kick leaves (x after kick_wx ~6 um, z ~1.5 um, pitch
+    ~1.6e-3 rad). From rest, with the kicks at stroke 60, the hover still moved 13 um in x, 0.37 um in z
+    and 2.2e-4 rad in pitch."""
     from flap_ros.core.frames import quat_to_euler_rpy
     from flap_ros.core.scenario import list_scenarios, load_scenario
 

@@ -52,7 +52,7 @@ def test_kick_scenarios_match_the_thesis_magnitudes(name, kind, vec):
         np.testing.assert_allclose(got, np.array(vec, float) * scale)
         if kind is gusts.VelocityKick:
             assert k.frame == "world"
-        assert k.t_s == pytest.approx(150 * T)   # after the start-up transient (test_lockstep_loop: measured)
+        assert k.t_s == pytest.approx(20 * T)    # the runs start on the periodic hover (test_lockstep_loop)
 
 
 def test_torque_pulse_and_gust_scenarios():
@@ -179,15 +179,15 @@ def test_unknown_scenario_name_lists_the_shipped_ones():
 
 
 def test_cutting_a_scenario_before_its_events_is_the_same_error_as_in_the_file(capsys):
-    """`flap-ros sim --scenario kick_wx --strokes 100` dropped the kick at stroke 150 silently and exited 0; a
-    scenario file of 100 strokes with that kick is an error. Both are now that error, before any process."""
+    """`flap-ros sim --scenario kick_wx --strokes 100` dropped the kick (then at stroke 150) silently and exited 0;
+    a scenario file of that length with that kick is an error. Both are now that error, before any process."""
     from flap_ros.cli.main import main
 
     sc = load_scenario("kick_wx")
-    with pytest.raises(ConfigError, match=r"events\[0\].*after the end of the run \(100 strokes"):
-        sc.with_strokes(100)
-    assert sc.with_strokes(151).strokes == 151 and sc.with_strokes(None) is sc
-    assert main(["sim", "--scenario", "kick_wx", "--strokes", "100", "--bag", "never"]) == 2
+    with pytest.raises(ConfigError, match=r"events\[0\].*after the end of the run \(15 strokes"):
+        sc.with_strokes(15)
+    assert sc.with_strokes(21).strokes == 21 and sc.with_strokes(None) is sc
+    assert main(["sim", "--scenario", "kick_wx", "--strokes", "15", "--bag", "never"]) == 2
     err = capsys.readouterr().err
     assert "events[0]" in err and "after the end of the run" in err
 

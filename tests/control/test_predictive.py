@@ -1,0 +1,148 @@
+"""The predictive law (core/predictive.py): its schema, its prediction against the linear loop it was designed
+on, the bound of its correction, its fixed point, and the gains file's law: key."""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from flap_ros.core.config import ConfigError
+from flap_ros.core.laws import gains_from_data, load_gains, make_controller
+from flap_ros.core.params import load_insect
+from flap_ros.core.predictive import PredictiveController, PredictiveGains
+from flap_ros.core.sensor import SensorReading, quat_exp, quat_mul
+
+REPO = Path(__file__).resolve().parents[2]
+SHIPPED = REPO / "config" / "controller_gains_predictive.yaml"
+
+
+@pytest.fixture(scope="module")
+def data():
+    return yaml.safe_load(SHIPPED.read_text())
+
+
+@pytest.fixture(scope="module")
+def insect():
+    return load_insect(None)
+
+
+def _reading(s, ctrl: PredictiveController, T: float) -> SensorReading:
+    """The SI reading of a deviation state s (12,) from the law's hover (the inverse of reduced_deviation)."""
+    h = ctrl.gains.hover
+    L, U = h.mean_chord_m, h.reference_velocity_m_s
+    q = quat_mul(np.array(h.q_WB), quat_exp(s[3:6]))
+    p = ctrl.p_ref_W_m + s[0:3] * L
+    v = np.array(h.v_WB_W_m_s) + s[6:9] * U
+    w = np.array(h.w_WB_B_rad_s) + s[9:12] * U / L
+    return SensorReading(0.0, w, np.zeros(3), q, np.zeros(3), 0.0, p, v, np.zeros(3), T, T)
+
+
+def test_the_law_file_is_chosen_by_its_law_key(data, insect):
+    g = load_gains(SHIPPED)
+    assert isinstance(g, PredictiveGains) and isinstance(make_controller(g, insect), PredictiveController)
+    pd = load_gains(None)                          # the shipped thesis PD: no law key = thesis_pd
+    assert type(make_controller(pd, insect)).__name__ == "HierarchicalPD"
+    bad = dict(data, law="smith")
+    with pytest.raises(ConfigError, match="law.*unknown law 'smith'"):
+        gains_from_data(bad)
+
+
+@pytest.mark.parametrize("mutate, key", [
+    (lambda d: d["model"].__setitem__("A", d["model"]["A"][:11]), "model.A"),
+    (lambda d: d["model"]["B0"][0].append(0.0), "model.B0"),
+    (lambda d: d["feedback"].__setitem__("G", [row[:11] for row in d["feedback"]["G"]]), "feedback.G"),
+    (lambda d: d["feedback"]["G"][2].__setitem__(3, float("nan")), "feedback.G"),
+    (lambda d: d["model"]["A"][0].__setitem__(0, float("inf")), "model.A"),
+    (lambda d: d["prediction"].__setitem__("state_scale", [1.0] * 11), "prediction.state_scale"),
+    (lambda d: d["hover"].__setitem__("q_WB", [1.0, 1.0, 0.0, 0.0]), "hover.q_WB"),
+    (lambda d: d.pop("provenance"), "provenance"),
+    (lambda d: d["hover"].__setitem__("stiffness", 1.0), "hover.stiffness"),
+])
+def test_a_malformed_predictive_gains_file_is_refused_naming_the_key(data, tmp_path, mutate, key):
+    d = copy.deepcopy(data)
+    mutate(d)
+    f = tmp_path / "g.yaml"
+    f.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError) as err:
+        load_gains(f)
+    assert err.value.key.startswith(key) and str(f) in str(err.value)
+
+
+@pytest.mark.parametrize("key, factor", [("frequency_hz", 1.1), ("phi_amplitude_rad", 0.9), ("mean_chord_m", 1.05)])
+def test_a_hover_that_does_not_match_the_insect_is_refused(data, insect, key, factor):
+    d = copy.deepcopy(data)
+    d["hover"][key] *= factor
+    with pytest.raises(ConfigError, match=f"hover.{key}.*does not match the insect"):
+        make_controller(gains_from_data(d), insect)
+
+
+def _linear_map(g: PredictiveGains, t_stroke: float):
+    from flap_ros.control.sampled_loop import StrokeMap
+
+    A, B0, B1, _ = g.arrays()
+    z = np.zeros_like(B0)
+    return StrokeMap(sub=[(np.eye(12), z, z)] * 10 + [(A, B0, B1)], t_stroke=t_stroke, length_m=g.hover.mean_chord_m,
+                     velocity_m_s=g.hover.reference_velocity_m_s, R_WB0=np.eye(3), reference_stroke=0, rel_change=0.0)
+
+
+@pytest.mark.parametrize("kick", ["kick_vx", "kick_wx", "kick_wz"])
+def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
+    """On the linear plant of its own forward model, the law's commands are those of the loop `design bound
+    --feedback predicted` searched (control/sampled_loop: u_n = -G (A s_{n-1} + B0 u_{n-1} + B1 u_{n-2})):
+    the reading in SI, the hover offsets, the efference copy and the prediction all check out."""
+    from flap_ros.control.sampled_loop import SampledLoop
+
+    g = load_gains(SHIPPED)
+    ctrl = make_controller(g, insect)
+    ctrl.max_correction = np.inf
+    T = insect.period_s
+    model = _linear_map(g, 1.0)
+    loop = SampledLoop(model, 1, 1, feedback="predicted")
+    _, _, _, G = g.arrays()
+    s0 = model.kick_state(kick)
+    X, U = loop.simulate(G, np.zeros_like(G), s0, 40)
+    S = X[::10]
+    ctrl.last_command = ctrl.prev_command = ctrl.u_h.copy()       # a steady hover before the kick
+    for n in range(40):
+        s_read = S[n - 1] if n else np.zeros(12)
+        out = ctrl.update(_reading(s_read, ctrl, T), n)
+        np.testing.assert_allclose(out.command_unlimited - ctrl.u_h, U[n], atol=1e-9 * max(1.0, np.abs(U).max()))
+    assert np.abs(U).max() > 1e-3                                 # the kick moved the wings
+
+
+def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(insect):
+    g = load_gains(SHIPPED)
+    ctrl = make_controller(g, insect)
+    T = insect.period_s
+    A, B0, B1, G = g.arrays()
+    scale = np.array(g.prediction.state_scale)
+    r = g.prediction.max_correction
+    for size, full in ((0.2, True), (30.0, False)):          # in small-kick scales: within / far beyond the range
+        s = np.zeros(12)
+        s[9] = size * scale[9]                                # a roll-rate deviation
+        c = (A - np.eye(12)) @ s
+        c_size = np.max(np.abs(c / scale))
+        c2 = copy.deepcopy(ctrl)
+        out = c2.update(_reading(s, c2, T), 0)
+        u_expect = c2.u_h - G @ (s + (1.0 if c_size <= r else r / c_size) * c)
+        np.testing.assert_allclose(out.command_unlimited, u_expect, rtol=1e-9, atol=1e-12)
+        assert (c2.last_correction_scale == 1.0) == full
+        if not full:
+            assert np.max(np.abs(c2.last_correction_scale * c / scale)) == pytest.approx(r)
+
+
+def test_steady_command_is_the_fixed_point_of_the_update(insect):
+    g = load_gains(SHIPPED)
+    ctrl = make_controller(g, insect)
+    s = np.zeros(12)
+    s[2], s[4], s[8] = 0.01, 2e-3, 1e-3
+    rd = _reading(s, ctrl, insect.period_s)
+    u_star = ctrl.steady_command(rd)
+    c = copy.deepcopy(ctrl)
+    c.max_correction = np.inf
+    for n in range(400):
+        out = c.update(rd, n)
+    np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)
