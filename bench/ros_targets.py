@@ -1,41 +1,54 @@
-"""Issue 5's control targets, measured from recorded bags of the full ROS pipeline.
+"""Issue 16's control targets, measured from recorded bags of the full ROS pipeline, for both controller laws.
 
-For each shipped perturbation scenario (``kick_v*``, ``kick_w*``, their ``_large`` versions,
-``gust_1cos``, ``torque_pulse_roll``) it runs ``flap-ros sim`` (five node processes, a bag), reads the
-bag back and reports per DoF the peak deviation and the restoring time in strokes
-(:func:`flap_ros.bags.metrics.dof_metrics`: 5 % criterion of thesis section 4.5.3 on the
-one-stroke moving mean, from the applied perturbation), whether the run diverged, and how many of the
-last 50 strokes had a command limit active. Then it checks the targets of issue 5:
-
-- small kicks: z, roll, pitch, yaw restored within 10 strokes; x and y within 100;
-- large kicks (10x): every DoF returns (a restoring time exists), no divergence, not saturated at
-  the end.
-
-A DoF that the perturbation does not excite (peak below 1e-9 m or rad, e.g. y after a forward kick)
-counts as restored. Each scenario is measured twice: from the value before the perturbation
+For each law (``thesis_pd``: ``config/controller_gains.yaml``; ``predictive``:
+``config/controller_gains_predictive.yaml``) and each shipped perturbation scenario (``kick_v*``,
+``kick_w*``, their ``_large`` versions, ``gust_1cos``, ``torque_pulse_roll``; every run starts on the
+periodic hover and perturbs at stroke 20) it runs ``flap-ros sim --gains FILE`` (five node processes, a
+bag), reads the bag back and reports per DoF the peak deviation and the restoring time in strokes
+(:func:`flap_ros.bags.metrics.dof_metrics`: 5 % criterion of thesis section 4.5.3 on the one-stroke
+moving mean, from the applied perturbation), whether the run diverged, and how many of the last 50
+strokes had a command limit active. Each scenario is measured from the value before the perturbation
 (``dofs``, what ``flap-ros analyze BAG`` reports) and against the unperturbed ``hover`` run of the same
-length and seed (``dofs_vs_hover``, ``flap-ros analyze BAG --baseline HOVER_BAG``), which removes what
-the hover does anyway (the flapping ripple; the scenarios perturb after 150 strokes, when the start-up
-from rest is over) from DoFs the perturbation moves only a little. Prints one JSON object ``{"scenarios": {...}, "targets": {...},
-"targets_vs_hover": {...}}``; the figures are measurements, not assertions (no test fails on them).
+law, length and seed (``dofs_vs_hover``).
 
-Usage: ``python bench/ros_targets.py [--scenarios kick_vx kick_wx ...] [--keep DIR]``
+Then the model-mismatch and delay cases of the predictive law (``robustness``; the six small kicks,
+each against its own hover): a bumblebee with 10 % more body mass, with CDAM coefficients x0.9 and
+x1.1 (the trimmed kinematics of the nominal insect kept: a copy of ``hover_trim.yaml`` that names the
+scaled coefficient file, so the trim is deliberately the nominal one), each with sensor noise and bias
+on (rate noise 0.2 rad/s per sample, bias 0.01 rad/s, position noise 10 um, velocity noise 1 mm/s);
+and a 1.5-stroke sensor delay while the law's model assumes 1.
+
+Prints one JSON object: ``laws.<law>.scenarios.<scenario>.dofs.<dof>.t_restore_strokes`` (and
+``dofs_vs_hover``), ``laws.<law>.worst_fast`` (z/roll/pitch/yaw over the six small kicks; None if one
+is not restored), ``laws.<law>.worst_position`` (x/y), ``laws.<law>.large`` (every DoF of the 10x
+kicks, the gust and the pulse returns, none diverges or ends saturated), ``robustness.<case>`` (the
+same keys), ``timeouts`` (lockstep timeouts over every run). The figures are measurements, not
+assertions (no test fails on them).
+
+Usage: ``python bench/ros_targets.py [--laws thesis_pd predictive] [--scenarios ...] [--no-robustness]
+[--keep DIR]`` (about 60 runs; 15-30 min on two cores).
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
+REPO = Path(__file__).resolve().parents[1]
 SMALL = ["kick_vx", "kick_vy", "kick_vz", "kick_wx", "kick_wy", "kick_wz"]
 LARGE = [s + "_large" for s in SMALL]
 OTHER = ["gust_1cos", "torque_pulse_roll"]
 FAST_DOFS = ("z", "roll", "pitch", "yaw")
 SLOW_DOFS = ("x", "y")
 NEGLIGIBLE = 1e-9
+GAINS = {"thesis_pd": REPO / "config" / "controller_gains.yaml",
+         "predictive": REPO / "config" / "controller_gains_predictive.yaml"}
+NOISE = {"rate_noise_sigma_rad_s": [0.2, 0.2, 0.2], "rate_bias_rad_s": [0.01, -0.01, 0.01],
+         "position_noise_sigma_m": [1e-5, 1e-5, 1e-5], "velocity_noise_sigma_m_s": [1e-3, 1e-3, 1e-3]}
 
 
 def _table(metrics: dict) -> dict:
@@ -49,46 +62,55 @@ def _table(metrics: dict) -> dict:
     return dofs
 
 
-def measure(name: str, work: Path, baseline: Path | None = None, strokes: int | None = None) -> dict:
+def measure(scenario: str, work: Path, gains: Path, tag: str, baseline: Path | None = None,
+            strokes: int | None = None, insect: Path | None = None) -> dict:
     import numpy as np
 
     from flap_ros.bags import metrics as bm
     from flap_ros.bags import reader as br
     from flap_ros.ros.sim import run_simulation
 
-    res = run_simulation(name, bag=work / name, strokes=strokes)
+    bag = work / f"{tag}-{Path(scenario).stem}"
+    res = run_simulation(scenario, bag=bag, strokes=strokes, gains_file=gains, insect=insect)
     rep = res.report
     dofs = _table(rep.get("dofs"))
-    vs_hover = _table(bm.dof_metrics(res.bag, baseline=baseline)) if baseline is not None else None
+    vs_hover = None
+    if baseline is not None and rep.get("exit") != 3:
+        try:
+            vs_hover = _table(bm.dof_metrics(res.bag, baseline=baseline))
+        except Exception as exc:  # noqa: BLE001 - a measurement, reported
+            vs_hover = {"error": f"{type(exc).__name__}: {exc}"}
     sat_end = None
-    with br.open_bag(res.bag) as bag:
-        if "/flap/wing_command" in bag.topics:
-            js = br.joint_state(bag, "/flap/wing_command")
+    with br.open_bag(res.bag) as b:
+        if "/flap/wing_command" in b.topics:
+            js = br.joint_state(b, "/flap/wing_command")
             flags = np.nan_to_num(np.asarray(js.effort, float)) > 0.5
             sat_end = int(flags[-50:].any(axis=1).sum())
     return {"dofs": dofs, "dofs_vs_hover": vs_hover, "diverged": rep.get("exit") == 3, "reason": rep.get("reason"),
-            "strokes_done": rep.get("strokes_done"), "timeouts": rep.get("timeouts"),
-            "saturated_strokes_of_last_50": sat_end, "real_time_factor": rep.get("real_time_factor")}
+            "exit": rep.get("exit"), "strokes_done": rep.get("strokes_done"), "timeouts": rep.get("timeouts"),
+            "saturated_strokes_of_last_50": sat_end, "real_time_factor": rep.get("real_time_factor"), "bag": str(bag)}
 
 
-def check(results: dict, key: str = "dofs") -> dict:
-    out = {}
+def _worst(results: dict, dofs, key: str = "dofs"):
+    vals = []
     for s in SMALL:
         r = results.get(s)
-        if r is None or r.get(key) is None:
+        if r is None:
             continue
-        fails = []
-        for k in FAST_DOFS + SLOW_DOFS:
-            lim = 10 if k in FAST_DOFS else 100
-            t = r[key].get(k, {}).get("t_restore_strokes")
-            if t is None or t > lim:
-                fails.append(f"{k}: {'not restored' if t is None else f'{t:.1f} strokes'} (target {lim})")
-        out[s] = {"met": not fails and not r["diverged"], "misses": fails}
-    for s in LARGE:
+        if r["diverged"] or not isinstance(r.get(key), dict) or "error" in r[key]:
+            return None
+        vals += [r[key].get(k, {}).get("t_restore_strokes") for k in dofs]
+    return None if not vals or any(v is None for v in vals) else float(max(vals))
+
+
+def _large(results: dict, key: str = "dofs") -> dict:
+    out = {}
+    for s in LARGE + OTHER:
         r = results.get(s)
-        if r is None or r.get(key) is None:
+        if r is None:
             continue
-        fails = [f"{k}: does not return" for k, m in r[key].items() if m["t_restore_strokes"] is None]
+        fails = [f"{k}: does not return" for k, m in (r.get(key) or {}).items()
+                 if isinstance(m, dict) and m.get("t_restore_strokes") is None]
         if r["diverged"]:
             fails.insert(0, f"diverged: {r['reason']}")
         if r["saturated_strokes_of_last_50"]:
@@ -97,25 +119,104 @@ def check(results: dict, key: str = "dofs") -> dict:
     return out
 
 
+def fly_law(gains: Path, scenarios: list, work: Path, tag: str, insect: Path | None = None,
+            scenario_files: dict | None = None) -> dict:
+    from flap_ros.core.scenario import load_scenario
+
+    files = scenario_files or {}
+    longest = max(load_scenario(files.get(s, s)).strokes for s in scenarios)
+    hover = measure(files.get("hover", "hover"), work, gains, tag, strokes=longest, insect=insect)
+    base = Path(hover["bag"]) if not hover["diverged"] else None
+    res = {s: measure(files.get(s, s), work, gains, tag, base, insect=insect) for s in scenarios}
+    return {"gains": str(gains), "insect": None if insect is None else str(insect), "hover": hover, "scenarios": res,
+            "worst_fast": _worst(res, FAST_DOFS), "worst_position": _worst(res, SLOW_DOFS),
+            "worst_fast_vs_hover": _worst(res, FAST_DOFS, "dofs_vs_hover"),
+            "worst_position_vs_hover": _worst(res, SLOW_DOFS, "dofs_vs_hover"),
+            "large": _large(res), "timeouts": sum(int(r.get("timeouts") or 0) for r in [hover, *res.values()])}
+
+
+def _variant_insect(work: Path, name: str, mass_factor: float = 1.0, cdam_factor: float = 1.0) -> Path:
+    """A copy of the shipped bumblebee with another body mass or scaled CDAM force coefficients, the nominal
+    hover trim kept (module docstring); paths absolute."""
+    import yaml
+
+    from flap_ros.core.params import file_sha256
+
+    cfg = REPO / "config"
+    ins = yaml.safe_load((cfg / "bumblebee.yaml").read_text())
+    ins["morphology"]["body_mass_kg"] = float(ins["morphology"]["body_mass_kg"]) * mass_factor
+    cdam_file = cfg / ins["cdam"]["coefficients_file"]
+    trim_file = cfg / ins["hover_trim_file"]
+    if cdam_factor != 1.0:
+        c = yaml.safe_load(cdam_file.read_text())
+        for model in c["models"].values():
+            for k in ("C_T", "C_R", "C_D", "C_rd"):
+                model["coefficients"][k] = float(model["coefficients"][k]) * cdam_factor
+        c["provenance"]["written_by"] = f"bench/ros_targets.py: the shipped coefficients x {cdam_factor:g} (model mismatch)"
+        cdam_file = work / f"cdam_{name}.yaml"
+        cdam_file.write_text(yaml.safe_dump(c, sort_keys=False))
+        t = yaml.safe_load(trim_file.read_text())
+        t["base"]["cdam_coefficients_sha256"] = file_sha256(cdam_file)
+        t["provenance"]["written_by"] = ("bench/ros_targets.py: the NOMINAL insect's hover trim, kept on purpose for "
+                                         "the scaled CDAM (model mismatch)")
+        trim_file = work / f"hover_trim_{name}.yaml"
+        trim_file.write_text(yaml.safe_dump(t, sort_keys=False))
+    ins["cdam"]["coefficients_file"] = str(cdam_file)
+    ins["hover_trim_file"] = str(trim_file)
+    pl = ins.get("planform", {})
+    if isinstance(pl, dict) and pl.get("path"):
+        pl["path"] = str(cfg / pl["path"])
+    out = work / f"insect_{name}.yaml"
+    out.write_text(yaml.safe_dump(ins, sort_keys=False))
+    return out
+
+
+def _variant_scenarios(work: Path, name: str, names: list, sensor: dict) -> dict:
+    import yaml
+
+    from flap_ros.core.scenario import load_scenario
+
+    out = {}
+    for s in ["hover"] + names:
+        d = yaml.safe_load(Path(load_scenario(s).file).read_text())
+        d["sensor"] = dict(d.get("sensor") or {}, **sensor)
+        f = work / f"{name}-{s}.yaml"
+        f.write_text(yaml.safe_dump(d, sort_keys=False))
+        out[s] = str(f)
+    return out
+
+
+def robustness(work: Path, kicks: list) -> dict:
+    gains = GAINS["predictive"]
+    cases = {"body_mass_x1.1_noise": dict(mass_factor=1.1), "cdam_x0.9_noise": dict(cdam_factor=0.9),
+             "cdam_x1.1_noise": dict(cdam_factor=1.1)}
+    out = {}
+    for name, kw in cases.items():
+        ins = _variant_insect(work, name, **kw)
+        files = _variant_scenarios(work, name, kicks, NOISE)
+        out[name] = fly_law(gains, kicks, work, name, insect=ins, scenario_files=files)
+    files = _variant_scenarios(work, "delay_1.5", kicks, {"rate_delay_strokes": 1.5, "position_delay_strokes": 1.5})
+    out["sensor_delay_1.5"] = fly_law(gains, kicks, work, "delay_1.5", scenario_files=files)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--laws", nargs="*", default=list(GAINS), choices=list(GAINS))
     ap.add_argument("--scenarios", nargs="*", default=SMALL + LARGE + OTHER)
+    ap.add_argument("--no-robustness", action="store_true", help="skip the model-mismatch and delay cases")
     ap.add_argument("--keep", default=None, help="keep the bags in this directory")
     args = ap.parse_args(argv)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="flap_ros_targets_"))
     work.mkdir(parents=True, exist_ok=True)
     try:
-        from flap_ros.core.scenario import load_scenario
-
-        longest = max(load_scenario(s).strokes for s in args.scenarios)
-        hover = measure("hover", work, strokes=longest)        # the baseline spans every run
-        hover_bag = work / "hover"
-        results = {s: measure(s, work, hover_bag) for s in args.scenarios if s != "hover"}
+        laws = {law: fly_law(GAINS[law], [s for s in args.scenarios if s != "hover"], work, law) for law in args.laws}
+        rob = None if args.no_robustness else robustness(work, [s for s in SMALL if s in args.scenarios] or SMALL)
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
-    sys.stdout.write(json.dumps({"hover": hover, "scenarios": results, "targets": check(results),
-                                 "targets_vs_hover": check(results, "dofs_vs_hover")}, indent=1) + "\n")
+    timeouts = sum(v["timeouts"] for v in laws.values()) + sum(v["timeouts"] for v in (rob or {}).values())
+    sys.stdout.write(json.dumps({"laws": laws, "robustness": rob, "timeouts": timeouts}, indent=1) + "\n")
     return 0
 
 

@@ -75,7 +75,10 @@ def register(subparsers) -> None:
                         "(CMA-ES on the linear loop, --evaluations per run, --restarts runs per block, --seed; "
                         "--gains: the PD whose hover the map is identified at; core/predictive.py)")
     d.add_argument("--gains", metavar="FILE", help="--law predictive: thesis-PD gains holding the hover (default: shipped)")
-    d.add_argument("--restarts", type=int, default=3, help="--law predictive: CMA-ES runs per block (default 3)")
+    d.add_argument("--restarts", type=int, default=2, help="--law predictive: CMA-ES runs per block (default 2)")
+    d.add_argument("--command-fraction", type=float, default=None,
+                   help="--law predictive: fraction of each wing input's range (section 5.3.3) the small kicks may "
+                        "use (default 0.5)")
     d.add_argument("--max-correction", type=float, default=None,
                    help="--law predictive: the prediction's correction bound, in small-kick state scales (default 3)")
     _add_delays(d, float, 1.0, "sensor delay of the direct loop (strokes)",
@@ -421,12 +424,13 @@ def _write_gains(out, header: list[str], gains: dict) -> str | None:
 def _human_predictive(r: dict) -> str:
     from flap_ros.control.design_pd import format_strokes
 
-    b = r["bound"]
+    b = r["search"]
     lines = ["predictive law: feedback of the present state predicted by the identified stroke map "
              "(efference copy of the commands sent)",
              f"linear loop, six small kicks: worst restoring time z/roll/pitch/yaw "
              f"{format_strokes(b['worst_fast_strokes'])}, x/y {format_strokes(b['worst_slow_strokes'])}; "
-             f"spectral radius {b['spectral_radius']:.4f}"]
+             f"spectral radius {b['spectral_radius']:.4f}; peak small-kick commands (deg) "
+             + ", ".join(f"{math.degrees(v):.1f}" for v in b["peak_command_rad"])]
     lines += _kick_rows(b["restoring_strokes"])
     if r.get("out"):
         lines.append(f"wrote {r['out']}")
@@ -439,7 +443,9 @@ def _pd_predictive(args) -> int:
     from pathlib import Path
 
     from flap_ros.cli.output import emit, fail
-    from flap_ros.control.predictive_design import DEFAULT_MAX_CORRECTION, design_predictive
+    from flap_ros.control.design_pd import format_strokes
+    from flap_ros.control.predictive_design import (DEFAULT_COMMAND_FRACTION, DEFAULT_MAX_CORRECTION,
+                                                    design_predictive)
     from flap_ros.core.config import ConfigError
     from flap_ros.core.controller import load_controller_gains
     from flap_ros.core.params import load_insect
@@ -450,34 +456,37 @@ def _pd_predictive(args) -> int:
     mc = DEFAULT_MAX_CORRECTION if args.max_correction is None else args.max_correction
     if not (math.isfinite(mc) and mc > 0):
         return fail(f"--max-correction must be finite and > 0, got {args.max_correction}")
+    cf = DEFAULT_COMMAND_FRACTION if args.command_fraction is None else args.command_fraction
+    if not (math.isfinite(cf) and 0 < cf <= 1):
+        return fail(f"--command-fraction must be in (0, 1], got {args.command_fraction}")
     if (args.rate_delay_strokes, args.position_delay_strokes) != (1.0, 1.0):
         return fail("--law predictive predicts over the one-stroke sensor delay: --rate-delay-strokes and "
                     "--position-delay-strokes must be 1")
     cmd = "flap-ros design pd " + " ".join(shlex.quote(a) for a in sys.argv[2:] if a != "--json") \
         if len(sys.argv) > 2 and sys.argv[1] == "design" else \
         (f"flap-ros design pd --law predictive --evaluations {args.evaluations} --restarts {args.restarts} "
-         f"--seed {args.seed}")
+         f"--seed {args.seed} --command-fraction {cf:g}")
     try:
         insect = load_insect(args.config)
         start = load_controller_gains(args.gains) if args.gains else None
         res = design_predictive(insect, start, evaluations=args.evaluations, restarts=args.restarts, seed=args.seed,
-                                objective=args.objective, max_correction=mc, command=cmd)
+                                objective=args.objective, max_correction=mc, command_fraction=cf, command=cmd)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     if args.out:
-        b = res["bound"]
+        b = res["search"]
         header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
                   "# pd --law predictive`; loaded by the controller node. Regenerate, do not edit.",
                   f"# `{cmd}`",
                   "# Forward model: the stroke map identified from the nodes' physics at the controlled hover; feedback of",
                   "# the predicted present state. On that linear loop, six small kicks: worst restoring time of",
-                  f"# z/roll/pitch/yaw {b['worst_fast_strokes']:.1f} strokes, x/y {b['worst_slow_strokes']:.1f} strokes "
+                  f"# z/roll/pitch/yaw {format_strokes(b['worst_fast_strokes'])}, x/y {format_strokes(b['worst_slow_strokes'])} "
                   "(flown: docs/validation.md)."]
         err = _write_gains(Path(args.out), header, res["gains"])
         if err:
             return fail(err)
         res["out"] = str(args.out)
-    emit({"law": "predictive", "bound": res["bound"], "gains": res["gains"], **({"out": res["out"]} if "out" in res else {})},
+    emit({"law": "predictive", "search": res["search"], "gains": res["gains"], **({"out": res["out"]} if "out" in res else {})},
          args.json, _human_predictive)
     return 0
 

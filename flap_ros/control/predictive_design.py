@@ -7,9 +7,14 @@ r"""Design of the predictive law (:mod:`flap_ros.core.predictive`): the forward 
    shipped thesis-PD gains: the hover they hold is the one the map is taken at, and its state and
    command become the law's ``hover``);
 2. the feedback ``G`` of the predicted present state: CMA-ES over every entry of the longitudinal and
-   lateral blocks (:func:`flap_ros.control.sampled_loop.static_feedback_bound` with
-   ``feedback="predicted"``), minimising the worst restoring time of z, roll, pitch and yaw over the six
-   small kicks (x and y within 100 strokes) on that linear loop, started from the PD's own feedback;
+   lateral blocks (:func:`search_feedback`, the search of
+   :func:`flap_ros.control.sampled_loop.static_feedback_bound` with ``feedback="predicted"``),
+   minimising the worst restoring time of z, roll, pitch and yaw over the six small kicks (x and y
+   within 100 strokes) on that linear loop, started from the PD's own feedback, with the small kicks'
+   commands kept within a fraction of the wing-command ranges of section 5.3.3
+   (:func:`command_budget`). Without that budget the search finds 5-6.5 strokes with commands of
+   130 deg (mean positional angle, limit 20 deg) that no wing can fly: flown, such gains saturate on the
+   small kicks and restore slower than the PD (docs/validation.md);
 3. the bound of the prediction's correction (:class:`flap_ros.core.predictive.PredictionBound`): the
    state scale is each state's largest deviation over the six small-kick responses of the designed
    linear loop, and the correction is used as the model gives it up to ``max_correction`` times that
@@ -30,10 +35,93 @@ import numpy as np
 from flap_ros.core.dynamics import SL
 from flap_ros.core.frames import quat_to_R
 
-__all__ = ["DEFAULT_MAX_CORRECTION", "design_predictive", "gains_mapping", "state_scale"]
+__all__ = ["DEFAULT_MAX_CORRECTION", "DEFAULT_COMMAND_FRACTION", "command_budget", "search_feedback",
+           "design_predictive", "gains_mapping", "state_scale"]
 
 #: prediction correction used in full up to this many times the small-kick state scale
 DEFAULT_MAX_CORRECTION = 3.0
+#: the small kicks may use this fraction of each wing input's range (:func:`command_budget`)
+DEFAULT_COMMAND_FRACTION = 0.5
+
+
+def command_budget(insect, fraction: float = DEFAULT_COMMAND_FRACTION) -> np.ndarray:
+    """Largest |command| (rad) per input the small kicks may ask for: ``fraction`` of the range of section
+    5.3.3 (amplitude: up to 1.2 of hover, so 0.2 Phi_h; mean positional 20 deg; amplitude difference: each
+    wing within 0.2 Phi_h, so 0.4 Phi_h; mean feathering difference and mean feathering: no limit in the
+    thesis, 20 deg taken as the range where the linear model holds)."""
+    phi = float(insect.hover().phi_amplitude)
+    lim = np.array([0.2 * phi, np.radians(20.0), 0.4 * phi, np.radians(20.0), np.radians(20.0)])
+    return fraction * lim
+
+
+def _blocks():
+    from flap_ros.control.sampled_loop import BLOCK_STATES
+
+    return BLOCK_STATES
+
+
+def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int = 2, seed: int = 1,
+                    objective: str = "all", strokes: int = 150) -> dict:
+    """CMA-ES over every entry of the longitudinal and lateral blocks of the predicted-state feedback ``G``
+    (5 x 12), each block with its three kicks, as :func:`flap_ros.control.sampled_loop.static_feedback_bound`
+    does, with the small kicks' commands kept within ``budget`` (rad per input; a peak above it adds
+    ``5 (peak / budget - 1)`` per input to the objective, so the search stays inside the limits of section
+    5.3.3, which the unconstrained search leaves far behind). Returns ``{"G", "restoring_strokes",
+    "worst_fast_strokes", "worst_slow_strokes", "peak_command_rad", "spectral_radius", "objective"}``."""
+    import cma
+
+    from flap_ros.control.sampled_loop import (FAST_DOFS, KICKS, SLOW_DOFS, SampledLoop, restoring_score,
+                                               restoring_times, worst_restoring_time)
+
+    loop = SampledLoop(model, 1, 1, feedback="predicted")
+    budget = np.asarray(budget, float)
+    G = np.array(G0, float)
+    Z = np.zeros_like(G)
+
+    def score(Gt, kicks):
+        rho = loop.spectral_radius(Gt, Z)
+        if not rho < 1.0:
+            return 1000.0 + rho
+        table, pen = {}, 0.0
+        for name in kicks:
+            resp = loop.response(Gt, Z, model.kick_state(name), strokes)
+            table[name] = restoring_times(resp.metrics)
+            pk = np.abs(resp.u).max(axis=0)
+            pen += float(np.sum(np.maximum(pk / budget - 1.0, 0.0)))
+        return restoring_score([table], strokes, objective=objective) + 5.0 * pen
+
+    total = 0.0
+    for rows, cols, names in _blocks():
+        G_b = G[np.ix_(rows, cols)].copy()
+        sc = np.maximum(np.abs(G_b).max(axis=0), 1e-12)
+
+        def place(z, G_b=G_b, rows=rows, cols=cols, sc=sc):
+            Gt = G.copy()
+            Gt[np.ix_(rows, cols)] = G_b + np.asarray(z).reshape(G_b.shape) * sc
+            return Gt
+
+        f = lambda z, place=place, names=names: score(place(z), names)       # noqa: E731
+        best_z, best = np.zeros(G_b.size), f(np.zeros(G_b.size))
+        for r in range(int(restarts)):
+            es = cma.CMAEvolutionStrategy(best_z, 0.3 * (1.0 if r == 0 else 1.5),
+                                          {"seed": int(seed) + r, "maxfevals": int(evaluations), "verbose": -9})
+            es.optimize(f)
+            if es.result.fbest < best:
+                best_z, best = np.array(es.result.xbest), float(es.result.fbest)
+        G = place(best_z)
+        total = max(total, best)
+    table, peak = {}, np.zeros(5)
+    for name in KICKS:
+        resp = loop.response(G, Z, model.kick_state(name), strokes)
+        table[name] = restoring_times(resp.metrics)
+        peak = np.maximum(peak, np.abs(resp.u).max(axis=0))
+    return {"G": G.tolist(), "restoring_strokes": table,
+            "worst_fast_strokes": worst_restoring_time(table, lambda n, k: k in FAST_DOFS),
+            "worst_slow_strokes": worst_restoring_time(table, lambda n, k: k in SLOW_DOFS),
+            "peak_command_rad": peak.tolist(), "command_budget_rad": budget.tolist(),
+            "spectral_radius": loop.spectral_radius(G, Z), "objective": float(total),
+            "settings": {"evaluations": int(evaluations), "restarts": int(restarts), "seed": int(seed),
+                         "objective": objective, "strokes": int(strokes)}}
 
 
 def state_scale(model, G, strokes: int = 150) -> np.ndarray:
@@ -84,8 +172,9 @@ def gains_mapping(model, G, insect, *, scale, max_correction: float, command: st
     }
 
 
-def design_predictive(insect=None, start_gains=None, *, evaluations: int = 3000, restarts: int = 3, seed: int = 1,
+def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000, restarts: int = 2, seed: int = 1,
                       objective: str = "all", max_correction: float = DEFAULT_MAX_CORRECTION,
+                      command_fraction: float = DEFAULT_COMMAND_FRACTION,
                       command: str = "flap-ros design pd --law predictive", model=None) -> dict:
     """Design the predictive law (module docstring).
 
@@ -96,16 +185,18 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 3000,
         The thesis-PD gains that hold the hover the model is identified at, and the feedback the search
         starts from (default: the shipped ones).
     evaluations, restarts, seed, objective
-        Of :func:`flap_ros.control.sampled_loop.static_feedback_bound`.
+        Of :func:`search_feedback`.
     max_correction : float
         :class:`flap_ros.core.predictive.PredictionBound` ``max_correction``.
+    command_fraction : float
+        Fraction of each wing input's range the small kicks may use (:func:`command_budget`).
     model : StrokeMap, optional
         A map already identified (it must carry its linearisation point).
 
     Returns
     -------
     dict
-        ``{"gains": mapping for the gains file, "bound": the search's report}``.
+        ``{"gains": mapping for the gains file, "search": the search's report}``.
     """
     from flap_ros.control import sampled_loop as sl
     from flap_ros.core.controller import load_controller_gains
@@ -118,20 +209,23 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 3000,
         raise ValueError(f"the start gains must be six_dof, got layout {g.layout!r}")
     if not max_correction > 0:
         raise ValueError(f"max_correction must be > 0, got {max_correction!r}")
+    if not 0 < command_fraction <= 1:
+        raise ValueError(f"command_fraction must be in (0, 1], got {command_fraction!r}")
     if model is None:
         model = sl.identified_stroke_map(insect, gains=g)
     Kp, Kd = g.matrices()
     Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
-    res = sl.static_feedback_bound(model, Gp, Ga, objective=objective, feedback="predicted", seed=seed,
-                                   maxfevals=evaluations, restarts=restarts)
-    G = np.asarray(res["G_pos"], float) + np.asarray(res["G_att"], float)
+    res = search_feedback(model, Gp + Ga, command_budget(insect, command_fraction), evaluations=evaluations,
+                          restarts=restarts, seed=seed, objective=objective)
+    G = np.asarray(res["G"], float)
     scale = state_scale(model, G)
     fmt = lambda v: "-" if v is None else f"{v:.1f}"          # noqa: E731
     source = (f"{command}: feedback of the present state predicted by the identified stroke map from the "
               f"stroke-old reading and the efference copy; CMA-ES (seed {seed}, {evaluations} evaluations x "
-              f"{restarts} runs per block, objective {objective!r}) on the linear loop: worst restoring time "
+              f"{restarts} runs per block, objective {objective!r}, small-kick commands within "
+              f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
               f"z/roll/pitch/yaw {fmt(res['worst_fast_strokes'])} strokes, x/y {fmt(res['worst_slow_strokes'])} "
               f"strokes; correction bounded at {max_correction:g} x the small-kick state scale")
     gains = gains_mapping(model, G, insect, scale=scale, max_correction=max_correction, command=command,
                           source=source)
-    return {"gains": gains, "bound": res}
+    return {"gains": gains, "search": res}

@@ -196,12 +196,14 @@ def _matrix(key: str, M) -> np.ndarray:
 
 
 def predictive_gains_from_mapping(data, source: str = "gains") -> PredictiveGains:
-    """:class:`PredictiveGains` from a mapping, strictly, and validated (errors name the dotted key)."""
-    g = from_mapping(PredictiveGains, data, source=source)
+    """:class:`PredictiveGains` from a mapping, strictly, and validated (errors name the file and the dotted key)."""
     try:
+        g = from_mapping(PredictiveGains, data, source=source)       # (calls validate)
         g.validate()
     except ConfigError as exc:
-        raise ConfigError(source, exc.key, str(exc).split(": ", 2)[-1]) from None
+        if exc.source == "":
+            raise ConfigError(source, exc.key, str(exc).split(": ", 2)[-1]) from None
+        raise
     return g
 
 

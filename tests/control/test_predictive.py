@@ -92,7 +92,8 @@ def _linear_map(g: PredictiveGains, t_stroke: float):
 def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
     """On the linear plant of its own forward model, the law's commands are those of the loop `design bound
     --feedback predicted` searched (control/sampled_loop: u_n = -G (A s_{n-1} + B0 u_{n-1} + B1 u_{n-2})):
-    the reading in SI, the hover offsets, the efference copy and the prediction all check out."""
+    the reading in SI, the hover offsets, the efference copy and the prediction all check out. (A tenth of
+    the kick keeps the commands inside the limits of section 5.3.3, which the linear loop does not have.)"""
     from flap_ros.control.sampled_loop import SampledLoop
 
     g = load_gains(SHIPPED)
@@ -102,7 +103,7 @@ def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
     model = _linear_map(g, 1.0)
     loop = SampledLoop(model, 1, 1, feedback="predicted")
     _, _, _, G = g.arrays()
-    s0 = model.kick_state(kick)
+    s0 = 0.1 * model.kick_state(kick)
     X, U = loop.simulate(G, np.zeros_like(G), s0, 40)
     S = X[::10]
     ctrl.last_command = ctrl.prev_command = ctrl.u_h.copy()       # a steady hover before the kick
@@ -110,7 +111,8 @@ def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
         s_read = S[n - 1] if n else np.zeros(12)
         out = ctrl.update(_reading(s_read, ctrl, T), n)
         np.testing.assert_allclose(out.command_unlimited - ctrl.u_h, U[n], atol=1e-9 * max(1.0, np.abs(U).max()))
-    assert np.abs(U).max() > 1e-3                                 # the kick moved the wings
+    assert np.abs(U).max() > 1e-4                                 # the kick moved the wings
+    assert not out.saturated
 
 
 def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(insect):
