@@ -26,7 +26,7 @@ same keys), ``timeouts`` (lockstep timeouts over every run). The figures are mea
 assertions (no test fails on them).
 
 Usage: ``python bench/ros_targets.py [--laws thesis_pd predictive] [--scenarios ...] [--no-robustness]
-[--keep DIR]`` (about 60 runs; 15-30 min on two cores).
+[--keep DIR] [--figure docs/laws_roll_kick_wx.png]`` (about 60 runs; 15-30 min on two cores).
 """
 from __future__ import annotations
 
@@ -200,18 +200,62 @@ def robustness(work: Path, kicks: list) -> dict:
     return out
 
 
+def roll_figure(laws: dict, out: Path) -> None:
+    """Roll after ``kick_wx`` for each law (one-stroke moving mean of the deviation from the value before the
+    kick, from the bags), the 5 % band of each peak and the restoring times marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from flap_ros.bags import reader as br
+    from flap_ros.bags.metrics import cycle_average, pose_series
+
+    fig, ax = plt.subplots(figsize=(7.5, 3.6))
+    T = 1.0 / 139.0
+    for (law, r), color in zip(laws.items(), ("tab:blue", "tab:red")):
+        run = r["scenarios"].get("kick_wx")
+        if run is None:
+            continue
+        with br.open_bag(run["bag"]) as b:
+            pose = pose_series(br.odometry(b, "/flap/state"))
+        t = pose.t_s
+        roll = np.degrees(cycle_average(t, pose.values["roll"], T))
+        n = t / T - 20.0
+        d = roll - roll[np.searchsorted(n, -0.5)]
+        peak = float(np.max(np.abs(d[n > 0])))
+        tr = run["dofs"]["roll"]["t_restore_strokes"]
+        ax.plot(n, d, color=color, label=f"{law}: restored in {tr:.1f} strokes" if tr is not None else law)
+        ax.axhspan(-0.05 * peak, 0.05 * peak, color=color, alpha=0.12)
+        if tr is not None:
+            ax.axvline(tr, color=color, ls=":")
+    ax.set_xlim(-2, 60)
+    ax.set_xlabel("strokes after the 5 rad/s roll kick (kick_wx)")
+    ax.set_ylabel("roll deviation (deg, stroke mean)")
+    ax.set_title("roll after kick_wx, recorded bags; shaded: 5 % of each peak")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--laws", nargs="*", default=list(GAINS), choices=list(GAINS))
     ap.add_argument("--scenarios", nargs="*", default=SMALL + LARGE + OTHER)
     ap.add_argument("--no-robustness", action="store_true", help="skip the model-mismatch and delay cases")
+    ap.add_argument("--robustness-kicks", nargs="*", default=None,
+                    help="small kicks of the model-mismatch and delay cases (default: the six)")
     ap.add_argument("--keep", default=None, help="keep the bags in this directory")
+    ap.add_argument("--figure", default=None, help="also draw roll after kick_wx for the laws flown (PNG)")
     args = ap.parse_args(argv)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="flap_ros_targets_"))
     work.mkdir(parents=True, exist_ok=True)
     try:
         laws = {law: fly_law(GAINS[law], [s for s in args.scenarios if s != "hover"], work, law) for law in args.laws}
-        rob = None if args.no_robustness else robustness(work, [s for s in SMALL if s in args.scenarios] or SMALL)
+        if args.figure:
+            roll_figure(laws, Path(args.figure))
+        rob = None if args.no_robustness else robustness(work, args.robustness_kicks or SMALL)
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)

@@ -462,7 +462,7 @@ def _pd_predictive(args) -> int:
     if (args.rate_delay_strokes, args.position_delay_strokes) != (1.0, 1.0):
         return fail("--law predictive predicts over the one-stroke sensor delay: --rate-delay-strokes and "
                     "--position-delay-strokes must be 1")
-    cmd = "flap-ros design pd " + " ".join(shlex.quote(a) for a in sys.argv[2:] if a != "--json") \
+    cmd = "flap-ros design pd " + " ".join(shlex.quote(a) for a in sys.argv[3:] if a != "--json") \
         if len(sys.argv) > 2 and sys.argv[1] == "design" else \
         (f"flap-ros design pd --law predictive --evaluations {args.evaluations} --restarts {args.restarts} "
          f"--seed {args.seed} --command-fraction {cf:g}")

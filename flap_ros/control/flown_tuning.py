@@ -27,10 +27,10 @@ bit-identical to the ROS runs) flies each kick scenario and the unperturbed hove
 gains, and :func:`flap_ros.bags.metrics.dof_metrics` gives the restoring time of the
 difference (5 % band, one-stroke moving mean). A run that diverges scores 1000.
 
-To save time the tuning runs kick after ``hover_strokes`` (default 60) strokes of hover instead of
-the scenarios' 150: against the hover run of the same gains the start-up transient cancels, and the
-restoring times agree with those at stroke 150 within 0.1 stroke (measured on the sampled-loop
-design and on the tuned gains; tests/control/test_flown_tuning.py checks 0.2).
+The tuning runs kick after ``hover_strokes`` (default 60) strokes of hover (the shipped scenarios kick
+at stroke 20 of a run started on the periodic hover); against the hover run of the same gains the
+restoring times agree with the shipped scenarios' within 0.2 stroke
+(tests/control/test_flown_tuning.py).
 The result is then flown through the five node processes (``bench/ros_targets.py``).
 
 Pure numpy (and cma); no ROS import.

@@ -15,7 +15,10 @@ r"""Design of the predictive law (:mod:`flap_ros.core.predictive`): the forward 
    (:func:`command_budget`). Without that budget the search finds 5-6.5 strokes with commands of
    130 deg (mean positional angle, limit 20 deg) that no wing can fly: flown, such gains saturate on the
    small kicks and restore slower than the PD (docs/validation.md);
-3. the bound of the prediction's correction (:class:`flap_ros.core.predictive.PredictionBound`): the
+3. the blend into the thesis PD far from hover (:class:`flap_ros.core.predictive.Fallback`: the start
+   gains, from ``blend[0]`` to ``blend[1]`` small-kick state scales of the reading's deviation), so the
+   10x kicks, which the linear design cannot hold within the wing-command limits, are flown by the PD;
+4. the bound of the prediction's correction (:class:`flap_ros.core.predictive.PredictionBound`): the
    state scale is each state's largest deviation over the six small-kick responses of the designed
    linear loop, and the correction is used as the model gives it up to ``max_correction`` times that
    scale (by default 3: the small kicks are predicted exactly, a 10x kick's correction is capped at
@@ -42,6 +45,8 @@ __all__ = ["DEFAULT_MAX_CORRECTION", "DEFAULT_COMMAND_FRACTION", "command_budget
 DEFAULT_MAX_CORRECTION = 3.0
 #: the small kicks may use this fraction of each wing input's range (:func:`command_budget`)
 DEFAULT_COMMAND_FRACTION = 0.5
+#: reading deviations (in small-kick state scales) between which the command goes over to the thesis PD
+DEFAULT_BLEND = (2.0, 4.0)
 
 
 def command_budget(insect, fraction: float = DEFAULT_COMMAND_FRACTION) -> np.ndarray:
@@ -138,9 +143,19 @@ def state_scale(model, G, strokes: int = 150) -> np.ndarray:
     return np.maximum(peak, 1e-6 * peak.max())
 
 
+def _plain(obj):
+    """A gains dataclass as plain YAML-ready data (tuples as lists)."""
+    import dataclasses
+    import json
+
+    return json.loads(json.dumps(dataclasses.asdict(obj)))
+
+
 def gains_mapping(model, G, insect, *, scale, max_correction: float, command: str, source: str,
-                  limits: dict | None = None, date: str | None = None) -> dict:
-    """The gains file contents (``law: predictive``) of a forward model and a feedback."""
+                  limits: dict | None = None, date: str | None = None, fallback_gains=None,
+                  blend: tuple[float, float] = DEFAULT_BLEND) -> dict:
+    """The gains file contents (``law: predictive``) of a forward model and a feedback (with the thesis-PD
+    ``fallback_gains`` blended in between ``blend`` small-kick state scales, when given)."""
     if model.x_ref is None or model.u_ref is None:
         raise ValueError("the stroke map has no linearisation point (x_ref, u_ref): identify it with "
                          "identified_stroke_map")
@@ -168,13 +183,15 @@ def gains_mapping(model, G, insect, *, scale, max_correction: float, command: st
                   "rate_delay_strokes": 1.0},
         "feedback": {"structure": "static", "G": fl(G)},
         "prediction": {"state_scale": [float(v) for v in scale], "max_correction": float(max_correction)},
+        **({"fallback": {"blend_from": float(blend[0]), "blend_to": float(blend[1]),
+                         "thesis_pd": _plain(fallback_gains)}} if fallback_gains is not None else {}),
         "limits": dict(limits or {}),
     }
 
 
 def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000, restarts: int = 2, seed: int = 1,
                       objective: str = "all", max_correction: float = DEFAULT_MAX_CORRECTION,
-                      command_fraction: float = DEFAULT_COMMAND_FRACTION,
+                      command_fraction: float = DEFAULT_COMMAND_FRACTION, blend=DEFAULT_BLEND,
                       command: str = "flap-ros design pd --law predictive", model=None) -> dict:
     """Design the predictive law (module docstring).
 
@@ -226,6 +243,10 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
               f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
               f"z/roll/pitch/yaw {fmt(res['worst_fast_strokes'])} strokes, x/y {fmt(res['worst_slow_strokes'])} "
               f"strokes; correction bounded at {max_correction:g} x the small-kick state scale")
+    if blend is not None:
+        source += (f"; beyond {blend[0]:g} small-kick state scales of deviation the command blends into the thesis "
+                   f"PD's (the start gains), entirely at {blend[1]:g}")
     gains = gains_mapping(model, G, insect, scale=scale, max_correction=max_correction, command=command,
-                          source=source)
+                          source=source, fallback_gains=g if blend is not None else None,
+                          blend=blend if blend is not None else DEFAULT_BLEND)
     return {"gains": gains, "search": res}

@@ -30,6 +30,14 @@ The reading of stroke ``n`` carries ``s_{n-1}`` (one-stroke delay); the commands
     s_hat_n = s_{n-1} + beta_n c_n,        c_n = (A - I) s_{n-1} + B0 du_{n-1} + B1 du_{n-2}
     u_n = u_h - G s_hat_n                  (G: 5 x 12, any static feedback; limits of section 5.3.3)
 
+Blend (``fallback``, optional): far from hover the linear model and the feedback designed on it do not
+hold (a 10x kick drives them past the wing-command limits, where the prediction from the commands
+sent no longer matches, and the loop tumbles). Beyond ``blend_from`` small-kick state scales of the
+reading's deviation the command goes over linearly to the thesis PD's (the PD whose hover the model
+was identified at, kept in the file), entirely at ``blend_to``, and back as the insect returns: the
+law is never worse than the PD where the PD is the better law. The PD runs every stroke (its state
+kept current).
+
 Bounded correction (``prediction.max_correction``): large perturbations leave the linear model's
 range, where a wrong prediction can push harder than the reading alone. The correction ``c_n`` is
 scaled by ``beta_n = min(1, r / |c_n|_inf)`` (``r`` = ``max_correction``, per nondimensional state
@@ -64,7 +72,7 @@ from flap_ros.core.controller import ControllerLimits, ControllerOutput, NondimU
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
 __all__ = ["N_STATE_REDUCED", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
-           "Provenance", "PredictiveGains", "PredictiveController", "reduced_deviation"]
+           "Provenance", "Fallback", "PredictiveGains", "PredictiveController", "reduced_deviation"]
 
 N_STATE_REDUCED = 12
 
@@ -130,6 +138,31 @@ class PredictionBound:
 
 
 @dataclasses.dataclass(frozen=True)
+class Fallback:
+    """The thesis PD the law blends into far from hover (module docstring, "Blend").
+
+    blend_from, blend_to : deviation sizes ``|s / state_scale|_inf`` of the reading (in small-kick state scales)
+    between which the command goes over linearly from the predictive law's to the PD's;
+    thesis_pd : the PD's gains (the schema of :class:`flap_ros.core.controller.ControllerGains`).
+    """
+
+    blend_from: float = field_spec(positive=True)
+    blend_to: float = field_spec(positive=True)
+    thesis_pd: Any = None
+
+    def __post_init__(self):
+        from flap_ros.core.controller import ControllerGains
+
+        if isinstance(self.thesis_pd, dict):
+            object.__setattr__(self, "thesis_pd", from_mapping(ControllerGains, self.thesis_pd, source="",
+                                                               prefix="fallback.thesis_pd"))
+        if self.thesis_pd is None:
+            raise ConfigError("", "fallback.thesis_pd", "missing required key (the PD's gains)")
+        if not self.blend_to > self.blend_from:
+            raise ConfigError("", "fallback.blend_to", f"must be > blend_from ({self.blend_from})")
+
+
+@dataclasses.dataclass(frozen=True)
 class Provenance:
     """Where a predictive gains file comes from: the command, the plant it was designed on, the date."""
 
@@ -150,12 +183,15 @@ class PredictiveGains:
     feedback: PredictiveFeedback
     prediction: PredictionBound
     provenance: Any = None         # Provenance (required; loaded with its dotted key)
+    fallback: Any = None           # Fallback or None
     limits: ControllerLimits = dataclasses.field(default_factory=ControllerLimits)
 
     def __post_init__(self):
         if isinstance(self.provenance, dict):
             object.__setattr__(self, "provenance", from_mapping(Provenance, self.provenance, source="",
                                                                 prefix="provenance"))
+        if isinstance(self.fallback, dict):
+            object.__setattr__(self, "fallback", from_mapping(Fallback, self.fallback, source="", prefix="fallback"))
 
     def validate(self) -> None:
         if not self.source.strip():
@@ -259,8 +295,15 @@ class PredictiveController:
         self.last_stroke: int | None = None
         self.consecutive_saturated = 0
         self.last_correction_scale = 1.0
+        self.last_blend = 1.0
         self.notes: list[str] = []
         self._checked_delays = False
+        self.fallback = None
+        fb = gains.fallback
+        if fb is not None:
+            from flap_ros.core.controller import HierarchicalPD
+
+            self.fallback = HierarchicalPD(fb.thesis_pd, units, hover_amplitude_rad, p_ref_W_m, period_s)
 
     @classmethod
     def from_insect(cls, gains: PredictiveGains, insect, p_ref_W_m=(0.0, 0.0, 0.0)) -> "PredictiveController":
@@ -285,6 +328,8 @@ class PredictiveController:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"p_ref_W_m must be a finite (3,) vector, got {p_ref_W_m!r}")
         self.p_ref_W_m = p
+        if getattr(self, "fallback", None) is not None:
+            self.fallback.set_reference(p)
 
     def check_sensor_delays(self, rate_delay_s: float, position_delay_s: float) -> list[str]:
         """Notes (and returns) a sensor delay other than the one-stroke delay the model predicts over."""
@@ -343,6 +388,14 @@ class PredictiveController:
         s_hat, beta = self._predict(s, self.last_command - self.u_h, self.prev_command - self.u_h)
         self.last_correction_scale = beta
         u = self.u_h - self.G @ s_hat
+        if self.fallback is not None:
+            fb = self.gains.fallback
+            size = float(np.max(np.abs(s / self.scale)))
+            w = min(1.0, max(0.0, (fb.blend_to - size) / (fb.blend_to - fb.blend_from)))
+            u_pd = self.fallback.update(reading, stroke).command_unlimited
+            self.last_blend = w
+            if w < 1.0:
+                u = w * u + (1.0 - w) * u_pd
         if not np.all(np.isfinite(u)):
             return self._hold("non-finite command from the predictive law", stroke)
         u_applied, sat = apply_limits(u, self.hover_amplitude_rad, self.command_limits)

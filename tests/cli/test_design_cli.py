@@ -252,3 +252,27 @@ def test_old_delay_flags_are_deprecated_aliases_of_the_one_name(capsys, tmp_path
         text = re.sub(r"-\s+", "-", " ".join(capsys.readouterr().out.split()))    # argparse wraps at hyphens
         assert "--rate-delay-strokes RATE_DELAY_STROKES, --delay-strokes RATE_DELAY_STROKES" in text, sub
         assert "--delay-strokes: deprecated alias" in text and "--vision-delay-strokes: deprecated alias" in text, sub
+
+
+def test_design_pd_law_predictive_writes_a_gains_file_the_controller_takes(capsys, tmp_path):
+    """`design pd --law predictive` (a tiny search: the contract, not the design) identifies the stroke map at the
+    controlled hover, writes a law: predictive file with its provenance and the hover of the insect; the
+    controller loads it and flies it; a bad option is refused before any work."""
+    from flap_ros.core.laws import load_gains, make_controller
+    from flap_ros.core.params import load_insect
+    from flap_ros.core.predictive import PredictiveController
+
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--command-fraction", "1.5"])
+    assert code == 2 and "--command-fraction" in err
+    f = tmp_path / "pred.yaml"
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--evaluations", "2", "--restarts", "1",
+                                   "--out", str(f), "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["law"] == "predictive" and r["out"] == str(f) and len(r["search"]["peak_command_rad"]) == 5
+    g = load_gains(f)
+    assert "--law predictive" in g.provenance.command and "identified stroke map" in g.provenance.plant
+    insect = load_insect(None)
+    assert g.hover.frequency_hz == insect.hover().frequency_hz
+    assert isinstance(make_controller(g, insect), PredictiveController)
+    assert f.read_text().startswith("# Controller gains of the predictive law")

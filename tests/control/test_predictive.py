@@ -60,6 +60,8 @@ def test_the_law_file_is_chosen_by_its_law_key(data, insect):
     (lambda d: d["hover"].__setitem__("q_WB", [1.0, 1.0, 0.0, 0.0]), "hover.q_WB"),
     (lambda d: d.pop("provenance"), "provenance"),
     (lambda d: d["hover"].__setitem__("stiffness", 1.0), "hover.stiffness"),
+    (lambda d: d["fallback"].__setitem__("blend_to", d["fallback"]["blend_from"]), "fallback.blend_to"),
+    (lambda d: d["fallback"]["thesis_pd"]["direct"].__setitem__("K_rate", [[1.0]]), "fallback.thesis_pd"),
 ])
 def test_a_malformed_predictive_gains_file_is_refused_naming_the_key(data, tmp_path, mutate, key):
     d = copy.deepcopy(data)
@@ -99,6 +101,7 @@ def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
     g = load_gains(SHIPPED)
     ctrl = make_controller(g, insect)
     ctrl.max_correction = np.inf
+    ctrl.fallback = None
     T = insect.period_s
     model = _linear_map(g, 1.0)
     loop = SampledLoop(model, 1, 1, feedback="predicted")
@@ -115,9 +118,34 @@ def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
     assert not out.saturated
 
 
+def test_far_from_hover_the_command_is_the_thesis_pds_and_near_it_the_laws(insect):
+    """The blend (core/predictive.py): a reading beyond blend_to small-kick state scales gets exactly the command
+    of the PD the file keeps (as that PD alone would give it), one within blend_from the predictive law's own."""
+    from flap_ros.core.controller import HierarchicalPD
+
+    g = load_gains(SHIPPED)
+    fb = g.fallback
+    assert fb is not None and fb.blend_to > fb.blend_from
+    T = insect.period_s
+    scale = np.array(g.prediction.state_scale)
+    for size, w in ((0.5 * fb.blend_from, 1.0), (2.0 * fb.blend_to, 0.0)):
+        ctrl = make_controller(g, insect)
+        pd = HierarchicalPD.from_insect(fb.thesis_pd, insect)
+        s = np.zeros(12)
+        s[11] = size * scale[11]                              # a yaw-rate deviation
+        rd = _reading(s, ctrl, T)
+        free = copy.deepcopy(ctrl)
+        free.fallback = None
+        out = ctrl.update(rd, 0)
+        assert ctrl.last_blend == w
+        want = free.update(rd, 0).command_unlimited if w == 1.0 else pd.update(rd, 0).command_unlimited
+        np.testing.assert_allclose(out.command_unlimited, want, rtol=1e-12, atol=1e-15)
+
+
 def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(insect):
     g = load_gains(SHIPPED)
     ctrl = make_controller(g, insect)
+    ctrl.fallback = None
     T = insect.period_s
     A, B0, B1, G = g.arrays()
     scale = np.array(g.prediction.state_scale)
@@ -145,6 +173,7 @@ def test_steady_command_is_the_fixed_point_of_the_update(insect):
     u_star = ctrl.steady_command(rd)
     c = copy.deepcopy(ctrl)
     c.max_correction = np.inf
+    c.fallback = None
     for n in range(400):
         out = c.update(rd, n)
     np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)

@@ -42,7 +42,9 @@ def test_the_periodic_hover_returns_to_itself_after_a_stroke(insect, law):
     np.testing.assert_array_equal(ph.reference_p_W_m, p0)
     r = run_closed_loop("hover", strokes=3, gains=g, insect=insect)
     np.testing.assert_array_equal(r.x[0], ph.x0)
-    np.testing.assert_array_equal(r.commands[0], ph.command)
+    # (the predictive law's efference copy starts at its hover command: the command of the PD's hover it was
+    # identified at, read at whole-nanosecond stamps as below, ~1e-8 rad from the exact orbit's)
+    np.testing.assert_allclose(r.commands[0], ph.command, rtol=0, atol=1e-6)
     # later readings are taken at whole-nanosecond stamps, up to 0.5 ns off the exact delayed time: the
     # flapping body rate moves by ~1e-6 rad/s in that time, the command by ~1e-8 rad
     np.testing.assert_allclose(r.commands, np.tile(ph.command, (3, 1)), atol=1e-6)
@@ -57,7 +59,7 @@ def test_the_pd_hover_sits_off_its_reference_and_the_predictive_hover_on_it(inse
     assert abs(pd.x0[SL.p][0]) > 1e-3
     np.testing.assert_allclose(pd.x0[SL.p], x_rest[SL.p], atol=2e-8)     # the rest start settles onto it
     pr = periodic_hover(insect, load_gains(LAWS["predictive"]))
-    assert np.abs(pr.x0[SL.p] - pr.reference_p_W_m).max() < 1e-9
+    assert np.abs(pr.x0[SL.p] - pr.reference_p_W_m).max() < 1e-7        # (its hover command is ~1e-8 rad off)
 
 
 def test_start_rest_keeps_the_start_at_rest_and_periodic_does_not_move(insect):

@@ -2,8 +2,9 @@
 
 - ``hover`` over 300 strokes, measured from the bag: every DoF's stroke mean stays within 1 % of the smallest
   small-kick peak of that DoF (the kicks flown in one process, bit-identical to the nodes) of its stroke-0 value;
-- ``flap-ros sim --gains config/controller_gains_predictive.yaml`` flies the predictive law: the roll kick is
-  restored within 10 strokes, measured from the bag, and the run says which gains and start it used.
+- ``flap-ros sim --gains config/controller_gains_predictive.yaml`` flies the predictive law through the nodes, bit
+  for bit the in-process loop with those gains, and restores roll after ``kick_wx`` sooner than the thesis PD
+  does (measured from the bag); the run says which gains and start it used.
 About 1.5 minutes on two cores.
 """
 from __future__ import annotations
@@ -79,8 +80,11 @@ def test_the_predictive_law_flies_through_the_nodes_with_gains(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     rep = json.loads(r.stdout)
     assert rep["gains_file"] == str(PREDICTIVE) and rep["start"] == "periodic" and rep["timeouts"] == 0
-    assert rep["dofs"]["roll"]["t_restore_strokes"] <= 10.0
     ref = run_closed_loop("kick_wx", strokes=60, gains=load_gains(PREDICTIVE))
+    pd = run_closed_loop("kick_wx", strokes=60)
+    met_pd = dof_metrics(pose_arrays(pd.t_ns / 1e9, pd.x[:, SL.p], pd.x[:, SL.q]), t_perturbation_s=20 * pd.period_s,
+                         stroke_period_s=pd.period_s)
+    assert rep["dofs"]["roll"]["t_restore_strokes"] < met_pd["roll"]["t_restore_strokes"]
     with br.open_bag(bag) as b:
         s = br.odometry(b, "/flap/state")
         np.testing.assert_array_equal(np.asarray(s.position_m), ref.x[:, SL.p])    # the nodes' loop, bit for bit
