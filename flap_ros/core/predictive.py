@@ -154,8 +154,12 @@ class Fallback:
         from flap_ros.core.controller import ControllerGains
 
         if isinstance(self.thesis_pd, dict):
-            object.__setattr__(self, "thesis_pd", from_mapping(ControllerGains, self.thesis_pd, source="",
-                                                               prefix="fallback.thesis_pd"))
+            pre = "fallback.thesis_pd"
+            try:
+                object.__setattr__(self, "thesis_pd", from_mapping(ControllerGains, self.thesis_pd, source="", prefix=pre))
+            except ConfigError as exc:         # (its cross-field checks name keys of its own file)
+                key = exc.key if exc.key.startswith(pre) else f"{pre}.{exc.key}" if exc.key else pre
+                raise ConfigError("", key, str(exc).split(": ", 2)[-1]) from None
         if self.thesis_pd is None:
             raise ConfigError("", "fallback.thesis_pd", "missing required key (the PD's gains)")
         if not self.blend_to > self.blend_from:
