@@ -10,7 +10,7 @@ Observation (float64, 18): what the controller node receives at the stroke bound
 sent last, i.e. the stroke-old readings of ``/flap/haltere`` and ``/flap/vision`` (``msg_docs/``):
 ``w_B`` (3, sensed body rate, rad/s, delayed one stroke by default, with the scenario's noise and
 bias), ``q_WB`` (4, orientation integrated from the sensed rate, w x y z), ``p_W`` (3, delayed vision
-position, m; the run starts at the origin), ``v_W`` (3, delayed velocity, m/s), then the last
+position, m; the run starts on the periodic hover near the origin, or at rest at it), ``v_W`` (3, delayed velocity, m/s), then the last
 applied command (5, rad, :mod:`flap_ros.core.commands` layout).
 
 Action (float64, 5): the wing-kinematics offsets of one stroke, ``(amplitude, mean_positional,
@@ -87,6 +87,9 @@ class HoverEnv(gymnasium.Env):
     samples_per_stroke, wind_samples_per_stroke, lookahead_strokes : int
     max_position_deviation_m, max_attitude_deviation_rad : float
         The divergence bounds (termination).
+    start : {'periodic', 'rest'}, optional
+        Where each episode starts (default the scenario's, as :func:`~flap_ros.core.closed_loop.run_closed_loop`:
+        the periodic hover of the PD with ``gains``).
     """
 
     metadata = {"render_modes": []}
@@ -95,8 +98,11 @@ class HoverEnv(gymnasium.Env):
                  random_kick: bool = False, kick_stroke: float = 5.0, kick_max_rad_s: float = 5.0,
                  power_weight: float = DEFAULT_POWER_WEIGHT, samples_per_stroke: int = 10,
                  wind_samples_per_stroke: int = 20, lookahead_strokes: int = 4,
-                 max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0):
+                 max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
+                 start: str | None = None):
+        from flap_ros.core.closed_loop import loop_start
         from flap_ros.core.controller import load_controller_gains
+        from flap_ros.core.periodic_hover import resolve_start
         from flap_ros.core.params import load_insect
         from flap_ros.core.scenario import load_scenario
 
@@ -134,6 +140,10 @@ class HoverEnv(gymnasium.Env):
             high=np.array([(lim.amplitude_max_ratio - 1.0) * Ph, lim.mean_positional_max_rad, span, f_rl, f_m]),
             dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(N_OBS,), dtype=np.float64)
+        # where every episode starts: as run_closed_loop (the periodic hover of the PD by default)
+        self.start = resolve_start(self.scenario, start)
+        self.initial, self.reference_pose = loop_start(self.start, self.insect, self.gains, samples_per_stroke,
+                                                       self.scenario.controller.enabled)
         self.run = None
 
     # ------------------------------------------------------------------ gymnasium API
@@ -142,7 +152,7 @@ class HoverEnv(gymnasium.Env):
 
         super().reset(seed=seed)
         sc = scenario_with_seed(self.scenario, seed if seed is not None else None)
-        self.run = LoopRun(sc, self.insect, **self.run_options)
+        self.run = LoopRun(sc, self.insect, initial=self.initial, **self.run_options)
         self.kick = None
         if self.random_kick:
             d = self.np_random.normal(size=3)
@@ -212,7 +222,8 @@ class ThesisPDPolicy:
         from flap_ros.core.closed_loop import LoopController
         base = env.unwrapped
         self.env = base
-        self.ctrl = LoopController(base.gains, base.insect, base.scenario.controller.enabled)
+        self.ctrl = LoopController(base.gains, base.insect, base.scenario.controller.enabled,
+                                   reference_pose=base.reference_pose)
         self.ctrl.declare_sensor(base.run.sensor.declaration() if base.run is not None else
                                  {"rate_delay_s": base.scenario.sensor.rate_delay(base.insect.period_s),
                                   "position_delay_s": base.scenario.sensor.position_delay(base.insect.period_s)})

@@ -61,11 +61,11 @@ class BatchMember:
 def fly_member(m: BatchMember):
     """One member through ``run_closed_loop`` (top level: picklable)."""
     from flap_ros.core.closed_loop import run_closed_loop
-    from flap_ros.core.controller import gains_from_mapping
+    from flap_ros.core.laws import gains_from_data
 
     g = m.gains
     if g is not None and isinstance(g, dict):
-        g = gains_from_mapping(g, source="batch gains")
+        g = gains_from_data(g, source="batch gains")
     return run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
                            **dict(m.options))
 
@@ -117,8 +117,9 @@ def fly_tree(tree: BatchTree) -> list:
     """``[trunk result, branch results...]`` of a :class:`BatchTree` (each a ClosedLoopResult)."""
     import copy
 
-    from flap_ros.core.closed_loop import LoopController, LoopRun, scenario_with_seed
-    from flap_ros.core.controller import gains_from_mapping, load_controller_gains
+    from flap_ros.core.closed_loop import LoopController, LoopRun, loop_start, scenario_with_seed
+    from flap_ros.core.laws import gains_from_data, load_gains
+    from flap_ros.core.periodic_hover import resolve_start
     from flap_ros.core.perturbation_player import PerturbationPlayer
     from flap_ros.core.scenario import load_scenario
 
@@ -128,6 +129,7 @@ def fly_tree(tree: BatchTree) -> list:
     run_kw = {k: opts.pop(k) for k in ("samples_per_stroke", "wind_samples_per_stroke", "lookahead_strokes",
                                       "max_position_deviation_m", "max_attitude_deviation_rad", "reference")
               if k in opts}
+    start = opts.pop("start", None)
     if opts:
         raise ValueError(f"BatchTree: unknown run options {sorted(opts)}")
 
@@ -136,9 +138,10 @@ def fly_tree(tree: BatchTree) -> list:
 
     sc0 = loaded(m.scenario)
     g = m.gains
-    g = gains_from_mapping(g, source="batch gains") if isinstance(g, dict) else g
+    g = gains_from_data(g, source="batch gains") if isinstance(g, dict) else g
     if g is None:
-        g = load_controller_gains(sc0.gains_path())
+        g = load_gains(sc0.gains_path())
+    start = resolve_start(sc0, start)
     fork = int(tree.fork_stroke)
 
     def fly(run, ctrl, n_from, n_to, cmds):
@@ -159,8 +162,9 @@ def fly_tree(tree: BatchTree) -> list:
         return ClosedLoopResult(np.array(run.t_ns, dtype=np.int64), np.array(run.x), c, cu, run.divergence,
                                 run.period_s, tuple(ctrl.pd.notes))
 
-    run = LoopRun(sc0, insect, **run_kw)
-    ctrl = LoopController(g, insect, sc0.controller.enabled)
+    initial, pose = loop_start(start, insect, g, run_kw.get("samples_per_stroke", 10), sc0.controller.enabled)
+    run = LoopRun(sc0, insect, initial=initial, **run_kw)
+    ctrl = LoopController(g, insect, sc0.controller.enabled, reference_pose=pose)
     ctrl.declare_sensor(run.sensor.declaration())
     n0 = int(m.strokes if m.strokes is not None else sc0.strokes)
     cmds: list = []
@@ -173,7 +177,8 @@ def fly_tree(tree: BatchTree) -> list:
         sc = loaded(sc_b)
         nb = int(strokes_b if strokes_b is not None else sc.strokes)
         same = (sc.sensor == sc0.sensor and sc.seed_for("sensor") == sc0.seed_for("sensor")
-                and sc.controller.enabled == sc0.controller.enabled and nb >= fork)
+                and sc.controller.enabled == sc0.controller.enabled and nb >= fork
+                and resolve_start(sc, m.options.get("start")) == start)
         b = None
         if same and snap is not None:
             r, c, cm = copy.deepcopy(snap)

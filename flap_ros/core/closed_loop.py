@@ -36,7 +36,8 @@ from typing import NamedTuple
 import numpy as np
 
 from flap_ros.core.commands import N_COMMAND
-from flap_ros.core.controller import ControllerOutput, HierarchicalPD, load_controller_gains
+from flap_ros.core.controller import ControllerOutput
+from flap_ros.core.laws import load_gains, make_controller
 from flap_ros.core.dynamics import SL
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
 from flap_ros.core.sensor_fast import OUT_LAYOUT, FastHaltereSensor
@@ -230,18 +231,24 @@ class LoopController:
 
     Parameters
     ----------
-    gains : ControllerGains
+    gains : ControllerGains or PredictiveGains
+        Either law (:mod:`flap_ros.core.laws`).
     insect : InsectParams
     enabled : bool
         False: every command is zero (the open-loop runs of a scenario with ``controller.enabled: false``).
+    reference_pose : (p_W (3,), q_WB (4,)), optional
+        Position and attitude to hold. Default: taken from the first reading (a run that starts at rest
+        at the reference). A run started on the periodic hover (:mod:`flap_ros.core.periodic_hover`)
+        passes the pose the hover is held about, which the first reading is not (the PD's periodic
+        hover sits off its reference by the PD's steady-state error).
 
     The delays of the readings are the ones the sensor declares (:meth:`declare_sensor`, from
     :meth:`LoopSensor.declaration`; the haltere node publishes it on ``/flap/diagnostics``): the controller
     compares them with its gains' design delays and notes a mismatch (:meth:`new_notes`).
     """
 
-    def __init__(self, gains, insect, enabled: bool = True):
-        self.pd = HierarchicalPD.from_insect(gains, insect)
+    def __init__(self, gains, insect, enabled: bool = True, reference_pose=None):
+        self.pd = make_controller(gains, insect)
         self.period_s = insect.period_s
         self.rate_delay_s = math.nan
         self.position_delay_s = math.nan
@@ -251,6 +258,10 @@ class LoopController:
         self.q_WB0: np.ndarray | None = None
         self.reference_t_ns: int | None = None
         self.n_notes = 0
+        if reference_pose is not None:
+            p, q = (np.asarray(a, float) for a in reference_pose)
+            self.q_WB0 = q / np.linalg.norm(q)
+            self.pd.set_reference(p)
 
     def declare_sensor(self, declaration) -> None:
         """The sensor's declaration (``rate_delay_s``, ``position_delay_s``): its delays are checked against
@@ -267,9 +278,10 @@ class LoopController:
     def reading(self, w: WireReading) -> SensorReading:
         """The controller's reading from a wire reading (the first one sets ``q_WB0`` and the reference position)."""
         q = np.asarray(w.q_WB, float)
+        if self.reference_t_ns is None:
+            self.reference_t_ns = int(w.t_ns)
         if self.q_WB0 is None:
             self.q_WB0 = q.copy()
-            self.reference_t_ns = int(w.t_ns)
             self.pd.set_reference(w.p_W_m)
         att = quat_log(quat_mul(quat_conj(self.q_WB0), q))
         return SensorReading(ns_to_s(w.t_ns), np.asarray(w.w_B_rad_s, float), att, q, att, yaw_of(q),
@@ -343,12 +355,13 @@ class LoopRun:
     the new boundary. Same objects and order as the nodes (module docstring).
 
     Parameters are those of :func:`run_closed_loop` (``scenario`` a loaded Scenario, ``insect`` an
-    InsectParams).
+    InsectParams), and ``initial``: ``(state, command)`` at t = 0 (default the physics' start at rest; the
+    periodic hover's for a periodic start, :mod:`flap_ros.core.periodic_hover`).
     """
 
     def __init__(self, scenario, insect, *, samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                  lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, max_position_deviation_m: float = 1.0,
-                 max_attitude_deviation_rad: float = 2.0, reference: bool = False):
+                 max_attitude_deviation_rad: float = 2.0, reference: bool = False, initial=None):
         from flap_ros.core.perturbation_player import PerturbationPlayer
         from flap_ros.core.physics_stepper import PhysicsStepper
 
@@ -356,6 +369,10 @@ class LoopRun:
         self.stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
                                                   max_position_deviation_m=max_position_deviation_m,
                                                   max_attitude_deviation_rad=max_attitude_deviation_rad)
+        if initial is not None:             # (state, command) at t = 0, e.g. the periodic hover's
+            x0, u0 = initial
+            self.stepper.x, self.stepper.x0 = np.array(x0, float), np.array(x0, float)
+            self.stepper.u_prev = np.array(u0, float)
         T = self.period_s = self.stepper.period_s
         self.player = PerturbationPlayer(scenario.timeline(T), T, wind_samples_per_stroke)
         self.sensor = LoopSensor(scenario.sensor, T, scenario.seed_for("sensor"), reference=reference)
@@ -412,11 +429,23 @@ class LoopRun:
         return True
 
 
+def loop_start(start: str, insect, gains, samples_per_stroke: int, enabled: bool):
+    """``(initial, reference_pose)`` of a run's start: for ``periodic`` the periodic hover's state and command at
+    t = 0 and the pose the controller holds (:func:`flap_ros.core.periodic_hover.periodic_hover`); for ``rest``
+    ``(None, None)`` (the physics' start at rest, the controller's first reading as its reference)."""
+    if start != "periodic":
+        return None, None
+    from flap_ros.core.periodic_hover import periodic_hover
+
+    ph = periodic_hover(insect, gains, samples_per_stroke=samples_per_stroke, enabled=enabled)
+    return (ph.x0, ph.command), (ph.reference_p_W_m, ph.reference_q_WB)
+
+
 def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = None, insect=None,
                     samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                     lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, gains=None,
                     max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
-                    reference: bool = False) -> ClosedLoopResult:
+                    reference: bool = False, start: str | None = None) -> ClosedLoopResult:
     """Run a scenario through the nodes' cores in one process (module docstring).
 
     Parameters
@@ -429,11 +458,15 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     insect : InsectParams or path, optional
     samples_per_stroke, wind_samples_per_stroke, lookahead_strokes : int
         As the node parameters.
-    gains : ControllerGains, optional
+    gains : ControllerGains or PredictiveGains, optional
         Default the scenario's gains file, else the shipped one.
     reference : bool
         The reference path: the Python sensor fed one sample at a time (as before the compiled
         sensor); the default path gives bit-identical results (``tests/core/test_sensor_fast.py``).
+    insect : InsectParams or path, optional
+        Default the scenario's ``insect``, else the shipped one.
+    start : {'periodic', 'rest'}, optional
+        Default the scenario's ``start`` (:mod:`flap_ros.core.periodic_hover`).
     """
     from flap_ros.core.params import load_insect
     from flap_ros.core.scenario import load_scenario
@@ -441,16 +474,22 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     if not hasattr(scenario, "events"):
         scenario = load_scenario(scenario)
     scenario = scenario_with_seed(scenario, seed)
+    if insect is None:
+        insect = scenario.insect_path()
     if insect is None or not hasattr(insect, "morphology"):
         insect = load_insect(insect)
+    from flap_ros.core.periodic_hover import resolve_start
+
+    start = resolve_start(scenario, start)
     n_strokes = int(strokes if strokes is not None else scenario.strokes)
+    if gains is None:
+        gains = load_gains(scenario.gains_path())
+    initial, pose = loop_start(start, insect, gains, samples_per_stroke, scenario.controller.enabled)
     run = LoopRun(scenario, insect, samples_per_stroke=samples_per_stroke,
                   wind_samples_per_stroke=wind_samples_per_stroke, lookahead_strokes=lookahead_strokes,
                   max_position_deviation_m=max_position_deviation_m,
-                  max_attitude_deviation_rad=max_attitude_deviation_rad, reference=reference)
-    if gains is None:
-        gains = load_controller_gains(scenario.gains_path())
-    ctrl = LoopController(gains, insect, scenario.controller.enabled)
+                  max_attitude_deviation_rad=max_attitude_deviation_rad, reference=reference, initial=initial)
+    ctrl = LoopController(gains, insect, scenario.controller.enabled, reference_pose=pose)
     ctrl.declare_sensor(run.sensor.declaration())           # the haltere node's start-up diagnostic
     cmds, cmds_u = [], []
     for n in range(n_strokes):
