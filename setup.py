@@ -14,6 +14,7 @@ NODE_EXECUTABLES: dict[str, str] = {
     "controller": "flap_ros.nodes.controller:main",
     "gust_injector": "flap_ros.nodes.gust_injector:main",
     "recorder": "flap_ros.nodes.recorder:main",
+    "visualizer": "flap_ros.nodes.visualizer:main",
 }
 
 

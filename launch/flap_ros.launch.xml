@@ -1,5 +1,5 @@
 <!--
-  flap_ros on a full ROS 2 (Jazzy) install: the same five nodes that `flap-ros sim` starts, each its
+  flap_ros on a full ROS 2 (Jazzy) install: the same six nodes that `flap-ros sim` starts (the visualizer included), each its
   own process, in lockstep per wing stroke, recorded into an MCAP bag directory.
 
     ros2 launch flap_ros flap_ros.launch.xml scenario:=kick_wx bag:=runs/kick_wx
@@ -18,12 +18,18 @@
   <arg name="bag" default="" description="bag directory to create ('': flap_ros_SCENARIO_DATE-TIME)"/>
   <arg name="samples_per_stroke" default="10" description="state samples per stroke"/>
   <arg name="command_timeout_s" default="2.0" description="lockstep timeout per stroke (wall s)"/>
+  <arg name="marker_scale" default="1.0" description="visualizer: body-fixed geometry drawn this many times its size"/>
 
   <node pkg="flap_ros" exec="recorder" name="recorder" output="screen" on_exit="shutdown">
     <param name="use_sim_time" value="true"/>
     <param name="scenario" value="$(var scenario)"/>
     <param name="seed" value="$(var seed)"/>
     <param name="bag" value="$(var bag)"/>
+  </node>
+
+  <node pkg="flap_ros" exec="visualizer" name="visualizer" output="screen">
+    <param name="use_sim_time" value="true"/>
+    <param name="marker_scale" value="$(var marker_scale)"/>
   </node>
 
   <node pkg="flap_ros" exec="haltere" name="haltere" output="screen">
@@ -50,6 +56,6 @@
     <param name="strokes" value="$(var strokes)"/>
     <param name="samples_per_stroke" value="$(var samples_per_stroke)"/>
     <param name="command_timeout_s" value="$(var command_timeout_s)"/>
-    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:2;flap/wing_joints:1:1;flap/aero_wrench:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:1;flap/applied/wind:1:1;flap/applied/wrench:1:1;flap/diagnostics:4:2"/>
+    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:3;flap/wing_joints:1:2;flap/aero_wrench:1:2;flap/aero_wrench/left:1:1;flap/aero_wrench/right:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:2;flap/applied/wind:1:2;flap/applied/wrench:1:2;flap/diagnostics:4:3;flap/markers:1:1"/>
   </node>
 </launch>

@@ -2,7 +2,7 @@
 
 ::
 
-    flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--json]
+    flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--no-view] [--json]
 
 The run itself is :func:`flap_ros.ros.sim.run_simulation`; this module parses the arguments and prints
 the summary (a table, or with ``--json`` one object with the keys ``dofs`` (as ``flap-ros analyze``),
@@ -70,6 +70,8 @@ def register(subparsers) -> None:
     p.add_argument("--keep-going", action="store_true",
                    help="when a node exits during the run, fly on (physics keeps the last command and reports "
                         "lockstep timeouts) instead of stopping the run")
+    p.add_argument("--no-view", action="store_true",
+                   help="leave the visualizer out (no flap/markers in the bag)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_main)
 
@@ -88,7 +90,7 @@ def _main(args) -> int:
     try:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
-                             domain_id=args.domain_id, keep_going=args.keep_going,
+                             domain_id=args.domain_id, keep_going=args.keep_going, view=not args.no_view,
                              say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))
     except (ConfigError, FileExistsError, ValueError) as exc:
         return fail(str(exc))

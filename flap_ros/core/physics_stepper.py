@@ -35,7 +35,7 @@ from flap_ros.core.lockstep import HeldSignal, stroke_start_s
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
 __all__ = ["StrokeResult", "AppliedKick", "Divergence", "PhysicsStepper", "kick_reason", "wind_reason",
-           "wrench_reason", "initial_hover_state"]
+           "wrench_reason", "initial_hover_state", "wing_wrenches_B"]
 
 #: kick stamps within this fraction of an RK4 step of a boundary snap to it (ns rounding of stamps)
 _STEP_SNAP = 1e-4   # 7 ns at 100 steps per stroke: covers the 0.5 ns rounding of stamps
@@ -74,6 +74,8 @@ class StrokeResult(NamedTuple):
     kicks : list of AppliedKick
     wind_changes, wrench_changes : list of (t_s, value)
         Changes of the held wind (world, m/s) / external wrench (body, N and N m) within the stroke.
+    wing_wrench_B : (N, 2, 6) the (left, right) wing's share of ``aero_wrench_B`` (:func:`wing_wrenches_B`);
+        ``aero_wrench_B`` minus both is the body's own aerodynamic load (eq. 2.24-2.27).
     """
 
     stroke: int
@@ -87,6 +89,7 @@ class StrokeResult(NamedTuple):
     kicks: list
     wind_changes: list
     wrench_changes: list
+    wing_wrench_B: np.ndarray | None = None
 
 
 class Divergence(RuntimeError):
@@ -171,6 +174,25 @@ def wrench_reason(t_s, force_B, torque_B, frame: str = "body",
     return _prefixed("wrench", r)
 
 
+def wing_wrenches_B(morph, x, F_aero_W, M_aero_W) -> np.ndarray:
+    """Each wing's aerodynamic force (N) and moment about the body CoM (N m), body frame: (n, 2, 6).
+
+    ``F_aero_W``, ``M_aero_W`` (n, 2, 3): the wing's force and moment about its hinge in its own frame (the
+    integrator's per-wing loads, added-mass terms included); with ``R_BW = R_BS R_SW(side, angles)`` (eq.
+    2.4-2.11) and the hinge ``h_B``: ``F_B = R_BW F_W``, ``M_B = h_B x F_B + R_BW M_W`` (the terms the dynamics
+    sums into ``aero_wrench_B``, eq. 2.37-2.46)."""
+    x = np.asarray(x, float).reshape(-1, x.shape[-1])
+    out = np.empty((x.shape[0], 2, 6))
+    for k, side in enumerate(frames.SIDES):
+        a = x[:, SL.angles][:, 3 * k:3 * k + 3]
+        R = morph.R_BS @ frames.R_SW(side, a[:, 0], a[:, 1], a[:, 2])           # (n, 3, 3) wing -> body
+        F = np.einsum("nij,nj->ni", R, F_aero_W[:, k])
+        h = frames.hinge_B(side, morph.hinge_left_B_m)
+        out[:, k, :3] = F
+        out[:, k, 3:] = np.cross(h, F) + np.einsum("nij,nj->ni", R, M_aero_W[:, k])
+    return out
+
+
 def initial_hover_state(params: DynamicsParams, insect) -> np.ndarray:
     """Hover attitude of the insect config (``hover_kinematics.body_pitch_deg``), at rest, at the origin."""
     return initial_state(params, body_pitch_rad=math.radians(insect.hover_kinematics.body_pitch_deg))
@@ -240,6 +262,15 @@ class PhysicsStepper:
 
         _, d = self.fd.evaluate(0.0, self.x, np.zeros(N_COMMAND))
         return d[DIAG_LAYOUT["tau"]].copy(), d[DIAG_LAYOUT["aero_wrench_B"]].copy()
+
+    def initial_wing_wrench_B(self) -> np.ndarray:
+        """Each wing's aerodynamic wrench about the CoM at t = 0, body frame (2, 6) (:func:`wing_wrenches_B`)."""
+        from flap_ros.core.dynamics_fast import DIAG_LAYOUT
+
+        _, d = self.fd.evaluate(0.0, self.x, np.zeros(N_COMMAND))
+        F = d[DIAG_LAYOUT["F_aero_W"]].reshape(1, 2, 3)
+        M = d[DIAG_LAYOUT["M_aero_W"]].reshape(1, 2, 3)
+        return wing_wrenches_B(self.params.morphology, self.x[None, :], F, M)[0]
 
     def warm_up(self) -> None:
         """Run the compiled integrator once on two steps (result unused, the state untouched), so that the
@@ -335,7 +366,7 @@ class PhysicsStepper:
         T_all = np.empty(S + 1)
         X_all = np.empty((S + 1, self.x.size))
         tau = np.empty((S + 1, 6))
-        aero = np.empty((S + 1, 6))
+        aero = np.empty((S + 1, 18))     # total, left wing, right wing (wing_wrenches_B)
         p_aero = np.empty((S + 1, 2))
         p_act = np.empty((S + 1, 2))
         x = self.x.copy()
@@ -356,11 +387,11 @@ class PhysicsStepper:
                 partial = None
                 if exc.trajectory is not None and m:
                     tr = exc.trajectory
-                    self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m)
+                    self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m, self.params.morphology)
                     partial = self._result(n, T_all[: a + m], X_all[: a + m], tau[: a + m], aero[: a + m],
                                            None, None, u, applied, t_n, decimate_upto=a + m - 1, jumps=jumps)
                 raise Divergence(exc.t, exc.quantity, exc.value, exc.reason, partial) from None
-            self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, b - a + 1)
+            self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, b - a + 1, self.params.morphology)
             x = tr.x[-1].copy()
         T_all[S] = stroke_start_s(n + 1, self.period_s)
         # time-mean powers (trapezoid over the S steps)
@@ -372,7 +403,7 @@ class PhysicsStepper:
         if bad is not None:
             k, qty, val, why = bad
             cut = res._replace(t_s=res.t_s[:k], x=res.x[:k], tau_N_m=res.tau_N_m[:k],
-                               aero_wrench_B=res.aero_wrench_B[:k]) if k else None
+                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=res.wing_wrench_B[:k]) if k else None
             raise Divergence(float(res.t_s[k]), qty, val, why, cut)
         t_next = float(T_all[S])
         res = res._replace(wind_changes=self.wind.changes(t_n if n else -math.inf, t_next),
@@ -385,12 +416,13 @@ class PhysicsStepper:
         return res
 
     @staticmethod
-    def _fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m):
+    def _fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m, morph=None):
         sl = slice(a, a + m)
         T_all[sl] = tr.t[:m]
         X_all[sl] = tr.x[:m]
         tau[sl] = tr.tau[:m]
-        aero[sl] = tr.aero_wrench_B[:m]
+        aero[sl, :6] = tr.aero_wrench_B[:m]
+        aero[sl, 6:] = wing_wrenches_B(morph, tr.x[:m], tr.F_aero_W[:m], tr.M_aero_W[:m]).reshape(m, 12)
         p_aero[sl] = tr.power["aero"][:m]
         p_act[sl] = tr.power["actuator"][:m]
 
@@ -419,6 +451,8 @@ class PhysicsStepper:
             extra.append((float(T_all[a]) + _JUMP_S, X_all[a], tau[a], aero[a]))
         out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
         col = lambda k, width: np.array([r[k] for r in out], float).reshape(-1, width)     # noqa: E731
-        return StrokeResult(n, col(0, 1)[:, 0], col(1, X_all.shape[1]), col(2, 6), col(3, 6),
+        aero_all = col(3, 18)
+        return StrokeResult(n, col(0, 1)[:, 0], col(1, X_all.shape[1]), col(2, 6), aero_all[:, :6],
                             pa if pa is not None else np.full(2, np.nan),
-                            pp if pp is not None else float("nan"), u.copy(), applied, [], [])
+                            pp if pp is not None else float("nan"), u.copy(), applied, [], [],
+                            aero_all[:, 6:].reshape(-1, 2, 6))

@@ -15,6 +15,8 @@ TOPICS = {
     "state": "flap/state",
     "wing_joints": "flap/wing_joints",
     "aero_wrench": "flap/aero_wrench",
+    "aero_wrench_left": "flap/aero_wrench/left",
+    "aero_wrench_right": "flap/aero_wrench/right",
     "stroke_power": "flap/stroke_power",
     "wing_command": "flap/wing_command",
     "haltere": "flap/haltere",
@@ -30,6 +32,7 @@ TOPICS = {
     "applied_wind": "flap/applied/wind",
     "applied_wrench": "flap/applied/wrench",
     "diagnostics": "flap/diagnostics",
+    "markers": "flap/markers",
 }
 
 #: contract topic -> message type
@@ -38,6 +41,8 @@ TOPIC_TYPES = {
     "state": "nav_msgs/msg/Odometry",
     "wing_joints": "sensor_msgs/msg/JointState",
     "aero_wrench": "geometry_msgs/msg/WrenchStamped",
+    "aero_wrench_left": "geometry_msgs/msg/WrenchStamped",
+    "aero_wrench_right": "geometry_msgs/msg/WrenchStamped",
     "stroke_power": "geometry_msgs/msg/Vector3Stamped",
     "wing_command": "sensor_msgs/msg/JointState",
     "haltere": "sensor_msgs/msg/Imu",
@@ -53,12 +58,14 @@ TOPIC_TYPES = {
     "applied_wind": "geometry_msgs/msg/Vector3Stamped",
     "applied_wrench": "geometry_msgs/msg/WrenchStamped",
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "markers": "visualization_msgs/msg/MarkerArray",
 }
 
 
 #: who publishes / subscribes what (the discovery barrier of flap-ros sim and the launch file)
 NODE_TOPICS = {
-    "physics": {"pub": ["clock", "state", "wing_joints", "aero_wrench", "stroke_power", "applied_velocity_kick",
+    "physics": {"pub": ["clock", "state", "wing_joints", "aero_wrench", "aero_wrench_left", "aero_wrench_right",
+                        "stroke_power", "applied_velocity_kick",
                         "applied_wind", "applied_wrench", "diagnostics"],
                 "sub": ["wing_command", "perturbation_velocity_kick", "perturbation_wind", "perturbation_wrench",
                         "perturbation_horizon"]},
@@ -67,6 +74,9 @@ NODE_TOPICS = {
     "gust_injector": {"pub": ["perturbation_velocity_kick", "perturbation_wind", "perturbation_wrench",
                               "perturbation_horizon", "diagnostics"],
                       "sub": ["clock", "inject_velocity_kick", "inject_wind", "inject_wrench"]},
+    "visualizer": {"pub": ["markers"],
+                   "sub": ["state", "wing_joints", "aero_wrench", "applied_velocity_kick", "applied_wind",
+                           "applied_wrench", "diagnostics"]},
     "recorder": {"pub": [], "sub": [k for k in TOPICS]},
 }
 

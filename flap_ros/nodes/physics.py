@@ -2,8 +2,8 @@
 
 ``ros2 run flap_ros physics --ros-args -p use_sim_time:=true -p scenario:=kick_wx``
 
-Publishes ``/clock``, ``flap/state``, ``flap/wing_joints``, ``flap/aero_wrench`` (``samples_per_stroke``
-samples per stroke), ``flap/stroke_power`` (per stroke), ``flap/applied/*`` and ``flap/diagnostics``;
+Publishes ``/clock``, ``flap/state``, ``flap/wing_joints``, ``flap/aero_wrench`` and each wing's share
+``flap/aero_wrench/left``, ``/right`` (``samples_per_stroke`` samples per stroke), ``flap/stroke_power`` (per stroke), ``flap/applied/*`` and ``flap/diagnostics``;
 subscribes to ``flap/wing_command`` and ``flap/perturbation/*`` (``msg_docs/``). The core is
 :class:`flap_ros.core.physics_stepper.PhysicsStepper`; this node converts messages and runs the
 lockstep:
@@ -178,7 +178,7 @@ class PhysicsNode(Node):
 
         sp = self.stepper
         self.wall_start = time.monotonic()
-        self.out.start(sp.x, *self.loads0)
+        self.out.start(sp.x, *self.loads0, wing0=sp.initial_wing_wrench_B())
         self.diag(0, "run", "ok", "started", strokes=self.n_strokes, samples_per_stroke=sp.samples_per_stroke,
                   steps_per_stroke=sp.steps_per_stroke, scenario=self.scenario.name, seed=self.scenario.seed,
                   period_s=repr(self.T))
@@ -209,7 +209,7 @@ class PhysicsNode(Node):
                 if exc.partial is not None and len(exc.partial.t_s):
                     p = exc.partial
                     self.out.samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
-                                         stamps=[s_to_ns(t) for t in p.t_s])
+                                         stamps=[s_to_ns(t) for t in p.t_s], wing=p.wing_wrench_B)
                 self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
                           quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
                 self.gate.stop(exc)

@@ -46,7 +46,8 @@ def best_effort(depth: int) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 
 
-_DEPTH = {"state": 1000, "wing_joints": 1000, "aero_wrench": 1000, "stroke_power": 100, "wing_command": 100,
+_DEPTH = {"state": 1000, "wing_joints": 1000, "aero_wrench": 1000, "aero_wrench_left": 1000,
+          "aero_wrench_right": 1000, "markers": 100, "stroke_power": 100, "wing_command": 100,
           "haltere": 1000, "vision": 1000, "inject_velocity_kick": 100, "inject_wind": 100, "inject_wrench": 100,
           "perturbation_velocity_kick": 1000, "perturbation_wind": 1000, "perturbation_wrench": 1000,
           "perturbation_horizon": 100, "applied_velocity_kick": 100, "applied_wind": 1000, "applied_wrench": 100}

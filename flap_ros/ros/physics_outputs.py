@@ -27,7 +27,8 @@ class PhysicsOutputs:
         self.T = float(period_s)
         self.pub = {k: node.create_publisher(cls, TOPICS[k], QOS[k]) for k, cls in (
             ("clock", Clock), ("state", type(cv.new_state_msg())), ("wing_joints", JointState),
-            ("aero_wrench", WrenchStamped), ("stroke_power", Vector3Stamped),
+            ("aero_wrench", WrenchStamped), ("aero_wrench_left", WrenchStamped), ("aero_wrench_right", WrenchStamped),
+            ("stroke_power", Vector3Stamped),
             ("applied_velocity_kick", TwistStamped), ("applied_wind", Vector3Stamped),
             ("applied_wrench", WrenchStamped))}
         self.m_clock = Clock()
@@ -43,16 +44,17 @@ class PhysicsOutputs:
     def clock(self, t_ns: int) -> None:
         self.pub["clock"].publish(cv.clock_msg(t_ns, self.m_clock))
 
-    def start(self, x0, tau0, aero0) -> None:
+    def start(self, x0, tau0, aero0, wing0=None) -> None:
         """t = 0: /clock 0, the initial sample (so a lone physics node is seen to publish), no wind or wrench."""
         self.clock(0)
         self.samples(-1, [0.0], np.asarray(x0)[None, :], np.asarray(tau0)[None, :], np.asarray(aero0)[None, :],
-                     stamps=[0])
+                     stamps=[0], wing=None if wing0 is None else np.asarray(wing0)[None, :])
         self.pub["applied_wind"].publish(cv.fill_vector3(Vector3Stamped(), 0, cv.WORLD, np.zeros(3)))
         self.pub["applied_wrench"].publish(cv.fill_wrench(WrenchStamped(), 0, np.zeros(6)))
 
-    def samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux")) -> None:
-        """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples."""
+    def samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux"), wing=None) -> None:
+        """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples; with
+        ``wing`` (N, 2, 6) also each wing's wrench (``flap/aero_wrench/left``, ``/right``)."""
         st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
         st = [int(v) for v in st]
         x = np.asarray(x, float)
@@ -67,13 +69,19 @@ class PhysicsOutputs:
             for t_ns, jr, wr in zip(st, rows, np.asarray(aero, float).tolist()):
                 pj.publish(ej(t_ns, jr))
                 pw.publish(ew(t_ns, wr))
+            if wing is not None:
+                pl, pr = self.pub["aero_wrench_left"], self.pub["aero_wrench_right"]
+                w = np.asarray(wing, float)
+                for t_ns, wl, wr in zip(st, w[:, 0].tolist(), w[:, 1].tolist()):
+                    pl.publish(ew(t_ns, wl))
+                    pr.publish(ew(t_ns, wr))
 
     def stroke(self, n: int, res) -> None:
         """Everything of stroke ``n`` (a :class:`~flap_ros.core.physics_stepper.StrokeResult`), in the order of
         the module docstring."""
         self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("state",))
         self.clock(stroke_stamp_ns(n + 1, self.T))
-        self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",))
+        self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",), wing=res.wing_wrench_B)
         self.pub["stroke_power"].publish(cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
                                                               res.power_aero_mean_W, res.power_positive_mean_W))
         for k in res.kicks:

@@ -4,7 +4,8 @@ summarise it (the library behind ``flap-ros sim``, :mod:`flap_ros.cli.sim`).
 What it does (:func:`run_simulation`):
 
 1. loads the scenario (a bad file is an error naming the key, exit 2);
-2. starts ``recorder``, ``haltere``, ``controller``, ``gust_injector`` and ``physics``, each as its own
+2. starts ``recorder``, ``visualizer`` (unless ``view=False``), ``haltere``, ``controller``, ``gust_injector``
+   and ``physics``, each as its own
    process with the executable ``ros2 run flap_ros <exe>`` resolves (ament index, else the venv's
    ``bin``; :mod:`flap_ros.ros.launcher`), the localhost-only DDS profile, ``use_sim_time`` and the
    scenario's parameters; per-process logs go to ``<bag>.logs/``;
@@ -43,16 +44,19 @@ from flap_ros.ros.dds_env import FLAP_ROS_DOMAIN_ID, DomainLock
 __all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
 
 #: start order (physics last: it owns the start barrier)
-NODES = ("recorder", "haltere", "controller", "gust_injector", "physics")
+NODES = ("recorder", "visualizer", "haltere", "controller", "gust_injector", "physics")
 
 
-def barrier_entries() -> list[str]:
-    """``topic:publishers:subscribers`` for physics' start barrier: every endpoint of the contract."""
+def barrier_entries(nodes=None) -> list[str]:
+    """``topic:publishers:subscribers`` for physics' start barrier: every endpoint of the contract of ``nodes``
+    (default every node of :data:`NODES`; ``flap-ros sim --no-view`` leaves the visualizer out)."""
     from flap_ros.core.topics import NODE_TOPICS, TOPICS
 
     pubs: dict[str, int] = {}
     subs: dict[str, int] = {}
     for node, ends in NODE_TOPICS.items():
+        if nodes is not None and node not in nodes:
+            continue
         for k in ends["pub"]:
             pubs[k] = pubs.get(k, 0) + 1
         for k in ends["sub"]:
@@ -113,7 +117,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                    summarize: bool = True, start_timeout_s: float = 60.0,
                    node_env: Mapping[str, Mapping[str, str]] | None = None,
                    domain_id: int | None = None, keep_going: bool = False,
-                   say: Callable[[str], None] | None = None) -> SimResult:
+                   say: Callable[[str], None] | None = None, view: bool = True,
+                   on_stroke: Callable[[int, int, float], None] | None = None) -> SimResult:
     """Run one scenario through the node processes (module docstring).
 
     Parameters
@@ -126,6 +131,11 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         When a node other than physics exits during the run, fly on (physics keeps the last command and
         reports the lockstep timeouts, as for nodes started by hand); default: stop the run at once (physics
         is interrupted, the bag closed) and report which process exited and how.
+    view : bool
+        Start the ``visualizer`` (markers on ``flap/markers``, recorded); ``False`` leaves it out.
+    on_stroke : callable(strokes_done, strokes, sim_s), optional
+        Called while the run goes on with the strokes done so far (read from the recorder's bag as it is
+        flushed; progress display of ``flap-ros sim``).
     say : callable(str), optional
         Called at once with a one-line message when a node exits during the run (``flap-ros sim`` prints it).
     bag : path, optional
@@ -180,13 +190,15 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     bag_path.parent.mkdir(parents=True, exist_ok=True)
     logs = Path(log_dir) if log_dir is not None else bag_path.with_name(bag_path.name + ".logs")
     common = {"scenario": str(Path(sc.file).resolve()), "seed": int(sc.seed)}
+    nodes = tuple(n for n in NODES if view or n != "visualizer")
     params: dict[str, dict[str, Any]] = {
         "recorder": dict(common, bag=str(bag_path.resolve())),
+        "visualizer": {},
         "haltere": dict(common),
         "controller": {"scenario": common["scenario"]},
         "gust_injector": dict(common),
         "physics": dict(common, strokes=n_strokes, samples_per_stroke=int(samples_per_stroke),
-                        command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(),
+                        command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(nodes),
                         start_timeout_s=float(start_timeout_s)),
     }
     for node, extra in (node_params or {}).items():
@@ -206,13 +218,13 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     report["domain_id"] = int(domain_id)
     try:
         return _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s,
-                    env, domain_id, namespace, node_env, on_poll, keep_going, say, summarize, t_launch)
+                    env, domain_id, namespace, node_env, on_poll, keep_going, say, summarize, t_launch, nodes)
     finally:
         lock.release()
 
 
 def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s, env, domain_id,
-         namespace, node_env, on_poll, keep_going, say, summarize, t_launch) -> SimResult:
+         namespace, node_env, on_poll, keep_going, say, summarize, t_launch, nodes=NODES) -> SimResult:
     """The run of :func:`run_simulation` on its domain: start the processes, watch them, close, summarise."""
     from flap_ros.ros.launcher import Launcher, NodeSpec
 
@@ -221,7 +233,7 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
     reason = ""
     with Launcher(logs, env=env, domain_id=domain_id) as launch:
         procs = {}
-        for name in NODES:
+        for name in nodes:
             procs[name] = launch.start(NodeSpec(name, namespace=namespace, params=params[name],
                                                 env=dict((node_env or {}).get(name, {}))))
         phys = procs["physics"]

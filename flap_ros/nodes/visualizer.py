@@ -1,0 +1,108 @@
+"""visualizer: the insect in 3D, as ``visualization_msgs/MarkerArray`` on ``flap/markers`` (frame ``world``).
+
+``ros2 run flap_ros visualizer --ros-args -p use_sim_time:=true -p marker_scale:=50.0``
+
+Subscribes to ``flap/state``, ``flap/wing_joints``, ``flap/aero_wrench``, ``flap/applied/*`` and
+``flap/diagnostics``; publishes one MarkerArray per drawn state sample (``msg_docs/markers.md``): the body,
+both wings as triangle lists of the insect's planform at the recorded joint angles, the stroke plane, the CoM
+trail, the aerodynamic force and each perturbation while it acts. The core (pairing by stamp, drawing a stroke
+late so that the stroke's applied perturbations are in, the geometry) is
+:class:`flap_ros.core.bee_view.SceneFeed`; :mod:`flap_ros.ros.markers` converts. Not part of the lockstep: the
+physics never waits for it. At the physics' ``run`` diagnostic (finished or stopped) it draws what it holds.
+
+Parameters
+----------
+insect : str ('' = shipped)          insect YAML (planform, hinges, body)
+marker_scale : float (1.0)           body-fixed geometry drawn this many times its size (positions in metres)
+trail_length : int (500)             CoM trail, drawn samples
+publish_every : int (1)              draw every n-th state sample
+kick_display_s : float (-1 = one stroke)  how long a kick's arrow shows
+wing_stations : int (24)             spanwise strips of the drawn planform
+"""
+from __future__ import annotations
+
+import sys
+
+from flap_ros.ros.node_common import run_node
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from flap_ros.ros import conversions as cv  # noqa: E402
+from flap_ros.ros.markers import marker_array  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS  # noqa: E402
+
+#: the node's parameters and their defaults (module docstring)
+PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 500, "publish_every": 1, "kick_display_s": -1.0,
+              "wing_stations": 24}
+
+
+class VisualizerNode(Node):
+    """The visualizer node (module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("visualizer", **kwargs)
+        from flap_ros.core.bee_view import BeeShape, SceneFeed
+        from flap_ros.core.params import load_insect
+
+        for name, default in PARAMETERS.items():
+            self.declare_parameter(name, default)
+        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        shape = BeeShape.from_insect(load_insect(g("insect") or None), int(g("wing_stations")))
+        kd = float(g("kick_display_s"))
+        self.feed = SceneFeed(shape, float(g("marker_scale")), int(g("trail_length")), int(g("publish_every")),
+                              kd if kd >= 0 else None)
+        self.pub = self.create_publisher(MarkerArray, TOPICS["markers"], QOS["markers"])
+        self.create_subscription(Odometry, TOPICS["state"], self.on_state, QOS["state"], raw=True)
+        self.create_subscription(JointState, TOPICS["wing_joints"], self.on_joints, QOS["wing_joints"])
+        self.create_subscription(WrenchStamped, TOPICS["aero_wrench"], self.on_aero, QOS["aero_wrench"])
+        self.create_subscription(TwistStamped, TOPICS["applied_velocity_kick"], self.on_kick,
+                                 QOS["applied_velocity_kick"])
+        self.create_subscription(Vector3Stamped, TOPICS["applied_wind"], self.on_wind, QOS["applied_wind"])
+        self.create_subscription(WrenchStamped, TOPICS["applied_wrench"], self.on_wrench, QOS["applied_wrench"])
+        self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
+        self.drawn = 0
+
+    def _publish(self, scenes) -> None:
+        for sc in scenes:
+            self.pub.publish(marker_array(sc))
+            self.drawn += 1
+
+    def on_state(self, data: bytes) -> None:
+        t_ns, p, q, _v, _w = cv.state_from_cdr(data)
+        self._publish(self.feed.on_state(t_ns, p, q))
+
+    def on_joints(self, msg: JointState) -> None:
+        self.feed.on_joints(cv.stamp_ns(msg), msg.position[:6])
+
+    def on_aero(self, msg: WrenchStamped) -> None:
+        t_ns, _frame, f, _m = cv.wrench_from_msg(msg)
+        self.feed.on_aero(t_ns, f)
+
+    def on_kick(self, msg: TwistStamped) -> None:
+        t_ns, _frame, lin, ang = cv.twist_from_msg(msg)
+        self.feed.on_kick(t_ns, lin, ang)
+
+    def on_wind(self, msg: Vector3Stamped) -> None:
+        t_ns, _frame, v = cv.vector3_from_msg(msg)
+        self.feed.on_wind(t_ns, v)
+
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        t_ns, _frame, f, m = cv.wrench_from_msg(msg)
+        self.feed.on_wrench(t_ns, list(f) + list(m))
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        if any(st.name.endswith("/physics/run") and st.message != "started" for st in msg.status):
+            self._publish(self.feed.flush())
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run flap_ros visualizer``."""
+    return run_node("visualizer", VisualizerNode, args)
+
+if __name__ == "__main__":
+    sys.exit(main())
