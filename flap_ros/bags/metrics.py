@@ -968,6 +968,12 @@ def analyze_bag(source, *, t_perturbation_s: float | None = None, stroke_period_
         report["power"]["mean_w_before_perturbation"] = float(np.mean(before)) if before else None
     else:
         omitted["power"] = why(tp["stroke_power"])
+    # each wing's loads (flap_ros.bags.wing_loads): absent from bags recorded before the per-wing topics
+    from flap_ros.bags.wing_loads import WING_TOPICS, wing_loads
+    if all(t in bag.topics for t in WING_TOPICS.values()) and tp["state"] not in unusable:
+        report["wing_loads"] = wing_loads(bag, T)
+    else:
+        omitted["wing_loads"] = f"needs {' and '.join(WING_TOPICS.values())}, not in the bag"
     if st["saturation"] is not None:
         report["saturation_fraction"] = st["saturation"]["fraction"]
         report["saturation"] = st["saturation"]

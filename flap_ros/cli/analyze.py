@@ -214,6 +214,12 @@ def format_analysis(r: dict) -> str:
         lines.append(f"rejected perturbations: {len(r['rejected'])}"
                      + "".join(f"\n  t={e['t_s']:.4f} s: {e['message'] or e['name']}" for e in r["rejected"][:10])
                      + ("\n  ..." if len(r["rejected"]) > 10 else ""))
+    for side in ("left", "right") if r.get("wing_loads") else ():
+        wl = r["wing_loads"][side]
+        lines.append(f"{side} wing (mean of {r['wing_loads']['strokes']} strokes): lift "
+                     f"{format_value(wl['mean_lift_N'] and wl['mean_lift_N'] * 1e3, '{:.4g}')} mN, force (body x, y, z) "
+                     + ", ".join(format_value(v * 1e3, '{:+.4g}') for v in (wl["mean_force_B_N"] or []))
+                     + f" mN, aerodynamic power {format_value(wl['mean_power_w'] and wl['mean_power_w'] * 1e3, '{:.4g}')} mW")
     if r.get("sensor_delays"):
         d = r["sensor_delays"]
         lines.append(f"sensor delays (declared by the haltere): rate {format_value(d.get('rate_delay_strokes'), '{:.4g}')}"

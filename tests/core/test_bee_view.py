@@ -1,0 +1,103 @@
+"""The display geometry (flap_ros.core.bee_view) and each wing's load (physics_stepper.wing_wrenches_B),
+checked against independent facts: the inertia of the drawn ellipsoid, the planform area, mirror symmetry,
+the scale about the CoM, and the body model's own load as what the wings leave of the total."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flap_ros.core import bee_view as bv
+from flap_ros.core.dynamics import SL
+from flap_ros.core.params import load_insect
+
+
+@pytest.fixture(scope="module")
+def shape():
+    return bv.BeeShape.from_insect(load_insect(), 30)
+
+
+def test_body_ellipsoid_has_the_body_inertia_of_table_2_1(shape):
+    m = load_insect().morphology
+    a, b, c = shape.body_semi_axes_m
+    I = m.body_mass_kg / 5 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+    assert I == pytest.approx(m.body_inertia_B_kg_m2, rel=1e-12)
+    with pytest.raises(ValueError, match="triangle inequality"):
+        bv.inertia_ellipsoid_semi_axes(1.0, [1.0, 1.0, 3.0])
+
+
+def test_wing_triangles_cover_the_planform_area(shape):
+    from flap_ros.core.insect_model import wing_geometry
+
+    wg = wing_geometry(load_insect(), 400)          # the converged planform area
+    tri = bv.wing_triangles_world(shape, "left", [0.3, 0.1, 1.2], [0.1, -0.2, 0.3], [1, 0, 0, 0])
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    assert area == pytest.approx(wg.area_m2, rel=0.02)          # 30 strips of a smooth outline
+
+
+def test_symmetric_angles_give_mirror_wings_and_the_scale_acts_about_the_com(shape):
+    ang = [0.4, 0.05, 1.3]
+    p = np.array([0.2, 0.0, -0.1])
+    left = bv.wing_points_W(shape, "left", ang, p, [1, 0, 0, 0])
+    right = bv.wing_points_W(shape, "right", ang, p, [1, 0, 0, 0])
+    assert (right - p) * [1, -1, 1] == pytest.approx(left - p, abs=1e-15)
+    big = bv.wing_points_W(shape, "left", ang, p, [1, 0, 0, 0], marker_scale=50.0)
+    assert big - p == pytest.approx(50.0 * (left - p), rel=1e-12)
+    with pytest.raises(ValueError, match="marker_scale"):
+        bv.scene(shape, 0.0, p, [1, 0, 0, 0], np.zeros(6), marker_scale=0.0)
+
+
+def test_force_arrow_is_one_wing_length_per_weight_and_kicks_show_for_one_stroke(shape):
+    pert = bv.ActivePerturbations()
+    pert.add_kick(0.01, [0.03, 0, 0], [0, 0, 0])
+    pert.add_wind(0.0, [0, 0, 0])
+    pert.add_wind(0.012, [-0.5, 0, 0])
+    q = [math.cos(0.3), 0, 0, math.sin(0.3)]                   # yawed
+    sc = bv.scene(shape, 0.011, [0, 0, 0], q, np.zeros(6), aero_force_B=[0, 0, shape.weight_N], perturbations=pert)
+    arrows = {a.kind: a for a in sc.arrows}
+    assert set(arrows) == {"aero_force", "kick_linear"}
+    assert np.linalg.norm(arrows["aero_force"].vector_W) == pytest.approx(shape.wing_length_m, rel=1e-12)
+    assert arrows["kick_linear"].vector_W / shape.wing_length_m == pytest.approx([math.cos(0.6), math.sin(0.6), 0])
+    later = {a.kind for a in bv.scene(shape, 0.01 + 1.01 * shape.period_s, [0, 0, 0], q, np.zeros(6),
+                                      perturbations=pert).arrows}
+    assert later == {"wind"}
+
+
+def test_scene_feed_draws_a_stroke_once_the_next_one_starts(shape):
+    feed = bv.SceneFeed(shape, publish_every=1)
+    T_ns = shape.period_s * 1e9
+    out = []
+    for n in range(3):
+        for k in range(1, 6):
+            t = int(round((n + k / 5) * T_ns))
+            out += feed.on_state(t, [0, 0, 0], [1, 0, 0, 0])
+            feed.on_joints(t, np.zeros(6))
+            feed.on_aero(t, [0, 0, 1e-3])
+        if n == 0:
+            feed.on_kick(int(round(0.5 * T_ns)), [0.03, 0, 0], [0, 0, 0])   # arrives after the stroke's samples
+    assert len(out) == 10                                     # strokes 0 and 1; stroke 2 still held
+    kinds = [{a.kind for a in s.arrows} for s in out]
+    assert kinds[0] == {"aero_force"} and "kick_linear" in kinds[2]     # the late kick is drawn in stroke 0
+    rest = feed.flush()
+    assert len(rest) == 5 and not feed.flush()
+
+
+def test_wing_wrenches_and_the_body_load_sum_to_the_total():
+    from flap_ros.core.physics_stepper import PhysicsStepper
+    from flap_ros.core.frames import quat_to_R
+
+    sp = PhysicsStepper.from_insect()
+    sp.add_kick(0.3 * sp.period_s, [0.5, 0.2, -0.3], [0, 0, 0], "world")     # a moving, asymmetric body
+    res = sp.integrate_stroke(np.zeros(5))
+    w = res.wing_wrench_B
+    assert w.shape == (res.t_s.size, 2, 6)
+    aero = sp.params.aero
+    for k in range(res.t_s.size):
+        x = res.x[k]
+        v_air_B = x[SL.v] - quat_to_R(x[SL.q]).T @ np.zeros(3)
+        Fb, Mb = (np.asarray(a).reshape(3) for a in aero.body_loads(res.t_s[k], v_air_B[None, :]))
+        assert res.aero_wrench_B[k] == pytest.approx(w[k, 0] + w[k, 1] + np.concatenate([Fb, Mb]),
+                                                     rel=1e-9, abs=1e-15)
+    # the body moves sideways: the wings' loads are no longer mirror images
+    assert abs(w[:, 0, 1].mean() + w[:, 1, 1].mean()) > 1e-7
