@@ -63,11 +63,13 @@ def register(subparsers) -> None:
                     "B - A differences); --plot overlays their time courses aligned on the perturbation.")
     c.add_argument("bag_a", metavar="BAG_A", help="first bag (directory or .mcap)")
     c.add_argument("bag_b", metavar="BAG_B", help="second bag")
+    c.add_argument("more", metavar="BAG", nargs="*",
+                   help="more bags: overlaid in the thesis-style figure (the table compares A and B)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
     c.add_argument("--plot", metavar="FILE.png", nargs="?", const=_DEFAULT_PLOT,
                    help="write the overlay figure; without FILE: BAG_A_vs_BAG_B.png beside BAG_A")
-    c.add_argument("--labels", nargs=2, metavar=("A", "B"), help="names of the runs in the table and figure "
-                                                                 "(default: the bag names)")
+    c.add_argument("--labels", nargs="+", metavar="NAME", help="names of the runs in the table and figure, one "
+                                                                "per bag (default: the bag names)")
     _common(c)
     c.set_defaults(func=cmd_compare)
 
@@ -84,6 +86,9 @@ def _common(p) -> None:
                    help="analyse the raw samples instead of the one-stroke moving mean")
     p.add_argument("--restore-fraction", type=float, default=0.05, metavar="F",
                    help="restoring-time band as a fraction of the peak deviation (default 0.05, section 4.5.3)")
+    p.add_argument("--format", choices=("png", "svg"), default=None,
+                   help="figure format of --plot (default: FILE's suffix, else png); --plot also writes the "
+                        "thesis-style figure (Fig. 5.8-5.9 layout) as FILE_thesis.<format>")
     p.add_argument("--baseline", metavar="BAG",
                    help="reference flight (e.g. the unperturbed hover run, same seed): measure the deviation from "
                         "it instead of from the value before the perturbation")
@@ -127,6 +132,14 @@ def _say_recovery(report: dict) -> None:
                          f"({', '.join(report.get('omitted', {})) or 'none'})\n")
 
 
+def _thesis_figure(results, labels, figure: Path, args) -> str:
+    """The thesis-style figure (:mod:`flap_ros.bags.thesis_figure`) of ``results`` beside ``figure``."""
+    from flap_ros.bags.thesis_figure import draw_thesis_figure, figure_data, thesis_figure_path
+
+    data = [figure_data(r, args.restore_fraction) for r in results]
+    return str(draw_thesis_figure(data, thesis_figure_path(figure, args.format), labels=labels))
+
+
 # ----------------------------------------------------------------------------- analyze
 def cmd_analyze(args) -> int:
     """Handler of ``flap-ros analyze``."""
@@ -149,8 +162,10 @@ def cmd_analyze(args) -> int:
         _say_recovery(report)
         if args.plot is not None:
             figure = _plot_path(args.plot, args.bag)
+            figure = figure.with_suffix("." + args.format) if args.format else figure
             try:
                 report["plot"] = str(plot_analysis(result, figure))
+                report["thesis_figure"] = _thesis_figure([result], None, figure, args)
             except OSError as exc:
                 return fail(f"cannot write the figure {figure}: {exc}")
         if args.csv:
@@ -239,6 +254,8 @@ def format_analysis(r: dict) -> str:
         lines.append(f"RECOVERED: {r['recovery']['warning']}")
     if r.get("plot"):
         lines.append(f"figure: {r['plot']}")
+    if r.get("thesis_figure"):
+        lines.append(f"figure: {r['thesis_figure']} (thesis Fig. 5.8-5.9 layout)")
     if r.get("csv"):
         lines.append(f"csv: {len(r['csv'])} files in {Path(r['csv'][0]).parent}")
     return "\n".join(lines)
@@ -253,7 +270,10 @@ def cmd_compare(args) -> int:
     if problem:
         return fail(problem)
     results = []
-    for path in (args.bag_a, args.bag_b):
+    paths = [args.bag_a, args.bag_b] + list(args.more or [])
+    if args.labels and len(args.labels) != len(paths):
+        return fail(f"--labels: {len(args.labels)} names for {len(paths)} bags")
+    for path in paths:
         try:
             res, bag = _analyze(path, args)
         except br.BagReadError as exc:
@@ -261,16 +281,19 @@ def cmd_compare(args) -> int:
         bag.close()
         _say_recovery(res.report)
         results.append(res)
-    labels = list(args.labels) if args.labels else [Path(args.bag_a).name, Path(args.bag_b).name]
-    if labels[0] == labels[1]:
-        labels = [f"A:{labels[0]}", f"B:{labels[1]}"]
+    labels = list(args.labels) if args.labels else [Path(p.rstrip("/")).name for p in paths]
+    if len(set(labels)) < len(labels):
+        labels = [f"{chr(65 + i)}:{lab}" if i < 26 else f"{i}:{lab}" for i, lab in enumerate(labels)]
     out = compare_reports(results[0].report, results[1].report)
-    out["labels"] = labels
+    out["labels"] = labels[:2]
+    out["more"] = [{"label": lab, "bag": r.report["bag"]} for lab, r in zip(labels[2:], results[2:])]
     out["a"], out["b"] = results[0].report, results[1].report
     if args.plot is not None:
-        figure = _plot_path(args.plot, args.bag_a, args.bag_b)
+        figure = _plot_path(args.plot, *paths)
+        figure = figure.with_suffix("." + args.format) if args.format else figure
         try:
-            out["plot"] = str(plot_compare(results, labels, figure))
+            out["plot"] = str(plot_compare(results[:2], labels[:2], figure))
+            out["thesis_figure"] = _thesis_figure(results, labels, figure, args)
         except OSError as exc:
             return fail(f"cannot write the figure {figure}: {exc}")
     emit(out, args.json, format_compare)
@@ -305,4 +328,6 @@ def format_compare(c: dict) -> str:
                      f"{format_value(v['diff'] if v['diff'] is None else v['diff'] * scale, '{:+.3g}'):>{w}}")
     if c.get("plot"):
         lines.append(f"\nfigure: {c['plot']}")
+    if c.get("thesis_figure"):
+        lines.append(f"figure: {c['thesis_figure']} (thesis Fig. 5.8-5.9 layout, every run)")
     return "\n".join(lines)
