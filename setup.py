@@ -48,6 +48,8 @@ setup(
         "numba>=0.59",
         "dask>=2024.1",
         "distributed>=2024.1",
+        "imageio-ffmpeg>=0.4",      # flap-ros render: mp4 with its own ffmpeg binary
+        "tqdm>=4.60",               # progress on a terminal
     ],
     extras_require={
         # rclpy and the message packages from PyPI (a full ROS 2 Jazzy install provides them instead)

@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from flap_ros.cli import analyze, cdam, design, inject, linearize, play, repair, sim, sweep, trim
+from flap_ros.cli import analyze, cdam, design, inject, linearize, play, render, repair, sim, sweep, trim
 from flap_ros.core.exit_codes import EXIT_INTERRUPTED
 
 #: the subcommand groups, in the order ``--help`` lists them; each has register(subparsers)
-COMMAND_MODULES = (cdam, trim, linearize, sweep, design, analyze, play, repair, sim, inject)
+COMMAND_MODULES = (cdam, trim, linearize, sweep, design, analyze, play, render, repair, sim, inject)
 
 
 def build_parser() -> argparse.ArgumentParser:
