@@ -538,6 +538,9 @@ def _tune(args) -> int:
     sensor = {k: v for k, v in (("rate_delay_strokes", args.rate_delay_strokes),
                                 ("position_delay_strokes", args.position_delay_strokes)) if v is not None}
     start_path = args.gains or str(default_gains_path())
+    from flap_ros.cli.progress import Progress
+
+    bar = Progress("design tune", "eval", as_json=args.json)
     try:
         load_controller_gains(start_path)                    # strict: the file must be one the controller takes
         with open(start_path) as fh:
@@ -547,9 +550,12 @@ def _tune(args) -> int:
         W, P = modal_structure(rep)
         res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                             workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS),
-                            sensor=sensor or None)
+                            sensor=sensor or None,
+                            progress=lambda n, total, best: bar.update(n, total, best=f"{best:.4g}"))
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
+    finally:
+        bar.close()
     out = {"restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
            "worst_fast_strokes": _worst_flown(res.restoring, True),
            "worst_slow_strokes": _worst_flown(res.restoring, False),

@@ -18,10 +18,19 @@ class Progress:
         if not self.enabled:
             return
         if self.bar is None:
+            import os
+            import shutil
+
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=self.desc, unit=self.unit, file=sys.stderr, dynamic_ncols=True,
-                            leave=True)
+            try:
+                cols, rows = os.get_terminal_size(sys.stderr.fileno())
+            except OSError:
+                cols = rows = 0
+            # a terminal that reports no size (a fresh pseudo-terminal) would hide the bar (tqdm: 0 rows)
+            fallback = shutil.get_terminal_size((80, 24))
+            self.bar = tqdm(total=total, desc=self.desc, unit=self.unit, file=sys.stderr, leave=True,
+                            ncols=cols or fallback.columns, nrows=rows or fallback.lines)
         if total is not None and self.bar.total != total:
             self.bar.total = total
         self.bar.n = int(done)

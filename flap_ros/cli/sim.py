@@ -87,13 +87,30 @@ def _main(args) -> int:
     if not kernels_cached():
         sys.stderr.write("flap-ros sim: first run here: compiling the physics kernels (numba; cached for later "
                          "runs), which takes a minute or so before the first stroke\n")
+    from flap_ros.cli.progress import Progress
+
+    bar = Progress("sim", "stroke", as_json=args.json)
+    wall0 = [None]
+
+    def on_stroke(done, total, sim_s):
+        import time
+
+        if wall0[0] is None:
+            wall0[0] = (time.monotonic(), sim_s)
+        w = time.monotonic() - wall0[0][0]
+        rtf = (sim_s - wall0[0][1]) / w if w > 0 else 0.0
+        bar.update(done, total, sim=f"{sim_s:.3f} s", rtf=f"{rtf:.2f}")
+
     try:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
                              domain_id=args.domain_id, keep_going=args.keep_going, view=not args.no_view,
+                             on_stroke=on_stroke if bar.enabled else None,
                              say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))
     except (ConfigError, FileExistsError, ValueError) as exc:
         return fail(str(exc))
+    finally:
+        bar.close()
     rep = res.report
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)

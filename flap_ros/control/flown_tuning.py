@@ -193,7 +193,7 @@ class FlownTuning:
 def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int = 400, seed: int = 1,
                sigma0: float = 0.15, workers: int = 1, kicks: Sequence[str] = SMALL_KICKS,
                hover_strokes: int | None = 60, after_strokes: int | None = 150, popsize: int | None = None,
-               insect=None, sensor: Mapping | None = None) -> FlownTuning:
+               insect=None, sensor: Mapping | None = None, progress=None) -> FlownTuning:
     """CMA-ES over the modal and indirect gains on the flown loop (module docstring).
 
     ``start``: a six-DoF gains mapping in the modal structure of ``(W, P)``; ``evaluations``: the
@@ -203,7 +203,8 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
     with ``workers=1``, since it does not cross process boundaries); ``sensor``: sensor fields replaced
     in every run (:func:`flown_restoring`), e.g. other haltere and vision delays, whose
     ``rate_delay_strokes`` the result's ``direct.rate_delay_strokes`` then records (the delay the gains are
-    designed for). Seeded: the same arguments give the same gains. The best of the search and the
+    designed for); ``progress(done, budget, best)``, if given, is called after each CMA-ES generation with the
+    evaluations so far and the best score. Seeded: the same arguments give the same gains. The best of the search and the
     start is returned; the start is flown and returned as given (its round trip through ``(k, tau)``
     is exact only to rounding, which would move its flown restoring times in the last digits).
     """
@@ -265,6 +266,8 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
             i = int(np.argmin(F))
             if F[i] < best:
                 best_z, best = np.array(X[i]), float(F[i])
+            if progress is not None:
+                progress(int(es.result.evaluations), int(evaluations), best)
         n_eval = int(es.result.evaluations)
         table = f(best_z)[1]
     finally:

@@ -217,10 +217,48 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                 f"(--domain-id {domain_id} for tools that talk to it)")
     report["domain_id"] = int(domain_id)
     try:
+        if on_stroke is not None:
+            user_poll = on_poll
+
+            def on_poll(launch, procs, elapsed, _progress=_BagProgress(bag_path, period_s, n_strokes, on_stroke)):
+                _progress()
+                if user_poll is not None:
+                    user_poll(launch, procs, elapsed)
         return _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s,
                     env, domain_id, namespace, node_env, on_poll, keep_going, say, summarize, t_launch, nodes)
     finally:
         lock.release()
+
+
+class _BagProgress:
+    """Strokes done, read from the recorder's ``metadata.yaml`` (rewritten as it records; its ``duration`` is the
+    sim time recorded) at most every half second; calls ``on_stroke(done, total, sim_s)`` when it moved."""
+
+    def __init__(self, bag_path: Path, period_s: float, total: int, on_stroke):
+        import re
+
+        self.path, self.T, self.total, self.cb = Path(bag_path) / "metadata.yaml", float(period_s), int(total), on_stroke
+        self.re = re.compile(rb"duration:\s*\n\s*nanoseconds:\s*(\d+)")
+        self.next = 0.0
+        self.done = -1
+
+    def __call__(self) -> None:
+        now = time.monotonic()
+        if now < self.next:
+            return
+        self.next = now + 0.5
+        try:
+            with open(self.path, "rb") as f:
+                m = self.re.search(f.read(400))
+        except OSError:
+            return
+        if m is None:
+            return
+        sim_s = int(m.group(1)) * 1e-9
+        done = min(self.total, int(sim_s / self.T + 1e-6))
+        if done != self.done:
+            self.done = done
+            self.cb(done, self.total, sim_s)
 
 
 def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s, env, domain_id,

@@ -11,7 +11,7 @@ A sweep is a *point function* — an importable ``"package.module:function"`` ca
   interrupted sweep resumes where it stopped: points whose key is already recorded are not run again;
 - records a point that raises as failed, with its reason, and goes on; the summary counts failures;
 - writes the gathered table as ``<out>/results.csv`` and ``<out>/results.json`` (rows in grid order);
-- shows a progress line on stderr.
+- shows progress on stderr when that is a terminal (tqdm).
 
 A point's key is the SHA-256 of its canonical JSON (sorted keys) plus the function path, so the same
 point of another sweep function is a different point.
@@ -194,22 +194,25 @@ class SweepResult:
 
 
 class _Progress:
+    """Points done of the total on stderr (tqdm), when enabled and stderr is a terminal."""
+
     def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled, self.done, self.failed, self.t0 = total, enabled, 0, 0, time.perf_counter()
+        self.total, self.done, self.failed = total, 0, 0
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc="sweep", unit="point", file=sys.stderr, ncols=100, nrows=24)
 
     def update(self, failed: bool):
         self.done += 1
         self.failed += int(failed)
-        if not self.enabled:
+        if self.bar is None:
             return
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        rate = (time.perf_counter() - self.t0) / max(self.done, 1)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} points, "
-                         f"{self.failed} failed, {rate:.2f} s/point")
+        self.bar.set_postfix(failed=self.failed, refresh=False)
+        self.bar.update(1)
         if self.done == self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+            self.bar.close()
 
 
 def _load_done(path: Path) -> dict:
