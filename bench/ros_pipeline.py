@@ -12,9 +12,13 @@ scenario and prints one JSON object:
 - context: ``samples_per_stroke`` (state samples per stroke), ``strokes``, ``scenario``, the physics'
   split of its wall time (waiting for the lockstep / integrating / publishing), each process's CPU
   seconds, lockstep timeouts, and ``variants``: the same figures with other sample counts
-  (``--also``, default 20).
+  (``--also``, default 20);
+- ``without_visualizer``: the main run again without the visualizer node (``flap-ros sim --no-view``), and
+  ``visualizer_rtf_ratio``: the real-time factor with the visualizer over that without it, the two runs
+  alternated (``--view-pairs`` pairs, default 1) on the same machine, so the ratio survives a noisy one.
 
-Usage: ``python bench/ros_pipeline.py [--scenario gust_1cos] [--strokes 220] [--samples 10] [--also 20]``
+Usage: ``python bench/ros_pipeline.py [--scenario gust_1cos] [--strokes 220] [--samples 10] [--also 20]
+[--view-pairs 1]``
 """
 from __future__ import annotations
 
@@ -26,12 +30,12 @@ import tempfile
 from pathlib import Path
 
 
-def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path) -> dict:
+def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path, view: bool = True, tag: str = "") -> dict:
     from flap_ros.bags import reader as br
     from flap_ros.ros.sim import run_simulation
 
-    bag = workdir / f"bag_{samples}"
-    res = run_simulation(scenario, strokes=strokes, bag=bag, samples_per_stroke=samples, summarize=True)
+    bag = workdir / f"bag_{samples}{'' if view else '_noview'}{tag}"
+    res = run_simulation(scenario, strokes=strokes, bag=bag, samples_per_stroke=samples, summarize=True, view=view)
     rep = res.report
     wall = rep.get("sim_wall_s")
     with br.open_bag(bag) as b:
@@ -51,6 +55,7 @@ def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path) -> 
         "run_wall_s": wall,
         "cpu_s": {k: v.get("cpu_s") for k, v in rep.get("processes", {}).items()},
         "exit": rep.get("exit"),
+        "visualizer": view,
     }
 
 
@@ -61,6 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=10, help="state samples per stroke of the main figure")
     ap.add_argument("--also", type=int, nargs="*", default=[20], help="other samples per stroke to measure")
     ap.add_argument("--keep", default=None, help="keep the bags in this directory")
+    ap.add_argument("--view-pairs", type=int, default=1, help="with/without-visualizer pairs for the ratio")
     args = ap.parse_args(argv)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="flap_ros_bench_"))
     work.mkdir(parents=True, exist_ok=True)
@@ -68,6 +74,18 @@ def main(argv=None) -> int:
         out = one_run(args.scenario, args.strokes, args.samples, work)
         out["scenario"] = args.scenario
         out["variants"] = [one_run(args.scenario, args.strokes, s, work) for s in args.also]
+        with_v, without = [out["real_time_factor"]], []
+        for k in range(max(1, args.view_pairs)):
+            nv = one_run(args.scenario, args.strokes, args.samples, work, view=False, tag=f"_{k}")
+            without.append(nv["real_time_factor"])
+            if k == 0:
+                out["without_visualizer"] = nv
+            if k + 1 < args.view_pairs:
+                with_v.append(one_run(args.scenario, args.strokes, args.samples, work, tag=f"_{k}")["real_time_factor"])
+        ok = [v for v in with_v + without if v]
+        out["visualizer_rtf_ratio"] = (sum(with_v) / len(with_v)) / (sum(without) / len(without)) \
+            if len(ok) == len(with_v) + len(without) else None
+        out["rtf_with_visualizer"], out["rtf_without_visualizer"] = with_v, without
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)

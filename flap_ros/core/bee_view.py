@@ -275,7 +275,8 @@ class SceneFeed:
     The physics publishes what was applied during a stroke (``flap/applied/*``) after that stroke's samples,
     so a sample of stroke n is drawn once the first state of a later stroke arrives (by then the stroke's
     kicks, winds and wrenches are in), or at :meth:`flush` (the end of the run). Every ``publish_every``-th
-    complete sample is drawn; the CoM trail keeps the last ``trail_length`` drawn positions.
+    complete sample is drawn; the CoM trail is the last ``trail_length`` drawn positions, always that many (the
+    oldest repeated until the run has drawn them: a fixed layout, see :class:`flap_ros.ros.markers.MarkerEncoder`).
     """
 
     def __init__(self, shape: BeeShape, marker_scale: float = 1.0, trail_length: int = 500, publish_every: int = 1,
@@ -340,8 +341,10 @@ class SceneFeed:
                 continue
             self._trail.append(p)
             del self._trail[:-self.trail_length]
-            out.append(scene(self.shape, t * 1e-9, p, q, ang, f, np.array(self._trail), self.perturbations,
-                             self.scale))
+            trail = np.array(self._trail)
+            if len(trail) < self.trail_length:          # a fixed length: the oldest point repeated
+                trail = np.concatenate([np.repeat(trail[:1], self.trail_length - len(trail), 0), trail])
+            out.append(scene(self.shape, t * 1e-9, p, q, ang, f, trail, self.perturbations, self.scale))
         # forget what can no longer pair (samples of strokes already drawn)
         if before_stroke is not None:
             for d in (self._state, self._joints, self._aero):

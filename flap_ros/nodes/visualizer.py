@@ -7,7 +7,8 @@ Subscribes to ``flap/state``, ``flap/wing_joints``, ``flap/aero_wrench``, ``flap
 both wings as triangle lists of the insect's planform at the recorded joint angles, the stroke plane, the CoM
 trail, the aerodynamic force and each perturbation while it acts. The core (pairing by stamp, drawing a stroke
 late so that the stroke's applied perturbations are in, the geometry) is
-:class:`flap_ros.core.bee_view.SceneFeed`; :mod:`flap_ros.ros.markers` converts. Not part of the lockstep: the
+:class:`flap_ros.core.bee_view.SceneFeed`; :class:`flap_ros.ros.markers.MarkerEncoder` writes the arrays as CDR
+bytes (no message objects: about 0.1 ms per array instead of 8). Not part of the lockstep: the
 physics never waits for it. At the physics' ``run`` diagnostic (finished or stopped) it draws what it holds.
 
 Parameters
@@ -18,6 +19,8 @@ trail_length : int (500)             CoM trail, drawn samples
 publish_every : int (1)              draw every n-th state sample
 kick_display_s : float (-1 = one stroke)  how long a kick's arrow shows
 wing_stations : int (24)             spanwise strips of the drawn planform
+nice : int (10)                      raise the process' niceness by this much (0: leave it): the markers come a
+                                     stroke late anyway, so under CPU contention the lockstep processes go first
 """
 from __future__ import annotations
 
@@ -33,12 +36,12 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.markers import marker_array  # noqa: E402
+from flap_ros.ros.markers import MarkerEncoder  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS  # noqa: E402
 
 #: the node's parameters and their defaults (module docstring)
 PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 500, "publish_every": 1, "kick_display_s": -1.0,
-              "wing_stations": 24}
+              "wing_stations": 24, "nice": 10}
 
 
 class VisualizerNode(Node):
@@ -66,10 +69,18 @@ class VisualizerNode(Node):
         self.create_subscription(WrenchStamped, TOPICS["applied_wrench"], self.on_wrench, QOS["applied_wrench"])
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
         self.drawn = 0
+        self.enc = None          # MarkerEncoder, made at the first scene (its layout)
+        nice = int(g("nice"))
+        if nice:                 # not in the lockstep: under CPU contention the loop goes first
+            import os
+
+            os.nice(nice)
 
     def _publish(self, scenes) -> None:
         for sc in scenes:
-            self.pub.publish(marker_array(sc))
+            if self.enc is None:
+                self.enc = MarkerEncoder(sc.wings["left"].size // 3, sc.stroke_plane.size // 3, len(sc.trail_W))
+            self.pub.publish(self.enc.encode(sc))
             self.drawn += 1
 
     def on_state(self, data: bytes) -> None:

@@ -222,3 +222,28 @@ def _stroke_power(flight):
     with AnyReader([flight["_bag"]]) as reader:
         con = [c for c in reader.connections if c.topic == "/flap/stroke_power"]
         return [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=con)]
+
+
+def test_the_encoder_writes_what_marker_array_builds():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    from flap_ros.core.bee_view import ActivePerturbations, BeeShape, scene
+    from flap_ros.ros.markers import MarkerEncoder, marker_array
+
+    shape = BeeShape.from_insect()
+    rng = np.random.default_rng(4)
+    pert = ActivePerturbations()
+    pert.add_kick(0.01, [0.03, 0, 0], [0, 5.0, 0])
+    pert.add_wind(0.0, [0.2, -0.1, 0.0])
+    enc = None
+    for t in (0.0, 0.0105, 0.05):                    # wind only; kick, wind; wind
+        q = rng.normal(size=4)
+        sc = scene(shape, t, rng.normal(size=3), q / np.linalg.norm(q), rng.normal(size=6),
+                   aero_force_B=rng.normal(size=3) * 1e-3, trail_W=rng.normal(size=(50, 3)), perturbations=pert)
+        enc = enc or MarkerEncoder(sc.wings["left"].size // 3, sc.stroke_plane.size // 3, 50)
+        got = deserialize_message(enc.encode(sc), MarkerArray)
+        ref = deserialize_message(serialize_message(marker_array(sc)), MarkerArray)
+        assert got == ref
+    with pytest.raises(ValueError, match="layout"):
+        enc.encode(scene(shape, 0.0, np.zeros(3), [1, 0, 0, 0], np.zeros(6), trail_W=np.zeros((49, 3))))
