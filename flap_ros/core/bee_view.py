@@ -43,7 +43,7 @@ __all__ = ["BeeShape", "BeeScene", "SceneFeed", "Arrow", "ActivePerturbations", 
            "wing_triangles_world", "scene", "DEFAULT_WING_STATIONS"]
 
 #: spanwise strips of the displayed planform
-DEFAULT_WING_STATIONS = 24
+DEFAULT_WING_STATIONS = 12
 
 
 def inertia_ellipsoid_semi_axes(mass_kg: float, inertia_B_kg_m2) -> np.ndarray:
@@ -223,7 +223,7 @@ class BeeScene:
     arrows: list
 
 
-def _disc(center, ex, ey, radius, n=32) -> np.ndarray:
+def _disc(center, ex, ey, radius, n=16) -> np.ndarray:
     a = np.linspace(0.0, 2.0 * math.pi, n + 1)
     rim = center[None, :] + radius * (np.cos(a)[:, None] * ex[None, :] + np.sin(a)[:, None] * ey[None, :])
     return np.stack([np.repeat(center[None, :], n, 0), rim[:-1], rim[1:]], axis=1)
@@ -275,11 +275,12 @@ class SceneFeed:
     The physics publishes what was applied during a stroke (``flap/applied/*``) after that stroke's samples,
     so a sample of stroke n is drawn once the first state of a later stroke arrives (by then the stroke's
     kicks, winds and wrenches are in), or at :meth:`flush` (the end of the run). Every ``publish_every``-th
-    complete sample is drawn; the CoM trail is the last ``trail_length`` drawn positions, always that many (the
-    oldest repeated until the run has drawn them: a fixed layout, see :class:`flap_ros.ros.markers.MarkerEncoder`).
+    complete sample is drawn. The CoM trail is the position at the end of each of the last ``trail_length``
+    strokes drawn, then the current one: always ``trail_length + 1`` points (the oldest repeated until the run
+    has that many strokes: a fixed layout, see :class:`flap_ros.ros.markers.MarkerEncoder`).
     """
 
-    def __init__(self, shape: BeeShape, marker_scale: float = 1.0, trail_length: int = 500, publish_every: int = 1,
+    def __init__(self, shape: BeeShape, marker_scale: float = 1.0, trail_length: int = 100, publish_every: int = 1,
                  kick_display_s: float | None = None):
         if int(publish_every) < 1:
             raise ValueError(f"publish_every must be >= 1, got {publish_every}")
@@ -295,6 +296,7 @@ class SceneFeed:
         self._joints: dict[int, np.ndarray] = {}
         self._aero: dict[int, np.ndarray] = {}
         self._trail: list[np.ndarray] = []
+        self._trail_stroke = -1
         self._count = 0
         self._last_stroke = -1
 
@@ -339,11 +341,16 @@ class SceneFeed:
             self._count += 1
             if (self._count - 1) % self.every:
                 continue
-            self._trail.append(p)
-            del self._trail[:-self.trail_length]
+            n = self._stroke(t)
+            if not self._trail or n > self._trail_stroke:    # one trail point per stroke
+                self._trail.append(p)
+                self._trail_stroke = n
+            else:
+                self._trail[-1] = p
+            del self._trail[:-self.trail_length - 1]
             trail = np.array(self._trail)
-            if len(trail) < self.trail_length:          # a fixed length: the oldest point repeated
-                trail = np.concatenate([np.repeat(trail[:1], self.trail_length - len(trail), 0), trail])
+            if len(trail) < self.trail_length + 1:       # a fixed length: the oldest point repeated
+                trail = np.concatenate([np.repeat(trail[:1], self.trail_length + 1 - len(trail), 0), trail])
             out.append(scene(self.shape, t * 1e-9, p, q, ang, f, trail, self.perturbations, self.scale))
         # forget what can no longer pair (samples of strokes already drawn)
         if before_stroke is not None:

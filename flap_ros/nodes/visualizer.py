@@ -15,10 +15,10 @@ Parameters
 ----------
 insect : str ('' = shipped)          insect YAML (planform, hinges, body)
 marker_scale : float (1.0)           body-fixed geometry drawn this many times its size (positions in metres)
-trail_length : int (500)             CoM trail, drawn samples
+trail_length : int (100)             CoM trail: the position at the end of each of the last N strokes
 publish_every : int (1)              draw every n-th state sample
 kick_display_s : float (-1 = one stroke)  how long a kick's arrow shows
-wing_stations : int (24)             spanwise strips of the drawn planform
+wing_stations : int (12)             spanwise strips of the drawn planform
 nice : int (10)                      raise the process' niceness by this much (0: leave it): the markers come a
                                      stroke late anyway, so under CPU contention the lockstep processes go first
 """
@@ -40,8 +40,8 @@ from flap_ros.ros.markers import MarkerEncoder  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS  # noqa: E402
 
 #: the node's parameters and their defaults (module docstring)
-PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 500, "publish_every": 1, "kick_display_s": -1.0,
-              "wing_stations": 24, "nice": 10}
+PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 100, "publish_every": 1, "kick_display_s": -1.0,
+              "wing_stations": 12, "nice": 10}
 
 
 class VisualizerNode(Node):

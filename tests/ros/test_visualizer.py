@@ -102,7 +102,7 @@ def test_wing_triangles_are_the_planform_at_the_recorded_angles(flight):
 
     insect = load_insect()
     m = insect.morphology
-    wg = wing_geometry(insect, 24)                     # the visualizer's default wing_stations
+    wg = wing_geometry(insect, 12)                     # the visualizer's default wing_stations
     # the outline points of the strips, in the wing frame (bee_view's documented layout)
     pts = [(0.5 * (wg.x_le_m[0] + wg.x_te_m[0]), wg.root_m, 0.0)]
     for i in range(wg.r_m.size):
