@@ -57,6 +57,15 @@ def inertia_ellipsoid_semi_axes(mass_kg: float, inertia_B_kg_m2) -> np.ndarray:
     return np.sqrt(sq)
 
 
+def _quat_R(q) -> np.ndarray:
+    """R_WB of a unit quaternion (w, x, y, z): :func:`flap_ros.core.frames.quat_to_R` for one quaternion,
+    without its array machinery (the visualizer's per-sample path)."""
+    w, x, y, z = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
 def _strip_outline(r_m, x_le_m, x_te_m, root_m, tip_m) -> tuple[np.ndarray, np.ndarray]:
     """Wing-frame points (V, 3) and triangles (K, 3) of a strip outline (module docstring)."""
     r, le, te = (np.asarray(a, float) for a in (r_m, x_le_m, x_te_m))
@@ -119,19 +128,22 @@ class BeeShape:
                    float(m.weight_N), float(m.period_s))
 
 
-def wing_points_W(shape: BeeShape, side: str, angles, p_WB_W, q_WB, marker_scale: float = 1.0) -> np.ndarray:
+def wing_points_W(shape: BeeShape, side: str, angles, p_WB_W, q_WB, marker_scale: float = 1.0,
+                  R_WB=None) -> np.ndarray:
     """The planform points of wing ``side`` in the world (V, 3), m, at wing angles (phi, theta, eta) rad,
-    body position ``p_WB_W`` (m) and attitude ``q_WB`` (w, x, y, z); body-fixed geometry times ``marker_scale``."""
+    body position ``p_WB_W`` (m) and attitude ``q_WB`` (w, x, y, z) (or its matrix ``R_WB``, if given);
+    body-fixed geometry times ``marker_scale``."""
     phi, theta, eta = (float(a) for a in angles)
     R_BW = shape.R_BS @ frames.R_SW(side, phi, theta, eta)
-    R_WB = frames.quat_to_R(np.asarray(q_WB, float))
+    R_WB = _quat_R(q_WB) if R_WB is None else R_WB
     local_B = shape.hinge_B_m[side][None, :] + shape.wing_points_W @ R_BW.T
     return np.asarray(p_WB_W, float)[None, :] + float(marker_scale) * (local_B @ R_WB.T)
 
 
-def wing_triangles_world(shape: BeeShape, side: str, angles, p_WB_W, q_WB, marker_scale: float = 1.0) -> np.ndarray:
+def wing_triangles_world(shape: BeeShape, side: str, angles, p_WB_W, q_WB, marker_scale: float = 1.0,
+                         R_WB=None) -> np.ndarray:
     """(K, 3, 3) triangle corners in the world, m (:func:`wing_points_W` indexed by the triangle list)."""
-    return wing_points_W(shape, side, angles, p_WB_W, q_WB, marker_scale)[shape.wing_triangles]
+    return wing_points_W(shape, side, angles, p_WB_W, q_WB, marker_scale, R_WB)[shape.wing_triangles]
 
 
 class Arrow(NamedTuple):
@@ -223,10 +235,17 @@ class BeeScene:
     arrows: list
 
 
-def _disc(center, ex, ey, radius, n=16) -> np.ndarray:
-    a = np.linspace(0.0, 2.0 * math.pi, n + 1)
-    rim = center[None, :] + radius * (np.cos(a)[:, None] * ex[None, :] + np.sin(a)[:, None] * ey[None, :])
-    return np.stack([np.repeat(center[None, :], n, 0), rim[:-1], rim[1:]], axis=1)
+_DISC_N = 16
+_DISC_CS = np.stack([np.cos(np.linspace(0.0, 2.0 * math.pi, _DISC_N + 1)),
+                     np.sin(np.linspace(0.0, 2.0 * math.pi, _DISC_N + 1))], axis=1)
+
+
+def _disc(center, ex, ey, radius) -> np.ndarray:
+    """(16, 3, 3) triangles of the disc of ``radius`` about ``center`` in the plane of ``ex``, ``ey``."""
+    rim = center[None, :] + radius * (_DISC_CS @ np.stack([ex, ey]))
+    out = np.empty((_DISC_N, 3, 3))
+    out[:, 0], out[:, 1], out[:, 2] = center, rim[:-1], rim[1:]
+    return out
 
 
 def _unit(v) -> np.ndarray:
@@ -251,8 +270,8 @@ def scene(shape: BeeShape, t_s: float, p_WB_W, q_WB, wing_angles, aero_force_B=N
     p = np.asarray(p_WB_W, float).reshape(3)
     q = np.asarray(q_WB, float).reshape(4)
     a = np.asarray(wing_angles, float).reshape(6)
-    R_WB = frames.quat_to_R(q)
-    wings = {side: wing_triangles_world(shape, side, a[3 * k:3 * k + 3], p, q, s)
+    R_WB = _quat_R(q)
+    wings = {side: wing_triangles_world(shape, side, a[3 * k:3 * k + 3], p, q, s, R_WB)
              for k, side in enumerate(frames.SIDES)}
     R_WS = R_WB @ shape.R_BS
     c = p + s * (R_WB @ (0.5 * (shape.hinge_B_m["left"] + shape.hinge_B_m["right"])))
