@@ -101,3 +101,19 @@ def test_wing_wrenches_and_the_body_load_sum_to_the_total():
                                                      rel=1e-9, abs=1e-15)
     # the body moves sideways: the wings' loads are no longer mirror images
     assert abs(w[:, 0, 1].mean() + w[:, 1, 1].mean()) > 1e-7
+
+
+def test_the_trail_keeps_one_point_per_stroke_and_a_fixed_length(shape):
+    feed = bv.SceneFeed(shape, trail_length=3)
+    T_ns = shape.period_s * 1e9
+    scenes = []
+    for n in range(6):
+        for k in range(1, 3):
+            t = int(round((n + k / 2) * T_ns))
+            scenes += feed.on_state(t, [n + k / 2, 0, 0], [1, 0, 0, 0])
+            feed.on_joints(t, np.zeros(6))
+    scenes += feed.flush()
+    first, last = scenes[0], scenes[-1]
+    assert first.trail_W.shape == last.trail_W.shape == (4, 3)
+    assert first.trail_W[:, 0] == pytest.approx([0.5] * 4)                 # the first point, repeated
+    assert last.trail_W[:, 0] == pytest.approx([3.0, 4.0, 5.0, 6.0])      # ends of strokes 2-4, then now
