@@ -11,7 +11,7 @@ speed)`` (``t_A``, ``t_B``: the span's start and end, from ``--from-stroke`` / `
 one recorded state sample per frame (``speed = fps * dt_sample``).
 
 Output: mp4 (H.264, yuv420p) through imageio-ffmpeg's own ffmpeg binary (PyPI; no system ffmpeg), gif through
-Pillow (no ffmpeg at all). matplotlib (Agg) draws; the figure is built once and its artists updated per frame.
+Pillow (no ffmpeg at all); png: the one frame at the span's start (a still for a paper or a README). matplotlib (Agg) draws; the figure is built once and its artists updated per frame.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ import numpy as np
 
 __all__ = ["FlightSeries", "flight_series", "frame_times", "Renderer", "render_flight", "FORMATS"]
 
-FORMATS = ("mp4", "gif")
+FORMATS = ("mp4", "gif", "png")
 _DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
 
 #: colours of the 3D view (RGB, exact: the tests find the wings' pixels by them)
@@ -238,17 +238,19 @@ def render_flight(fl: FlightSeries, out, from_stroke: float | None = None, to_st
     out = Path(out)
     ext = out.suffix.lstrip(".").lower()
     if ext not in FORMATS:
-        raise ValueError(f"--out must end in .mp4 or .gif, got {out.name!r}")
+        raise ValueError(f"--out must end in .mp4, .gif or .png, got {out.name!r}")
     T = fl.period_s
     t_a = fl.t_s[0] if from_stroke is None else float(from_stroke) * T
     t_b = fl.t_s[-1] if to_stroke is None else float(to_stroke) * T
+    if ext == "png" and to_stroke is None:
+        t_b = max(t_a + 1e-9, t_b)
     if t_a < fl.t_s[0] - 1e-9 or t_b > fl.t_s[-1] + 1e-9:
         raise ValueError(f"strokes {t_a / T:g}..{t_b / T:g} are outside the recording "
                          f"({fl.t_s[0] / T:g}..{fl.t_s[-1] / T:g})")
     if speed is None:
         dt = float(np.median(np.diff(fl.t_s))) if len(fl.t_s) > 1 else T
         speed = fps * dt
-    times = frame_times(t_a, t_b, fps, speed)
+    times = frame_times(t_a, t_b, fps, speed) if ext != "png" else np.array([t_a])
     r = Renderer(fl, (t_a, t_b), marker_scale=marker_scale, **renderer_kw)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -266,6 +268,10 @@ def render_flight(fl: FlightSeries, out, from_stroke: float | None = None, to_st
                 if progress:
                     progress(k + 1, len(times))
             wr.close()
+        elif ext == "png":
+            from PIL import Image
+
+            Image.fromarray(r.frame(times[0])).save(out)
         else:
             from PIL import Image
 

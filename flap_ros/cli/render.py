@@ -7,7 +7,8 @@
 
 The bee in 3D (the visualizer's geometry) beside the six DoF with a cursor. ``--speed`` is simulated seconds per
 video second (default: one recorded state sample per frame); the video has ``round((B - A) T fps / speed)``
-frames. mp4 through imageio-ffmpeg (PyPI), gif through Pillow. Progress on a TTY; ``--json`` prints
+frames. mp4 through imageio-ffmpeg (PyPI), gif through Pillow; ``--out FILE.png`` writes the one frame at
+``--from-stroke``. Progress on a TTY; ``--json`` prints
 ``{out, frames, fps, duration_s, speed, t_start_s, t_end_s}``.
 """
 from __future__ import annotations
@@ -17,7 +18,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("render", help="a video (mp4 or gif) of a recorded flight: the bee in 3D and its six DoF",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("bag", metavar="BAG", help="bag directory or .mcap of a flap_ros run")
-    p.add_argument("--out", required=True, metavar="FILE", help="output video, .mp4 or .gif")
+    p.add_argument("--out", required=True, metavar="FILE",
+                   help="output video, .mp4 or .gif; .png: the one frame at --from-stroke")
     p.add_argument("--from-stroke", type=float, default=None, metavar="A", help="start of the span (strokes)")
     p.add_argument("--to-stroke", type=float, default=None, metavar="B", help="end of the span (strokes)")
     p.add_argument("--speed", type=float, default=None, metavar="X",
@@ -35,8 +37,8 @@ def _main(args) -> int:
     from flap_ros.cli.progress import Progress
     from flap_ros.core.exit_codes import EXIT_FAILED
 
-    if not args.out.lower().endswith((".mp4", ".gif")):
-        return fail(f"--out must end in .mp4 or .gif, got {args.out!r}")
+    if not args.out.lower().endswith((".mp4", ".gif", ".png")):
+        return fail(f"--out must end in .mp4, .gif or .png (one frame at --from-stroke), got {args.out!r}")
     try:
         with br.open_bag(args.bag) as bag:
             fl = flight_series(bag)

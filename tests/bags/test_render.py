@@ -55,7 +55,9 @@ def test_frame_count_and_duration_match_the_span(tmp_path):
     assert secs == pytest.approx(expect / fps, abs=1.0 / fps)
     with pytest.raises(ValueError, match="outside the recording"):
         render_flight(fl, tmp_path / "w.gif", 1.0, 9.0, size_px=SIZE)
-    with pytest.raises(ValueError, match=".mp4 or .gif"):
+    still = render_flight(fl, tmp_path / "f.png", 2.0, size_px=SIZE)
+    assert still["frames"] == 1 and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match=".mp4, .gif or .png"):
         render_flight(fl, tmp_path / "w.avi", size_px=SIZE)
 
 
