@@ -11,7 +11,8 @@ speed)`` (``t_A``, ``t_B``: the span's start and end, from ``--from-stroke`` / `
 one recorded state sample per frame (``speed = fps * dt_sample``).
 
 Output: mp4 (H.264, yuv420p) through imageio-ffmpeg's own ffmpeg binary (PyPI; no system ffmpeg), gif through
-Pillow (no ffmpeg at all); png: the one frame at the span's start (a still for a paper or a README). matplotlib (Agg) draws; the figure is built once and its artists updated per frame.
+Pillow (no ffmpeg at all); png: the one frame at the span's start, beside the whole flight's time courses (a
+still for a paper or a README). matplotlib (Agg) draws; the figure is built once and its artists updated per frame.
 """
 from __future__ import annotations
 
@@ -251,7 +252,8 @@ def render_flight(fl: FlightSeries, out, from_stroke: float | None = None, to_st
         dt = float(np.median(np.diff(fl.t_s))) if len(fl.t_s) > 1 else T
         speed = fps * dt
     times = frame_times(t_a, t_b, fps, speed) if ext != "png" else np.array([t_a])
-    r = Renderer(fl, (t_a, t_b), marker_scale=marker_scale, **renderer_kw)
+    span = (fl.t_s[0], fl.t_s[-1]) if ext == "png" else (t_a, t_b)     # a still: the whole flight, the cursor
+    r = Renderer(fl, span, marker_scale=marker_scale, **renderer_kw)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         if ext == "mp4":

@@ -83,7 +83,8 @@ def draw_thesis_figure(runs, path, labels=None, fmt: str | None = None, title: s
     """Draw :func:`figure_data` of one or more runs (a dict or a list of dicts) into ``path``.
 
     ``labels``: one per run (the legend); ``fmt``: ``png`` or ``svg`` (default: the suffix of ``path``);
-    ``window_strokes``: the strokes shown, default from 5 before the perturbation to the end of the longest run.
+    ``window_strokes``: the strokes shown, default from 5 before the perturbation to 100 after it (or the end of
+    the longest run).
     """
     import matplotlib
 
@@ -99,9 +100,9 @@ def draw_thesis_figure(runs, path, labels=None, fmt: str | None = None, title: s
     if out.suffix.lstrip(".").lower() != ext:
         out = out.with_suffix("." + ext)
     lo = -5.0 if window_strokes is None else window_strokes[0]
-    hi = max(float(np.nanmax(r["strokes"])) for r in runs) if window_strokes is None else window_strokes[1]
-    fig = plt.figure(figsize=(13, 9.5))
-    gs = fig.add_gridspec(3, 12, hspace=0.5, wspace=2.6)
+    hi = min(100.0, max(float(np.nanmax(r["strokes"])) for r in runs)) if window_strokes is None else window_strokes[1]
+    fig = plt.figure(figsize=(14, 10), layout="constrained")
+    gs = fig.add_gridspec(3, 12)
     axes = [fig.add_subplot(gs[i // 3, 4 * (i % 3):4 * (i % 3) + 4]) for i in range(6)]
     caxes = [fig.add_subplot(gs[2, 3 * j:3 * j + 3]) for j in range(4)]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -111,7 +112,7 @@ def draw_thesis_figure(runs, path, labels=None, fmt: str | None = None, title: s
         sel = (x >= lo) & (x <= hi)
         for ax, k in zip(axes, DOFS):
             d = r["dofs"][k]
-            ax.plot(x[sel], d["y"][sel], color=c, lw=0.6, alpha=0.45)
+            ax.plot(x[sel], d["y"][sel], color=c, lw=0.5, alpha=0.3)
             ax.plot(x[sel], d["y_mean"][sel], color=c, lw=1.8, label=lab)
             if d["band"] is not None:
                 ax.axhspan(-d["band"], d["band"], color=c, alpha=0.12, lw=0)

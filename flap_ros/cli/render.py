@@ -54,7 +54,11 @@ def _main(args) -> int:
             return fail(str(exc))
         except OSError as exc:
             return fail(f"cannot write {args.out}: {exc}")
-    emit(res, args.json, lambda r: f"{r['out']}: {r['frames']} frames at {r['fps']:g} fps ({r['duration_s']:.3g} s), "
-                                   f"strokes {r['t_start_s'] / fl.period_s:.4g}..{r['t_end_s'] / fl.period_s:.4g}, "
-                                   f"speed {r['speed']:.4g} sim s per s")
+    def human(r):
+        if r["out"].lower().endswith(".png"):
+            return f"{r['out']}: the frame at stroke {r['t_start_s'] / fl.period_s:.4g}"
+        return (f"{r['out']}: {r['frames']} frames at {r['fps']:g} fps ({r['duration_s']:.3g} s), strokes "
+                f"{r['t_start_s'] / fl.period_s:.4g}..{r['t_end_s'] / fl.period_s:.4g}, speed {r['speed']:.4g} sim s per s")
+
+    emit(res, args.json, human)
     return 0

@@ -72,6 +72,9 @@ def register(subparsers) -> None:
                         "lockstep timeouts) instead of stopping the run")
     p.add_argument("--no-view", action="store_true",
                    help="leave the visualizer out (no flap/markers in the bag)")
+    p.add_argument("--view-every", type=int, default=1, metavar="N",
+                   help="the visualizer draws every N-th state sample (default 1: all; the markers are most of "
+                        "the bag's size)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_main)
 
@@ -82,6 +85,8 @@ def _main(args) -> int:
 
     if args.strokes is not None and args.strokes < 1:
         return fail("--strokes must be >= 1")
+    if args.view_every < 1:
+        return fail("--view-every must be >= 1")
     from flap_ros.core.dynamics_fast import kernels_cached
 
     if not kernels_cached():
@@ -106,6 +111,7 @@ def _main(args) -> int:
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
                              domain_id=args.domain_id, keep_going=args.keep_going, view=not args.no_view,
                              on_stroke=on_stroke if bar.enabled else None,
+                             node_params={"visualizer": {"publish_every": int(args.view_every)}},
                              say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))
     except (ConfigError, FileExistsError, ValueError) as exc:
         return fail(str(exc))
