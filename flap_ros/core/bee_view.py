@@ -292,12 +292,17 @@ class SceneFeed:
     ``flap/aero_wrench`` by stamp and hands out their scenes one stroke late.
 
     The physics publishes what was applied during a stroke (``flap/applied/*``) after that stroke's samples,
-    so a sample of stroke n is drawn once the first state of a later stroke arrives (by then the stroke's
-    kicks, winds and wrenches are in), or at :meth:`flush` (the end of the run). Every ``publish_every``-th
+    so a sample of stroke n is drawn once the first state of a later stroke has arrived (by then the stroke's
+    kicks, winds and wrenches are in) and its wing joints and force have too; samples are drawn in stamp order
+    (one missing its joints or force waits, up to :attr:`WAIT_STROKES`); after the run :meth:`drain` draws
+    every complete sample of any stroke. Every ``publish_every``-th
     complete sample is drawn. The CoM trail is the position at the end of each of the last ``trail_length``
     strokes drawn, then the current one: always ``trail_length + 1`` points (the oldest repeated until the run
     has that many strokes: a fixed layout, see :class:`flap_ros.ros.markers.MarkerEncoder`).
     """
+
+    #: a sample still missing its wing joints or force this many strokes behind the newest state is given up on
+    WAIT_STROKES = 20
 
     def __init__(self, shape: BeeShape, marker_scale: float = 1.0, trail_length: int = 100, publish_every: int = 1,
                  kick_display_s: float | None = None):
@@ -332,11 +337,15 @@ class SceneFeed:
         self._last_stroke = max(self._last_stroke, n)
         return out
 
-    def on_joints(self, t_ns: int, angles) -> None:
+    def on_joints(self, t_ns: int, angles) -> list[BeeScene]:
+        """A wing-joints sample; returns the scenes now ready (a sample that completes a waiting stroke)."""
         self._joints[int(t_ns)] = np.asarray(angles, float).reshape(6)
+        return self._ready(self._last_stroke) if self._stroke(int(t_ns)) < self._last_stroke else []
 
-    def on_aero(self, t_ns: int, force_B) -> None:
+    def on_aero(self, t_ns: int, force_B) -> list[BeeScene]:
+        """An aerodynamic-force sample (body frame, N); returns the scenes now ready."""
         self._aero[int(t_ns)] = np.asarray(force_B, float).reshape(3)
+        return self._ready(self._last_stroke) if self._stroke(int(t_ns)) < self._last_stroke else []
 
     def on_kick(self, t_ns: int, dv_B, dw_B) -> None:
         self.perturbations.add_kick(t_ns * 1e-9, dv_B, dw_B)
@@ -350,17 +359,22 @@ class SceneFeed:
     def _ready(self, before_stroke: int | None) -> list[BeeScene]:
         out = []
         for t in sorted(self._state):
-            if before_stroke is not None and self._stroke(t) >= before_stroke:
+            n = self._stroke(t)
+            if before_stroke is not None and n >= before_stroke:
                 break
-            if t not in self._joints:
-                continue
+            if t not in self._joints or t not in self._aero:
+                # drawn in stamp order: wait for the rest of this sample, unless it is WAIT_STROKES old
+                if before_stroke is not None and n >= before_stroke - self.WAIT_STROKES:
+                    break
+                if t not in self._joints:           # it can no longer be drawn
+                    del self._state[t]
+                    continue
             p, q = self._state.pop(t)
             ang = self._joints.pop(t)
             f = self._aero.pop(t, None)
             self._count += 1
             if (self._count - 1) % self.every:
                 continue
-            n = self._stroke(t)
             if not self._trail or n > self._trail_stroke:    # one trail point per stroke
                 self._trail.append(p)
                 self._trail_stroke = n
@@ -371,13 +385,20 @@ class SceneFeed:
             if len(trail) < self.trail_length + 1:       # a fixed length: the oldest point repeated
                 trail = np.concatenate([np.repeat(trail[:1], self.trail_length + 1 - len(trail), 0), trail])
             out.append(scene(self.shape, t * 1e-9, p, q, ang, f, trail, self.perturbations, self.scale))
-        # forget what can no longer pair (samples of strokes already drawn)
+        # forget joints and forces whose state is gone (drawn, or given up on)
         if before_stroke is not None:
-            for d in (self._state, self._joints, self._aero):
-                for t in [t for t in d if self._stroke(t) < before_stroke - 1]:
+            first = min(self._state) if self._state else None
+            for d in (self._joints, self._aero):
+                for t in [t for t in d if (first is None or t < first) and self._stroke(t) < before_stroke - 1]:
                     del d[t]
         return out
 
+    def drain(self) -> list[BeeScene]:
+        """The scenes of every complete sample now held, of any stroke (after the run's end: the samples still
+        queued are drawn as they complete)."""
+        return self._ready(self._last_stroke + 1)
+
     def flush(self) -> list[BeeScene]:
-        """The scenes of every complete sample still held (end of the run)."""
+        """The scenes of every sample held that has its wing joints (the force arrow left out where the force
+        is missing); the rest is dropped."""
         return self._ready(None)

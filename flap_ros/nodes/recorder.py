@@ -5,8 +5,10 @@
 Raw subscriptions (no deserialisation, :class:`flap_ros.ros.raw_recorder.RawTopicRecorder`) write into
 a crash-safe :class:`flap_ros.ros.bag_writer.BagWriter` (small chunks flushed as it goes,
 ``metadata.yaml`` rewritten while recording: a SIGKILL loses at most the last unflushed chunk). The
-bag closes on SIGINT/SIGTERM, or by itself ``finish_grace_s`` (wall time) after the physics' ``run``
-diagnostic says the scenario finished or stopped (``stop_on_finish``). On exit one JSON line goes to
+bag closes on SIGINT/SIGTERM, or by itself once the physics' ``run`` diagnostic said the scenario finished or
+stopped (``stop_on_finish``) and then no message came for ``finish_grace_s`` (wall time; at most
+``finish_max_s`` after the diagnostic): what was still queued (the visualizer's markers, drawn a stroke late, a
+backlog on a busy machine) is recorded, not cut. On exit one JSON line goes to
 stdout: ``{"bag": ..., "messages": {topic: count}, "wall_s": ...}``.
 
 The bag's ``custom_data`` carries ``flap_ros.scenario``, ``flap_ros.seed``, ``flap_ros.stroke_period_s``
@@ -17,7 +19,8 @@ Parameters
 bag : str ('' = ``flap_ros_<scenario>_<date-time>`` in the working directory; must not exist)
 scenario : str (``hover``), seed : int (-1), insect : str ('')   for custom_data
 stop_on_finish : bool (true)
-finish_grace_s : float (1.0)
+finish_grace_s : float (1.0)       quiet time after the finish diagnostic before the bag closes
+finish_max_s : float (10.0)        the bag closes at the latest this long after it (flap-ros sim waits 15 s)
 chunk_size_bytes : int (32768)
 """
 from __future__ import annotations
@@ -50,6 +53,7 @@ class RecorderNode(Node):
         self.declare_parameter("insect", "")
         self.declare_parameter("stop_on_finish", True)
         self.declare_parameter("finish_grace_s", 1.0)
+        self.declare_parameter("finish_max_s", 10.0)
         self.declare_parameter("chunk_size_bytes", 32 * 1024)
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
@@ -69,6 +73,7 @@ class RecorderNode(Node):
             self.rec.add(topic, TOPIC_TYPES[key], qos=sub_qos, offered_fallback=QOS[key])
         self.stop_on_finish = bool(g("stop_on_finish"))
         self.grace_s = float(g("finish_grace_s"))
+        self.max_s = float(g("finish_max_s"))
         self.finished = False
         self.t0 = time.monotonic()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -80,13 +85,21 @@ class RecorderNode(Node):
             return
         for st in msg.status:
             if st.name.endswith("/physics/run") and st.message != "started":
-                self.get_logger().info(f"physics: {st.message}; closing the bag in {self.grace_s:g} s")
-                # wall-clock one-shot after the end of the loop (sim time stands still by then)
-                self._timer = self.create_timer(self.grace_s, self._finish, clock=self._wall)
+                self.get_logger().info(f"physics: {st.message}; closing the bag after {self.grace_s:g} s without "
+                                       f"messages")
+                # wall-clock checks after the end of the loop (sim time stands still by then)
+                self._t_finish = self._t_quiet = time.monotonic()
+                self._count = sum(self.rec.received.values())
+                self._timer = self.create_timer(min(0.1, self.grace_s), self._finish, clock=self._wall)
 
     def _finish(self) -> None:
-        self.finished = True
-        self._timer.cancel()
+        now = time.monotonic()
+        n = sum(self.rec.received.values())
+        if n != self._count:
+            self._count, self._t_quiet = n, now
+        if now - self._t_quiet >= self.grace_s or now - self._t_finish >= self.max_s:
+            self.finished = True
+            self._timer.cancel()
 
     def close(self) -> dict:
         """Close the bag (idempotent) and return the summary."""

@@ -9,7 +9,8 @@ trail, the aerodynamic force and each perturbation while it acts. The core (pair
 late so that the stroke's applied perturbations are in, the geometry) is
 :class:`flap_ros.core.bee_view.SceneFeed`; :class:`flap_ros.ros.markers.MarkerEncoder` writes the arrays as CDR
 bytes (no message objects: about 0.1 ms per array instead of 8). Not part of the lockstep: the
-physics never waits for it. At the physics' ``run`` diagnostic (finished or stopped) it draws what it holds.
+physics never waits for it. At the physics' ``run`` diagnostic (finished or stopped) it draws what it holds, and
+from then on each sample as soon as it is complete.
 
 Parameters
 ----------
@@ -41,7 +42,7 @@ from flap_ros.ros.node_common import QOS, TOPICS  # noqa: E402
 
 #: the node's parameters and their defaults (module docstring)
 PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 100, "publish_every": 1, "kick_display_s": -1.0,
-              "wing_stations": 12, "nice": 10}
+              "wing_stations": 12, "nice": 0}
 
 
 class VisualizerNode(Node):
@@ -69,6 +70,7 @@ class VisualizerNode(Node):
         self.create_subscription(WrenchStamped, TOPICS["applied_wrench"], self.on_wrench, QOS["applied_wrench"])
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
         self.drawn = 0
+        self.finishing = False
         self.enc = None          # MarkerEncoder, made at the first scene (its layout)
         nice = int(g("nice"))
         if nice:                 # not in the lockstep: under CPU contention the loop goes first
@@ -86,13 +88,19 @@ class VisualizerNode(Node):
     def on_state(self, data: bytes) -> None:
         t_ns, p, q, _v, _w = cv.state_from_cdr(data)
         self._publish(self.feed.on_state(t_ns, p, q))
+        if self.finishing:
+            self._publish(self.feed.drain())
 
     def on_joints(self, msg: JointState) -> None:
-        self.feed.on_joints(cv.stamp_ns(msg), msg.position[:6])
+        self._publish(self.feed.on_joints(cv.stamp_ns(msg), msg.position[:6]))
+        if self.finishing:             # samples still queued when the run ended: drawn as they complete
+            self._publish(self.feed.drain())
 
     def on_aero(self, msg: WrenchStamped) -> None:
         t_ns, _frame, f, _m = cv.wrench_from_msg(msg)
-        self.feed.on_aero(t_ns, f)
+        self._publish(self.feed.on_aero(t_ns, f))
+        if self.finishing:
+            self._publish(self.feed.drain())
 
     def on_kick(self, msg: TwistStamped) -> None:
         t_ns, _frame, lin, ang = cv.twist_from_msg(msg)
@@ -108,7 +116,8 @@ class VisualizerNode(Node):
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         if any(st.name.endswith("/physics/run") and st.message != "started" for st in msg.status):
-            self._publish(self.feed.flush())
+            self.finishing = True
+            self._publish(self.feed.drain())
 
 
 def main(args=None) -> int:

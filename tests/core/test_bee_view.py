@@ -117,3 +117,20 @@ def test_the_trail_keeps_one_point_per_stroke_and_a_fixed_length(shape):
     assert first.trail_W.shape == last.trail_W.shape == (4, 3)
     assert first.trail_W[:, 0] == pytest.approx([0.5] * 4)                 # the first point, repeated
     assert last.trail_W[:, 0] == pytest.approx([3.0, 4.0, 5.0, 6.0])      # ends of strokes 2-4, then now
+
+
+def test_a_feed_behind_on_joints_and_forces_still_draws_every_sample_in_order(shape):
+    """A busy visualizer's executor may hand it many strokes of states before their joints and forces."""
+    feed = bv.SceneFeed(shape)
+    T_ns = shape.period_s * 1e9
+    stamps = [int(round((n + k / 10) * T_ns)) for n in range(8) for k in range(1, 11)]
+    out = []
+    for t in stamps:
+        out += feed.on_state(t, [t * 1e-9, 0, 0], [1, 0, 0, 0])
+    for t in stamps:
+        out += feed.on_joints(t, np.zeros(6))
+        out += feed.on_aero(t, [0, 0, 1e-3])
+    out += feed.drain()
+    got = [round(s.t_s * 1e9) for s in out]
+    assert got == stamps                                    # every sample, once, in stamp order
+    assert all(any(a.kind == "aero_force" for a in s.arrows) for s in out)
