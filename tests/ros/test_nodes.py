@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -54,6 +55,13 @@ ALL_KINDS = [
     {"kind": "gust_1cos", "at_stroke": 10, "duration_strokes": 3, "amplitude_m_s": 0.5, "direction_W": [-1, 0, 0]},
     {"kind": "wrench_pulse", "at_stroke": 15, "duration_s": 0.005, "torque_B_N_m": [2.2e-6, 0, 0]},
 ]
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError:
+        return ""
 
 
 def ns(stamp) -> int:
@@ -345,9 +353,12 @@ def test_ctrl_c_closes_the_bag_and_says_what_it_keeps(tmp_path):
                          cwd=tmp_path, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not list(bag.glob("*.mcap")):
+        # well into the run: the recorder's metadata shows recorded sim time (start-up of six processes and
+        # the start barrier take a while on a busy machine), then a few seconds more
+        while time.monotonic() < deadline and not re.search(
+                r"duration:\s*\n\s*nanoseconds:\s*[1-9]", _read(bag / "metadata.yaml")):
             time.sleep(0.2)
-        time.sleep(4.0)                              # well into the run
+        time.sleep(3.0)
         os.killpg(p.pid, signal.SIGINT)
         out, err = p.communicate(timeout=90)
     finally:

@@ -247,3 +247,48 @@ def test_the_encoder_writes_what_marker_array_builds():
         assert got == ref
     with pytest.raises(ValueError, match="layout"):
         enc.encode(scene(shape, 0.0, np.zeros(3), [1, 0, 0, 0], np.zeros(6), trail_W=np.zeros((49, 3))))
+
+
+_MARKER_SUB = f"""
+import json, sys, time
+sys.path.insert(0, {str(Path(__file__).resolve().parents[2])!r})
+from flap_ros.ros.dds_env import apply_dds_environment
+apply_dds_environment()
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+n, timeout_s = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init(args=sys.argv)
+node = rclpy.create_node("marker_sub")
+got = []
+node.create_subscription(MarkerArray, "/flap/markers", lambda m: got.append(
+    [m.markers[0].header.stamp.sec * 1_000_000_000 + m.markers[0].header.stamp.nanosec, len(m.markers),
+     len(m.markers[1].points)]), QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+print("READY", flush=True)
+end = time.monotonic() + timeout_s
+while time.monotonic() < end and len(got) < n:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print("RESULT " + json.dumps(got), flush=True)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def test_flap_ros_play_republishes_the_markers(flight, tmp_path):
+    import json
+    import sys
+
+    from flap_ros.ros.launcher import Launcher, NodeSpec
+
+    rec = flight["/flap/markers"]
+    want = [[_ns(a.markers[0].header.stamp), len(a.markers), len(a.markers[1].points)] for a in rec]
+    with Launcher(tmp_path / "logs", domain_id=DOMAIN) as launch:
+        sub = launch.start(NodeSpec(command=[sys.executable, "-c", _MARKER_SUB, str(len(want)), "90"],
+                                    use_sim_time=None, label="subscriber"))
+        sub.wait_for_output("READY", timeout_s=30)
+        player = launch.start(NodeSpec(command=[sys.executable, "-m", "flap_ros.cli.main", "play", str(flight["_bag"]),
+                                                "--json", "--topics", "/flap/markers", "--rate", "4",
+                                                "--wait-for-subscribers", "30"], use_sim_time=None, label="player"))
+        got = json.loads(sub.wait_for_output(r"RESULT (.*)\n", timeout_s=120).group(1))
+        assert player.popen.wait(timeout=60) == 0, player.stderr()
+    assert got == want                     # every recorded array, in order, with its markers
