@@ -25,6 +25,12 @@
     <transport_descriptor>
       <transport_id>flap_shm</transport_id>
       <type>SHM</type>
+      <!-- Larger than Fast DDS's defaults (512 kB segment, 512-descriptor port queue): a participant's port
+           queue is shared by every writer it receives from, so a burst of the visualizer's 10 kB marker
+           arrays into the recorder overflowed it and dropped other topics' samples (reliable ones are
+           repaired only at the writer's next heartbeat, after short runs end). docs/visualization.md -->
+      <segment_size>8388608</segment_size>
+      <port_queue_capacity>8192</port_queue_capacity>
     </transport_descriptor>
   </transport_descriptors>
 
