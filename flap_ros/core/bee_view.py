@@ -292,10 +292,10 @@ class SceneFeed:
     ``flap/aero_wrench`` by stamp and hands out their scenes one stroke late.
 
     The physics publishes what was applied during a stroke (``flap/applied/*``) after that stroke's samples,
-    so a sample of stroke n is drawn once the first state of a later stroke has arrived (by then the stroke's
-    kicks, winds and wrenches are in) and its wing joints and force have too; samples are drawn in stamp order
-    (one missing its joints or force waits, up to :attr:`WAIT_STROKES`); after the run :meth:`drain` draws
-    every complete sample of any stroke. Every ``publish_every``-th
+    so a sample at t is drawn once a state a stroke later (t + T) has arrived (by then the kicks, winds and
+    wrenches applied up to t are in) and its wing joints and force have too: one array per incoming state, a
+    stroke behind, never a stroke's worth at once. Samples are drawn in stamp order (one missing its joints or
+    force waits, up to :attr:`WAIT_STROKES`); after the run :meth:`drain` draws every complete sample held. Every ``publish_every``-th
     complete sample is drawn. The CoM trail is the position at the end of each of the last ``trail_length``
     strokes drawn, then the current one: always ``trail_length + 1`` points (the oldest repeated until the run
     has that many strokes: a fixed layout, see :class:`flap_ros.ros.markers.MarkerEncoder`).
@@ -322,30 +322,33 @@ class SceneFeed:
         self._trail: list[np.ndarray] = []
         self._trail_stroke = -1
         self._count = 0
-        self._last_stroke = -1
+        self._latest = -(2 ** 62)
+        self._T_ns = int(round(shape.period_s * 1e9))
 
     def _stroke(self, t_ns: int) -> int:
         # a sample at the stroke boundary (n+1) T ends stroke n; the post-kick sample 1 ns later is in n+1
         return max(0, math.ceil(t_ns * 1e-9 / self.shape.period_s - 1e-6) - 1)
 
+    def _cut(self) -> int:
+        """Samples at or before this stamp are drawable: a stroke older than the newest state (+- stamp rounding)."""
+        return self._latest - self._T_ns + 2
+
     def on_state(self, t_ns: int, p_WB_W, q_WB) -> list[BeeScene]:
-        """A state sample; returns the scenes now ready (those of earlier strokes)."""
+        """A state sample; returns the scenes now ready (samples a stroke older, complete)."""
         t_ns = int(t_ns)
         self._state[t_ns] = (np.asarray(p_WB_W, float), np.asarray(q_WB, float))
-        n = self._stroke(t_ns)
-        out = self._ready(n) if n > self._last_stroke else []
-        self._last_stroke = max(self._last_stroke, n)
-        return out
+        self._latest = max(self._latest, t_ns)
+        return self._ready(self._cut())
 
     def on_joints(self, t_ns: int, angles) -> list[BeeScene]:
-        """A wing-joints sample; returns the scenes now ready (a sample that completes a waiting stroke)."""
+        """A wing-joints sample; returns the scenes now ready (a sample that completes a waiting one)."""
         self._joints[int(t_ns)] = np.asarray(angles, float).reshape(6)
-        return self._ready(self._last_stroke) if self._stroke(int(t_ns)) < self._last_stroke else []
+        return self._ready(self._cut()) if int(t_ns) <= self._cut() else []
 
     def on_aero(self, t_ns: int, force_B) -> list[BeeScene]:
         """An aerodynamic-force sample (body frame, N); returns the scenes now ready."""
         self._aero[int(t_ns)] = np.asarray(force_B, float).reshape(3)
-        return self._ready(self._last_stroke) if self._stroke(int(t_ns)) < self._last_stroke else []
+        return self._ready(self._cut()) if int(t_ns) <= self._cut() else []
 
     def on_kick(self, t_ns: int, dv_B, dw_B) -> None:
         self.perturbations.add_kick(t_ns * 1e-9, dv_B, dw_B)
@@ -356,15 +359,17 @@ class SceneFeed:
     def on_wrench(self, t_ns: int, wrench) -> None:
         self.perturbations.add_wrench(t_ns * 1e-9, wrench)
 
-    def _ready(self, before_stroke: int | None) -> list[BeeScene]:
+    def _ready(self, upto_ns: int | None) -> list[BeeScene]:
+        """Draw, in stamp order, the held samples stamped at or before ``upto_ns`` (None: all, and those missing
+        their force too); one missing its joints or force waits unless WAIT_STROKES older than the newest state."""
         out = []
+        give_up = self._latest - self.WAIT_STROKES * self._T_ns
         for t in sorted(self._state):
             n = self._stroke(t)
-            if before_stroke is not None and n >= before_stroke:
+            if upto_ns is not None and t > upto_ns:
                 break
             if t not in self._joints or t not in self._aero:
-                # drawn in stamp order: wait for the rest of this sample, unless it is WAIT_STROKES old
-                if before_stroke is not None and n >= before_stroke - self.WAIT_STROKES:
+                if upto_ns is not None and t >= give_up:
                     break
                 if t not in self._joints:           # it can no longer be drawn
                     del self._state[t]
@@ -386,17 +391,17 @@ class SceneFeed:
                 trail = np.concatenate([np.repeat(trail[:1], self.trail_length + 1 - len(trail), 0), trail])
             out.append(scene(self.shape, t * 1e-9, p, q, ang, f, trail, self.perturbations, self.scale))
         # forget joints and forces whose state is gone (drawn, or given up on)
-        if before_stroke is not None:
+        if upto_ns is not None:
             first = min(self._state) if self._state else None
             for d in (self._joints, self._aero):
-                for t in [t for t in d if (first is None or t < first) and self._stroke(t) < before_stroke - 1]:
+                for t in [t for t in d if (first is None or t < first) and t < upto_ns - self._T_ns]:
                     del d[t]
         return out
 
     def drain(self) -> list[BeeScene]:
         """The scenes of every complete sample now held, of any stroke (after the run's end: the samples still
         queued are drawn as they complete)."""
-        return self._ready(self._last_stroke + 1)
+        return self._ready(self._latest)
 
     def flush(self) -> list[BeeScene]:
         """The scenes of every sample held that has its wing joints (the force arrow left out where the force
