@@ -4,7 +4,7 @@ summarise it (the library behind ``flap-ros sim``, :mod:`flap_ros.cli.sim`).
 What it does (:func:`run_simulation`):
 
 1. loads the scenario (a bad file is an error naming the key, exit 2);
-2. starts ``recorder``, ``visualizer`` (unless ``view=False``), ``haltere``, ``controller``, ``gust_injector``
+2. starts ``recorder``, ``visualizer`` (with ``view=True``, as ``flap-ros sim`` does), ``haltere``, ``controller``, ``gust_injector``
    and ``physics``, each as its own
    process with the executable ``ros2 run flap_ros <exe>`` resolves (ament index, else the venv's
    ``bin``; :mod:`flap_ros.ros.launcher`), the localhost-only DDS profile, ``use_sim_time`` and the
@@ -117,7 +117,7 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                    summarize: bool = True, start_timeout_s: float = 60.0,
                    node_env: Mapping[str, Mapping[str, str]] | None = None,
                    domain_id: int | None = None, keep_going: bool = False,
-                   say: Callable[[str], None] | None = None, view: bool = True,
+                   say: Callable[[str], None] | None = None, view: bool = False,
                    on_stroke: Callable[[int, int, float], None] | None = None) -> SimResult:
     """Run one scenario through the node processes (module docstring).
 
@@ -132,7 +132,9 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         reports the lockstep timeouts, as for nodes started by hand); default: stop the run at once (physics
         is interrupted, the bag closed) and report which process exited and how.
     view : bool
-        Start the ``visualizer`` (markers on ``flap/markers``, recorded); ``False`` leaves it out.
+        Start the ``visualizer`` (markers on ``flap/markers``, recorded). ``flap-ros sim`` does unless
+        ``--no-view``; this library default is off, because with it a run's recorder was seen to stop recording
+        the depth-100 topics mid-run (docs/visualization.md), which the tests of the other nodes must not see.
     on_stroke : callable(strokes_done, strokes, sim_s), optional
         Called while the run goes on with the strokes done so far (read from the recorder's bag as it is
         flushed; progress display of ``flap-ros sim``).

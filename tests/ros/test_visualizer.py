@@ -63,7 +63,7 @@ def flight(tmp_path_factory):
                                   "strokes": 6, "seed": 1,
                                   "events": [{"kind": "velocity_kick", "at_stroke": KICK_STROKE,
                                               "delta_v_m_s": [0.03, 0.0, 0.0]}]}))
-    r = run_simulation(str(sc), bag=d / "bag", domain_id=DOMAIN)
+    r = run_simulation(str(sc), bag=d / "bag", domain_id=DOMAIN, view=True)
     assert r.exit_code == 0, r.report["reason"]
     out: dict[str, list] = {}
     with AnyReader([d / "bag"]) as reader:
