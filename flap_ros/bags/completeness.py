@@ -3,7 +3,7 @@
 A flap_ros run publishes its lockstep topics on the stroke grid (``msg_docs/README.md``): for a run of ``N``
 strokes with ``S`` samples per stroke,
 
-- ``/flap/state``, ``/flap/wing_joints``, ``/flap/aero_wrench``: the sample at t = 0, then ``S`` samples per
+- ``/flap/state``, ``/flap/wing_joints``, ``/flap/aero_wrench`` (and its ``/left``, ``/right``): the sample at t = 0, then ``S`` samples per
   stroke ``n``, stamped in ``(n T, (n + 1) T]`` (the last one the boundary stamp);
 - ``/flap/stroke_power``: one per stroke, stamped ``n T``, ``n = 0 .. N - 1``;
 - ``/flap/haltere``, ``/flap/vision``, ``/flap/wing_command``, ``/flap/wing_command/unlimited``: one per
@@ -35,12 +35,13 @@ from flap_ros.core.topics import TOPICS as CONTRACT, absolute
 __all__ = ["recording_check", "describe_gaps", "stroke_ranges", "GRID_TOPICS", "PHYSICS_TOPICS"]
 
 #: contract topic -> its grid: ``samples`` (t = 0 + S per stroke), ``strokes`` (n T, n < N), ``boundaries`` (n T, n <= N)
-GRID_TOPICS = {"state": "samples", "wing_joints": "samples", "aero_wrench": "samples", "stroke_power": "strokes",
+GRID_TOPICS = {"state": "samples", "wing_joints": "samples", "aero_wrench": "samples", "aero_wrench_left": "samples",
+               "aero_wrench_right": "samples", "stroke_power": "strokes",
                "haltere": "boundaries", "vision": "boundaries", "wing_command": "boundaries",
                "wing_command_unlimited": "boundaries"}
 
 #: the topics the physics counts (its final ``run`` diagnostic, value ``published``)
-PHYSICS_TOPICS = ("state", "wing_joints", "aero_wrench", "stroke_power", "applied_velocity_kick", "applied_wind",
+PHYSICS_TOPICS = ("state", "wing_joints", "aero_wrench", "aero_wrench_left", "aero_wrench_right", "stroke_power", "applied_velocity_kick", "applied_wind",
                   "applied_wrench")
 
 

@@ -6,7 +6,9 @@ Raw subscriptions (no deserialisation, :class:`flap_ros.ros.raw_recorder.RawTopi
 a crash-safe :class:`flap_ros.ros.bag_writer.BagWriter` (small chunks flushed as it goes,
 ``metadata.yaml`` rewritten while recording: a SIGKILL loses at most the last unflushed chunk). The
 bag closes on SIGINT/SIGTERM, or by itself once the physics' ``run`` diagnostic said the scenario finished or
-stopped (``stop_on_finish``) and no message arrived for ``finish_grace_s`` (wall time). On exit one JSON line goes to
+stopped (``stop_on_finish``) and then no message came for ``finish_grace_s`` (wall time; at most
+``finish_max_s`` after the diagnostic): what was still queued (the visualizer's markers, drawn a stroke late, a
+backlog on a busy machine) is recorded, not cut. On exit one JSON line goes to
 stdout: ``{"bag": ..., "messages": {topic: count}, "wall_s": ...}``.
 
 The bag's ``custom_data`` carries ``flap_ros.scenario``, ``flap_ros.seed``, ``flap_ros.stroke_period_s``
@@ -23,7 +25,8 @@ Parameters
 bag : str ('' = ``flap_ros_<scenario>_<date-time>`` in the working directory; must not exist)
 scenario : str (``hover``), seed : int (-1), insect : str ('')   for custom_data
 stop_on_finish : bool (true)
-finish_grace_s : float (1.0)
+finish_grace_s : float (1.0)       quiet time after the finish diagnostic before the bag closes
+finish_max_s : float (10.0)        the bag closes at the latest this long after it (flap-ros sim waits 15 s)
 chunk_size_bytes : int (32768)
 write_delay_s : float (0.0)   fault injection: sleep this long (wall time) after each message written, a
                               recorder made slow on purpose (the overrun test)
@@ -58,6 +61,7 @@ class RecorderNode(Node):
         self.declare_parameter("insect", "")
         self.declare_parameter("stop_on_finish", True)
         self.declare_parameter("finish_grace_s", 1.0)
+        self.declare_parameter("finish_max_s", 10.0)
         self.declare_parameter("chunk_size_bytes", 32 * 1024)
         self.declare_parameter("write_delay_s", 0.0)
         g = lambda n: self.get_parameter(n).value  # noqa: E731
@@ -72,9 +76,8 @@ class RecorderNode(Node):
         import os
         events = os.environ.get("FLAP_ROS_EXECUTOR", "events") != "single"
         delay = float(g("write_delay_s"))
-        self.last_message = time.monotonic()
         self.rec = RawTopicRecorder(self, self.writer, log_clock="node", message_info=not events,
-                                    on_message=self._slow(delay))
+                                    on_message=self._slow(delay) if delay > 0 else None)
         for key, topic in TOPICS.items():
             # /clock is best effort: take it with a deep queue (compatible) so a burst is not dropped
             # the others: reliable keep-all, so a recorder behind the run never drops from its own queue
@@ -82,17 +85,17 @@ class RecorderNode(Node):
             self.rec.add(topic, TOPIC_TYPES[key], qos=sub_qos, offered_fallback=QOS[key])
         self.stop_on_finish = bool(g("stop_on_finish"))
         self.grace_s = float(g("finish_grace_s"))
+        self.max_s = float(g("finish_max_s"))
         self.finished = False
         self.t0 = time.monotonic()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = None
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
 
-    def _slow(self, delay_s: float):
+    @staticmethod
+    def _slow(delay_s: float):
         def on_message(_topic: str) -> None:
-            if delay_s > 0:
-                time.sleep(delay_s)
-            self.last_message = time.monotonic()
+            time.sleep(delay_s)
         return on_message
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -105,18 +108,23 @@ class RecorderNode(Node):
                     self.writer.custom_data["flap_ros.published_counts"] = published
                 if not self.stop_on_finish:
                     return
-                self.get_logger().info(f"physics: {st.message}; closing the bag {self.grace_s:g} s after its last "
-                                       f"message")
-                # wall-clock one-shot after the end of the loop (sim time stands still by then)
-                self._timer = self.create_timer(self.grace_s, self._finish, clock=self._wall)
+                self.get_logger().info(f"physics: {st.message}; closing the bag after {self.grace_s:g} s without "
+                                       f"messages")
+                # wall-clock checks after the end of the loop (sim time stands still by then)
+                self._t_finish = self._t_quiet = time.monotonic()
+                self._count = sum(self.rec.received.values())
+                self._timer = self.create_timer(min(0.1, self.grace_s), self._finish, clock=self._wall)
 
     def _finish(self) -> None:
-        # drain: a recorder behind the run (busy, slow disk) still holds messages in its readers; close
-        # only after ``finish_grace_s`` without any message
-        if time.monotonic() - self.last_message < self.grace_s:
-            return
-        self.finished = True
-        self._timer.cancel()
+        # drain: a recorder behind the run (busy, slow disk) still holds messages in its readers; close only
+        # after ``finish_grace_s`` without any message (at most ``finish_max_s`` after the finish diagnostic)
+        now = time.monotonic()
+        n = sum(self.rec.received.values())
+        if n != self._count:
+            self._count, self._t_quiet = n, now
+        if now - self._t_quiet >= self.grace_s or now - self._t_finish >= self.max_s:
+            self.finished = True
+            self._timer.cancel()
 
     def close(self) -> dict:
         """Close the bag (idempotent) and return the summary."""

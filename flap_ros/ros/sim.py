@@ -4,7 +4,8 @@ summarise it (the library behind ``flap-ros sim``, :mod:`flap_ros.cli.sim`).
 What it does (:func:`run_simulation`):
 
 1. loads the scenario (a bad file is an error naming the key, exit 2);
-2. starts ``recorder``, ``haltere``, ``controller``, ``gust_injector`` and ``physics``, each as its own
+2. starts ``recorder``, ``visualizer`` (with ``view=True``, as ``flap-ros sim`` does), ``haltere``, ``controller``, ``gust_injector``
+   and ``physics``, each as its own
    process with the executable ``ros2 run flap_ros <exe>`` resolves (ament index, else the venv's
    ``bin``; :mod:`flap_ros.ros.launcher`), the localhost-only DDS profile, ``use_sim_time`` and the
    scenario's parameters; per-process logs go to ``<bag>.logs/``;
@@ -43,16 +44,19 @@ from flap_ros.ros.dds_env import FLAP_ROS_DOMAIN_ID, DomainLock
 __all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
 
 #: start order (physics last: it owns the start barrier)
-NODES = ("recorder", "haltere", "controller", "gust_injector", "physics")
+NODES = ("recorder", "visualizer", "haltere", "controller", "gust_injector", "physics")
 
 
-def barrier_entries() -> list[str]:
-    """``topic:publishers:subscribers`` for physics' start barrier: every endpoint of the contract."""
+def barrier_entries(nodes=None) -> list[str]:
+    """``topic:publishers:subscribers`` for physics' start barrier: every endpoint of the contract of ``nodes``
+    (default every node of :data:`NODES`; ``flap-ros sim --no-view`` leaves the visualizer out)."""
     from flap_ros.core.topics import NODE_TOPICS, TOPICS
 
     pubs: dict[str, int] = {}
     subs: dict[str, int] = {}
     for node, ends in NODE_TOPICS.items():
+        if nodes is not None and node not in nodes:
+            continue
         for k in ends["pub"]:
             pubs[k] = pubs.get(k, 0) + 1
         for k in ends["sub"]:
@@ -122,7 +126,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                    node_env: Mapping[str, Mapping[str, str]] | None = None,
                    domain_id: int | None = None, keep_going: bool = False,
                    say: Callable[[str], None] | None = None, gains_file: str | os.PathLike | None = None,
-                   insect: str | os.PathLike | None = None, start: str | None = None) -> SimResult:
+                   insect: str | os.PathLike | None = None, start: str | None = None, view: bool = False,
+                   on_stroke: Callable[[int, int, float], None] | None = None) -> SimResult:
     """Run one scenario through the node processes (module docstring).
 
     Parameters
@@ -142,6 +147,12 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         Insect YAML instead of the scenario's ``insect:`` (default the shipped bumblebee); loaded first too.
     start : {'periodic', 'rest'}, optional
         Instead of the scenario's ``start:`` (:mod:`flap_ros.core.periodic_hover`).
+    view : bool
+        Start the ``visualizer`` (markers on ``flap/markers``, recorded). ``flap-ros sim`` does unless
+        ``--no-view``; this library default is off (the tests of the other nodes run without it).
+    on_stroke : callable(strokes_done, strokes, sim_s), optional
+        Called while the run goes on with the strokes done so far (read from the recorder's bag as it is
+        flushed; progress display of ``flap-ros sim``).
     say : callable(str), optional
         Called at once with a one-line message when a node exits during the run (``flap-ros sim`` prints it).
     bag : path, optional
@@ -211,14 +222,16 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     if insect_path is not None:
         common["insect"] = str(Path(insect_path).resolve())
     run_inputs = {"start": start, **({"gains_file": str(Path(gains_path).resolve())} if gains_path is not None else {})}
+    nodes = tuple(n for n in NODES if view or n != "visualizer")
     params: dict[str, dict[str, Any]] = {
         "recorder": dict(common, bag=str(bag_path.resolve())),
+        "visualizer": {},
         "haltere": dict(common),
         "controller": {"scenario": common["scenario"], **({"insect": common["insect"]} if "insect" in common else {}),
                        **run_inputs},
         "gust_injector": dict(common),
         "physics": dict(common, **run_inputs, strokes=n_strokes, samples_per_stroke=int(samples_per_stroke),
-                        command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(),
+                        command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(nodes),
                         start_timeout_s=float(start_timeout_s)),
     }
     for node, extra in (node_params or {}).items():
@@ -239,14 +252,52 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                 f"(--domain-id {domain_id} for tools that talk to it)")
     report["domain_id"] = int(domain_id)
     try:
+        if on_stroke is not None:
+            user_poll = on_poll
+
+            def on_poll(launch, procs, elapsed, _progress=_BagProgress(bag_path, period_s, n_strokes, on_stroke)):
+                _progress()
+                if user_poll is not None:
+                    user_poll(launch, procs, elapsed)
         return _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s,
-                    env, domain_id, namespace, node_env, on_poll, keep_going, say, summarize, t_launch)
+                    env, domain_id, namespace, node_env, on_poll, keep_going, say, summarize, t_launch, nodes)
     finally:
         lock.release()
 
 
+class _BagProgress:
+    """Strokes done, read from the recorder's ``metadata.yaml`` (rewritten as it records; its ``duration`` is the
+    sim time recorded) at most every half second; calls ``on_stroke(done, total, sim_s)`` when it moved."""
+
+    def __init__(self, bag_path: Path, period_s: float, total: int, on_stroke):
+        import re
+
+        self.path, self.T, self.total, self.cb = Path(bag_path) / "metadata.yaml", float(period_s), int(total), on_stroke
+        self.re = re.compile(rb"duration:\s*\n\s*nanoseconds:\s*(\d+)")
+        self.next = 0.0
+        self.done = -1
+
+    def __call__(self) -> None:
+        now = time.monotonic()
+        if now < self.next:
+            return
+        self.next = now + 0.5
+        try:
+            with open(self.path, "rb") as f:
+                m = self.re.search(f.read(400))
+        except OSError:
+            return
+        if m is None:
+            return
+        sim_s = int(m.group(1)) * 1e-9
+        done = min(self.total, int(sim_s / self.T + 1e-6))
+        if done != self.done:
+            self.done = done
+            self.cb(done, self.total, sim_s)
+
+
 def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeout_s, period_s, env, domain_id,
-         namespace, node_env, on_poll, keep_going, say, summarize, t_launch) -> SimResult:
+         namespace, node_env, on_poll, keep_going, say, summarize, t_launch, nodes=NODES) -> SimResult:
     """The run of :func:`run_simulation` on its domain: start the processes, watch them, close, summarise."""
     from flap_ros.ros.launcher import Launcher, NodeSpec
 
@@ -255,7 +306,7 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
     reason = ""
     with Launcher(logs, env=env, domain_id=domain_id) as launch:
         procs = {}
-        for name in NODES:
+        for name in nodes:
             procs[name] = launch.start(NodeSpec(name, namespace=namespace, params=params[name],
                                                 env=dict((node_env or {}).get(name, {}))))
         phys = procs["physics"]
