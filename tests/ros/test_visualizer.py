@@ -97,8 +97,6 @@ def test_markers_are_state_samples_in_world_in_order(flight):
         assert len({_ns(m.header.stamp) for m in a.markers}) == 1
 
 
-@pytest.mark.xfail(reason="open: on a busy machine a run's bag sometimes lacks marker arrays (and the recorder "
-                          "other topics' samples); docs/visualization.md, 'Open'", strict=False)
 def test_every_state_sample_is_drawn_once(flight):
     stamps = [_ns(a.markers[0].header.stamp) for a in flight["/flap/markers"]]
     assert sorted(stamps) == sorted(_by_stamp(flight["/flap/state"]))
