@@ -258,7 +258,7 @@ class PhysicsNode(Node):
                   timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
                   wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),
                   wall_publish_s=repr(self.wall_publish), published=json.dumps(self.out.published()))
-        wait_all_acked(self.out.reliable() + [self.diag.pub])
+        wait_all_acked(self.out.reliable() + [self.diag.pub], timeout_s=12.0)   # covers a resend at the next heartbeat
         return self.exit_code
 
 

@@ -6,9 +6,10 @@ Raw subscriptions (no deserialisation, :class:`flap_ros.ros.raw_recorder.RawTopi
 a crash-safe :class:`flap_ros.ros.bag_writer.BagWriter` (small chunks flushed as it goes,
 ``metadata.yaml`` rewritten while recording: a SIGKILL loses at most the last unflushed chunk). The
 bag closes on SIGINT/SIGTERM, or by itself once the physics' ``run`` diagnostic said the scenario finished or
-stopped (``stop_on_finish``) and then no message came for ``finish_grace_s`` (wall time; at most
-``finish_max_s`` after the diagnostic): what was still queued (the visualizer's markers, drawn a stroke late, a
-backlog on a busy machine) is recorded, not cut. On exit one JSON line goes to
+stopped (``stop_on_finish``), it has received every message that diagnostic says the physics published (a
+sample lost in transport is resent at the writer's next heartbeat, seconds later), and then no message came for
+``finish_grace_s`` (wall time; at most ``finish_max_s`` after the diagnostic): what was still queued (the
+visualizer's markers, drawn a stroke late, a backlog on a busy machine) is recorded, not cut. On exit one JSON line goes to
 stdout: ``{"bag": ..., "messages": {topic: count}, "wall_s": ...}``.
 
 The bag's ``custom_data`` carries ``flap_ros.scenario``, ``flap_ros.seed``, ``flap_ros.stroke_period_s``
@@ -90,6 +91,7 @@ class RecorderNode(Node):
         self.t0 = time.monotonic()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = None
+        self._expected: dict = {}
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
 
     @staticmethod
@@ -106,6 +108,10 @@ class RecorderNode(Node):
                 published = next((kv.value for kv in st.values if kv.key == "published"), None)
                 if published:
                     self.writer.custom_data["flap_ros.published_counts"] = published
+                    try:
+                        self._expected = {str(k): int(v) for k, v in json.loads(published).items()}
+                    except (TypeError, ValueError):
+                        self._expected = {}
                 if not self.stop_on_finish:
                     return
                 self.get_logger().info(f"physics: {st.message}; closing the bag after {self.grace_s:g} s without "
@@ -122,7 +128,10 @@ class RecorderNode(Node):
         n = sum(self.rec.received.values())
         if n != self._count:
             self._count, self._t_quiet = n, now
-        if now - self._t_quiet >= self.grace_s or now - self._t_finish >= self.max_s:
+        # everything the physics says it published must be in (a sample lost in transport comes back only with
+        # the writer's next heartbeat, seconds later), then a quiet ``finish_grace_s`` for the other topics
+        behind = [t for t, k in self._expected.items() if self.rec.received.get(t, 0) < k]
+        if (not behind and now - self._t_quiet >= self.grace_s) or now - self._t_finish >= self.max_s:
             self.finished = True
             self._timer.cancel()
 
