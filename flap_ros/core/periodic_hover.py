@@ -100,6 +100,37 @@ def _reading(x: np.ndarray, q0: np.ndarray, delay_s: float) -> SensorReading:
 
 
 _CACHE: dict = {}
+_CACHE_SIZE = 64
+
+
+def _canonical(obj):
+    """A picklable value-only copy of ``obj`` (dataclasses, mappings incl. mapping proxies, arrays, sequences)."""
+    import dataclasses as dc
+    from collections.abc import Mapping
+
+    if dc.is_dataclass(obj) and not isinstance(obj, type):
+        return (type(obj).__qualname__,) + tuple((f.name, _canonical(getattr(obj, f.name))) for f in dc.fields(obj))
+    if isinstance(obj, Mapping):
+        return tuple(sorted((str(k), _canonical(v)) for k, v in obj.items()))
+    if isinstance(obj, np.ndarray):
+        return (obj.shape, str(obj.dtype), obj.tobytes())
+    if isinstance(obj, (list, tuple)):
+        return tuple(_canonical(v) for v in obj)
+    if obj is None or isinstance(obj, (bool, int, float, str, bytes)):
+        return obj
+    return repr(obj)
+
+
+def _cache_key(*inputs) -> str | None:
+    """A key of the solve's inputs by value (the insect and gains are unhashable dataclasses holding arrays and
+    mapping proxies): the SHA-256 of their canonical pickle; None when that fails (no cache)."""
+    import hashlib
+    import pickle
+
+    try:
+        return hashlib.sha256(pickle.dumps(_canonical(inputs), protocol=4)).hexdigest()
+    except Exception:  # noqa: BLE001 - anything that does not reduce to values is simply not cached
+        return None
 
 
 def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool = True, tol: float = 1e-13,
@@ -129,11 +160,9 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     if not enabled:
         raise ValueError("an uncontrolled insect has no periodic hover (nothing holds its position and attitude): "
                          "start it at rest")
-    try:
-        key = (insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations), float(step))
-        hit = _CACHE.get(key)
-    except TypeError:                  # unhashable parameters: no cache
-        key, hit = None, None
+    key = _cache_key(insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations),
+                     float(step))
+    hit = _CACHE.get(key) if key is not None else None
     if hit is not None:
         return hit
     params = params_from_insect(insect)
@@ -194,5 +223,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     _, x, u = one_stroke(z)
     out = PeriodicHover(x0=x, command=u, reference_p_W_m=p0, reference_q_WB=q0, residual=res, iterations=it)
     if key is not None:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
         _CACHE[key] = out
     return out

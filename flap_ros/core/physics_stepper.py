@@ -381,7 +381,7 @@ class PhysicsStepper:
         T_all = np.empty(S + 1)
         X_all = np.empty((S + 1, self.x.size))
         tau = np.empty((S + 1, 6))
-        aero = np.empty((S + 1, 18))     # total, left wing, right wing (wing_wrenches_B)
+        aero = np.empty((S + 1, 18))     # total (6), then each wing's force and moment in its own frame (2 x 3, 2 x 3)
         p_aero = np.empty((S + 1, 2))
         p_act = np.empty((S + 1, 2))
         x = self.x.copy()
@@ -437,7 +437,9 @@ class PhysicsStepper:
         X_all[sl] = tr.x[:m]
         tau[sl] = tr.tau[:m]
         aero[sl, :6] = tr.aero_wrench_B[:m]
-        aero[sl, 6:] = wing_wrenches_B(morph, tr.x[:m], tr.F_aero_W[:m], tr.M_aero_W[:m]).reshape(m, 12)
+        # each wing's load in its own frame; turned into body-frame wrenches for the kept samples only (_result)
+        aero[sl, 6:12] = tr.F_aero_W[:m].reshape(m, 6)
+        aero[sl, 12:18] = tr.M_aero_W[:m].reshape(m, 6)
         p_aero[sl] = tr.power["aero"][:m]
         p_act[sl] = tr.power["actuator"][:m]
 
@@ -467,7 +469,9 @@ class PhysicsStepper:
         out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
         col = lambda k, width: np.array([r[k] for r in out], float).reshape(-1, width)     # noqa: E731
         aero_all = col(3, 18)
-        return StrokeResult(n, col(0, 1)[:, 0], col(1, X_all.shape[1]), col(2, 6), aero_all[:, :6],
+        x_rows = col(1, X_all.shape[1])
+        wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
+                               aero_all[:, 12:18].reshape(-1, 2, 3))
+        return StrokeResult(n, col(0, 1)[:, 0], x_rows, col(2, 6), aero_all[:, :6],
                             pa if pa is not None else np.full(2, np.nan),
-                            pp if pp is not None else float("nan"), u.copy(), applied, [], [],
-                            aero_all[:, 6:].reshape(-1, 2, 6))
+                            pp if pp is not None else float("nan"), u.copy(), applied, [], [], wing)
