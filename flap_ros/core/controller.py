@@ -452,6 +452,19 @@ class ControllerOutput(NamedTuple):
 _NO_SAT = Saturation(False, False, False, False)
 
 
+def begin_update(ctrl, reading, stroke):
+    """The start of every controller law's per-stroke update: ``stroke`` must increase (ValueError on a second
+    update in the same stroke; it becomes ``ctrl.last_stroke``), and a reading without the vision channel holds
+    the last command (returns ``ctrl._hold(...)``'s output; None when the update goes on)."""
+    if stroke is not None:
+        if ctrl.last_stroke is not None and not stroke > ctrl.last_stroke:
+            raise ValueError(f"controller updated twice for stroke {stroke} (last {ctrl.last_stroke})")
+        ctrl.last_stroke = int(stroke)
+    if reading.p_WB_W_m is None or reading.v_WB_W_m_s is None:
+        return ctrl._hold("the reading has no position/velocity (vision channel)", stroke)
+    return None
+
+
 class HierarchicalPD:
     """The controller of section 5.3 (or 5.2), SI in and out (module docstring).
 
@@ -572,12 +585,9 @@ class HierarchicalPD:
         ValueError
             If ``stroke`` does not increase (a second update in the same stroke).
         """
-        if stroke is not None:
-            if self.last_stroke is not None and not stroke > self.last_stroke:
-                raise ValueError(f"controller updated twice for stroke {stroke} (last {self.last_stroke})")
-            self.last_stroke = int(stroke)
-        if reading.p_WB_W_m is None or reading.v_WB_W_m_s is None:
-            return self._hold("the reading has no position/velocity (vision channel)", stroke)
+        held = begin_update(self, reading, stroke)
+        if held is not None:
+            return held
         vals = [np.asarray(v, float) for v in (reading.attitude_B_rad, reading.w_WB_B_rad_s,
                                                  reading.p_WB_W_m, reading.v_WB_W_m_s)]
         if not all(np.all(np.isfinite(v)) for v in vals) or not math.isfinite(reading.heading_W_rad):

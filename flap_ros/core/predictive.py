@@ -68,7 +68,7 @@ import numpy as np
 
 from flap_ros.core.commands import N_COMMAND, apply_limits
 from flap_ros.core.config import ConfigError, field_spec, from_mapping
-from flap_ros.core.controller import ControllerLimits, ControllerOutput, NondimUnits, _NO_SAT
+from flap_ros.core.controller import ControllerLimits, ControllerOutput, NondimUnits, _NO_SAT, begin_update
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
 __all__ = ["N_STATE_REDUCED", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
@@ -376,12 +376,9 @@ class PredictiveController:
         """Command for the next stroke from a sensor reading (once per stroke); the contract of
         :meth:`flap_ros.core.controller.HierarchicalPD.update` (``error``: the predicted position and
         attitude deviation (6,), ``error_rate``: the predicted velocity and rate deviation (6,))."""
-        if stroke is not None:
-            if self.last_stroke is not None and not stroke > self.last_stroke:
-                raise ValueError(f"controller updated twice for stroke {stroke} (last {self.last_stroke})")
-            self.last_stroke = int(stroke)
-        if reading.p_WB_W_m is None or reading.v_WB_W_m_s is None:
-            return self._hold("the reading has no position/velocity (vision channel)", stroke)
+        held = begin_update(self, reading, stroke)
+        if held is not None:
+            return held
         vals = [np.asarray(v, float) for v in (reading.q_WB, reading.w_WB_B_rad_s, reading.p_WB_W_m,
                                                  reading.v_WB_W_m_s)]
         if not all(np.all(np.isfinite(v)) for v in vals):

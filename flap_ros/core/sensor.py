@@ -95,7 +95,7 @@ from flap_ros.core import durations
 from flap_ros.core.config import field_spec, load_config
 
 __all__ = [
-    "SensorConfig", "SensorReading", "DelayLine", "HaltereSensor", "load_sensor_config",
+    "SensorConfig", "SensorReading", "DelayLine", "HaltereSensor", "load_sensor_config", "checked_sensor_inputs",
     "quat_mul", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL", "JUMP_S", "ATTITUDE_INTEGRATIONS",
 ]
 
@@ -401,6 +401,20 @@ class SensorReading(NamedTuple):
     position_delay_s: float
 
 
+def checked_sensor_inputs(config: "SensorConfig", period_s, seed, q_WB0=None):
+    """The constructor inputs of a haltere sensor (this module's and the compiled one), checked:
+    ``(config, period_s, seed, q_WB0)`` with the initial attitude normalised; ValueError naming the input."""
+    if not (isinstance(period_s, (int, float)) and math.isfinite(period_s) and period_s > 0):
+        raise ValueError(f"period_s must be a finite number > 0, got {period_s!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    config.validate()
+    q0 = np.array([1.0, 0.0, 0.0, 0.0]) if q_WB0 is None else np.array(q_WB0, float).reshape(-1)
+    if q0.shape != (4,) or not np.all(np.isfinite(q0)) or not abs(np.linalg.norm(q0) - 1.0) < 1e-6:
+        raise ValueError(f"q_WB0 must be a finite unit quaternion (w, x, y, z), got {q0.tolist()}")
+    return config, float(period_s), int(seed), q0 / np.linalg.norm(q0)
+
+
 class HaltereSensor:
     """Delayed, noisy body-rate sensor with integrated attitude and delayed vision (module docstring).
 
@@ -422,18 +436,7 @@ class HaltereSensor:
     """
 
     def __init__(self, config: SensorConfig, period_s: float, seed: int = 0, q_WB0=None):
-        if not (isinstance(period_s, (int, float)) and math.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"period_s must be a finite number > 0, got {period_s!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-        config.validate()
-        self.config = config
-        self.period_s = float(period_s)
-        self.seed = int(seed)
-        q0 = np.array([1.0, 0.0, 0.0, 0.0]) if q_WB0 is None else np.array(q_WB0, float).reshape(-1)
-        if q0.shape != (4,) or not np.all(np.isfinite(q0)) or not abs(np.linalg.norm(q0) - 1.0) < 1e-6:
-            raise ValueError(f"q_WB0 must be a finite unit quaternion (w, x, y, z), got {q0.tolist()}")
-        self.q_WB0 = q0 / np.linalg.norm(q0)
+        self.config, self.period_s, self.seed, self.q_WB0 = checked_sensor_inputs(config, period_s, seed, q_WB0)
         snap = SNAP_RTOL * self.period_s
         self.rate_delay_s = config.rate_delay(self.period_s)
         self.position_delay_s = config.position_delay(self.period_s)

@@ -28,7 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
-from flap_ros.core.sensor import ATTITUDE_INTEGRATIONS, JUMP_S, SNAP_RTOL, SensorConfig, SensorReading
+from flap_ros.core.sensor import (ATTITUDE_INTEGRATIONS, JUMP_S, SNAP_RTOL, SensorConfig, SensorReading,
+                                  checked_sensor_inputs)
 
 __all__ = ["FastHaltereSensor", "OUT_LAYOUT", "N_OUT", "warm_up"]
 
@@ -275,18 +276,7 @@ class FastHaltereSensor:
     """
 
     def __init__(self, config: SensorConfig, period_s: float, seed: int = 0, q_WB0=None):
-        if not (isinstance(period_s, (int, float)) and math.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"period_s must be a finite number > 0, got {period_s!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-        config.validate()
-        self.config = config
-        self.period_s = float(period_s)
-        self.seed = int(seed)
-        q0 = np.array([1.0, 0.0, 0.0, 0.0]) if q_WB0 is None else np.array(q_WB0, float).reshape(-1)
-        if q0.shape != (4,) or not np.all(np.isfinite(q0)) or not abs(np.linalg.norm(q0) - 1.0) < 1e-6:
-            raise ValueError(f"q_WB0 must be a finite unit quaternion (w, x, y, z), got {q0.tolist()}")
-        self.q_WB0 = q0 / np.linalg.norm(q0)
+        self.config, self.period_s, self.seed, self.q_WB0 = checked_sensor_inputs(config, period_s, seed, q_WB0)
         self.snap_s = SNAP_RTOL * self.period_s
         self.rate_delay_s = config.rate_delay(self.period_s)
         self.position_delay_s = config.position_delay(self.period_s)
