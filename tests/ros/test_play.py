@@ -186,7 +186,9 @@ def test_play_loops_a_cut_bag_on_one_topic_until_sigint(flight, tmp_path):
         sub = launch.start(NodeSpec(command=[sys.executable, "-c", SUBSCRIBER, json.dumps(spec), "45"],
                                     use_sim_time=None, label="subscriber"))
         sub.wait_for_output("READY", timeout_s=30)
-        player = _player(launch, cut, "--topics", "/flap/state", "/not/in/bag", "--loop", "--rate", "4",
+        # real time (the recovered prefix is 0.1 s of flight): at 4x, 5700 messages a second, the subscriber lost a
+        # run of about 24 messages at a loop boundary now and then (in CI and on a loaded machine)
+        player = _player(launch, cut, "--topics", "/flap/state", "/not/in/bag", "--loop", "--rate", "1",
                          "--wait-for-subscribers", "30")
         res = _result(sub)
         player.send_signal(signal.SIGINT)
