@@ -11,10 +11,9 @@ with a logged reason and a ``perturbation`` diagnostic otherwise). The core is
 :class:`flap_ros.core.perturbation_player.PerturbationPlayer`.
 
 Every request the injector receives gets a verdict on ``flap/diagnostics`` (``perturbation``: accepted, or
-rejected with the reason), each carrying the running totals ``requests``, ``accepted``, ``rejected`` and
-``dropped``. Its subscriptions keep the last :data:`BURST_DEPTH` requests (a burst waits in the reader instead
-of overwriting itself); a request the middleware still lost (beyond that, or a sender's own keep-last queue
-overrun) is reported by the DDS message-lost event as a ``perturbation`` warning with the count dropped.
+rejected with the reason), each carrying the running totals ``requests``, ``accepted`` and ``rejected``. Its subscriptions keep the last :data:`BURST_DEPTH` requests, so a burst waits in
+the reader instead of overwriting itself. (A DDS message-lost event handler, to count requests lost beyond that,
+was tried: with it the EventsExecutor now and then did not deliver a request the reader had acknowledged.)
 
 Parameters
 ----------
@@ -38,11 +37,10 @@ from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES  # noqa: E402
 from flap_ros.core.lockstep import ns_to_s, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, reliable  # noqa: E402
-from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 
 
 #: the injector's queue of injected requests: a burst this long waits in its reader (beyond it, the oldest are
-#: dropped and counted by the message-lost event)
+#: overwritten by the middleware)
 BURST_DEPTH = 10000
 
 
@@ -75,12 +73,11 @@ class GustInjectorNode(Node):
         self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"])
         self.diag = Diagnostics(self, "gust_injector")
         self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"])
-        self.totals = {"requests": 0, "accepted": 0, "rejected": 0, "dropped": 0}
+        self.totals = {"requests": 0, "accepted": 0, "rejected": 0}
         for key, cls, cb in (("inject_velocity_kick", TwistStamped, self.on_inject_kick),
                              ("inject_wind", Vector3Stamped, self.on_inject_wind),
                              ("inject_wrench", WrenchStamped, self.on_inject_wrench)):
-            self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH),
-                                     event_callbacks=SubscriptionEventCallbacks(message_lost=self._lost(key)))
+            self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH))
 
     # ------------------------------------------------------------------ the timeline
     def on_clock(self, msg: Clock) -> None:
@@ -99,15 +96,6 @@ class GustInjectorNode(Node):
         self.pub_horizon.publish(cv.clock_msg(h))
 
     # ------------------------------------------------------------------ injected requests
-    def _lost(self, key: str):
-        def on_lost(status) -> None:
-            n = int(status.total_count_change)
-            self.totals["dropped"] += n
-            now = self.player.horizon_ns
-            self.diag(now, "perturbation", "warn", f"dropped {n} request(s) on {TOPICS[key]} before they reached "
-                      f"the injector (the middleware lost them)", topic=TOPICS[key], dropped=n, **self._counts())
-        return on_lost
-
     def _counts(self) -> dict:
         return {f"{k}_total" if k != "requests" else k: v for k, v in self.totals.items()}
 

@@ -217,7 +217,9 @@ class PhysicsNode(Node):
                 self.exit_code = EXIT_FAILED
                 break
             t_w = time.monotonic()
-            deadline = t_w + self.timeout_s
+            # the first command may wait for kernels the other nodes compile or load on first use (a fresh
+            # install): up to the start timeout, then the lockstep timeout per stroke
+            deadline = t_w + (max(self.timeout_s, self.start_timeout_s) if n == 0 else self.timeout_s)
             while not self.gate.ready(n):
                 rem = deadline - time.monotonic()
                 if rem <= 0:

@@ -139,9 +139,8 @@ def test_every_injection_of_a_burst_gets_a_verdict(tmp_path):
         verdicts = [d for d in br.diagnostics(bag, "/flap/diagnostics")
                     if d["name"] == "flap_ros/gust_injector/perturbation"]
     assert requests == 2002
-    dropped = sum(int(d["values"].get("dropped", 0)) for d in verdicts if "dropped" in d["values"])
-    judged = [d for d in verdicts if "requests" in d["values"] and "dropped" not in d["values"]]
-    assert len(judged) + dropped == 2002, (len(judged), dropped)
+    judged = [d for d in verdicts if "requests" in d["values"]]
+    assert len(judged) == 2002, len(judged)
     last = judged[-1]["values"]
     assert int(last["requests"]) == len(judged)
     assert int(last["accepted_total"]) + int(last["rejected_total"]) == int(last["requests"])
