@@ -15,7 +15,7 @@ A topic the bag does not have at all (a bag of an older flap_ros, or of another 
 ``N`` and ``S`` come from the physics' ``run`` diagnostics (``started``: ``samples_per_stroke``; the final one:
 ``strokes`` and, since the recorder counts, ``published``, the physics' own count of every message it sent).
 The recorder writes its received counts into the bag's ``custom_data`` (``flap_ros.received_counts``) with the
-publishers' (``flap_ros.published_counts``). :func:`recording_check` compares the three and names every gap
+publishers' (``flap_ros.published_counts``: the physics' and, when a visualizer ran, its count of ``/flap/markers``). :func:`recording_check` compares the three and names every gap
 with its topic and stroke range. ``/clock`` is best effort with depth 1: its gaps are expected and not reported
 (``msg_docs/clock.md``).
 
@@ -32,7 +32,7 @@ import numpy as np
 from flap_ros.bags import reader as br
 from flap_ros.core.topics import TOPICS as CONTRACT, absolute
 
-__all__ = ["recording_check", "describe_gaps", "stroke_ranges", "GRID_TOPICS", "PHYSICS_TOPICS"]
+__all__ = ["recording_check", "describe_gaps", "stroke_ranges", "GRID_TOPICS", "PHYSICS_TOPICS", "VIEW_TOPICS"]
 
 #: contract topic -> its grid: ``samples`` (t = 0 + S per stroke), ``strokes`` (n T, n < N), ``boundaries`` (n T, n <= N)
 GRID_TOPICS = {"state": "samples", "wing_joints": "samples", "aero_wrench": "samples", "aero_wrench_left": "samples",
@@ -43,6 +43,10 @@ GRID_TOPICS = {"state": "samples", "wing_joints": "samples", "aero_wrench": "sam
 #: the topics the physics counts (its final ``run`` diagnostic, value ``published``)
 PHYSICS_TOPICS = ("state", "wing_joints", "aero_wrench", "aero_wrench_left", "aero_wrench_right", "stroke_power", "applied_velocity_kick", "applied_wind",
                   "applied_wrench")
+
+
+#: the topics the visualizer counts (its final ``run`` diagnostic, written by the recorder with the physics' counts)
+VIEW_TOPICS = ("markers",)
 
 
 def stroke_ranges(strokes) -> list[list[int]]:
@@ -146,7 +150,7 @@ def recording_check(bag: br.Bag, period_s: float | None, topics: Mapping[str, st
     out: dict[str, Any] = {"strokes": n_strokes, "samples_per_stroke": samples, "topics": {}, "gaps": [],
                            "notes": notes}
     checked = 0
-    for key in list(GRID_TOPICS) + [k for k in PHYSICS_TOPICS if k not in GRID_TOPICS]:
+    for key in list(GRID_TOPICS) + [k for k in PHYSICS_TOPICS + VIEW_TOPICS if k not in GRID_TOPICS]:
         name = tp[key]
         if name not in bag.topics and name not in published:
             continue          # not recorded at all (a bag of an older flap_ros or another tool): analyze names it

@@ -11,9 +11,11 @@ with a logged reason and a ``perturbation`` diagnostic otherwise). The core is
 :class:`flap_ros.core.perturbation_player.PerturbationPlayer`.
 
 Every request the injector receives gets a verdict on ``flap/diagnostics`` (``perturbation``: accepted, or
-rejected with the reason), each carrying the running totals ``requests``, ``accepted`` and ``rejected``. Its subscriptions keep the last :data:`BURST_DEPTH` requests, so a burst waits in
-the reader instead of overwriting itself. (A DDS message-lost event handler, to count requests lost beyond that,
-was tried: with it the EventsExecutor now and then did not deliver a request the reader had acknowledged.)
+rejected with the reason), each carrying the running totals ``requests``, ``accepted`` and ``rejected``. Its
+subscriptions keep the last :data:`BURST_DEPTH` requests, so a burst waits in the reader instead of overwriting
+itself. It spins a single-threaded executor, not the EventsExecutor the other nodes use: its traffic is one
+``/clock`` tick a stroke and the requests, and with the EventsExecutor a request the reader had acknowledged was
+now and then never delivered to its callback (no verdict; with a DDS message-lost event handler more often).
 
 Parameters
 ----------
@@ -131,7 +133,7 @@ class GustInjectorNode(Node):
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run flap_ros gust_injector``."""
-    return run_node("gust_injector", GustInjectorNode, args)
+    return run_node("gust_injector", GustInjectorNode, args, executor="single")
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -8,13 +8,16 @@ a crash-safe :class:`flap_ros.ros.bag_writer.BagWriter` (small chunks flushed as
 bag closes on SIGINT/SIGTERM, or by itself once the physics' ``run`` diagnostic said the scenario finished or
 stopped (``stop_on_finish``), it has received every message that diagnostic says the physics published (a
 sample lost in transport is resent at the writer's next heartbeat, seconds later), and then no message came for
-``finish_grace_s`` (wall time; at most ``finish_max_s`` after the diagnostic): what was still queued (the
-visualizer's markers, drawn a stroke late, a backlog on a busy machine) is recorded, not cut. On exit one JSON line goes to
+``finish_grace_s`` (wall time; at most ``finish_max_s`` after the diagnostic): what was still queued (a backlog on
+a busy machine) is recorded, not cut. When a visualizer publishes markers, the recorder also waits for its own
+final ``run`` diagnostic and the markers it counts there (drawn a stroke late, the last ones come after the
+physics' end). On exit one JSON line goes to
 stdout: ``{"bag": ..., "messages": {topic: count}, "wall_s": ...}``.
 
 The bag's ``custom_data`` carries ``flap_ros.scenario``, ``flap_ros.seed``, ``flap_ros.stroke_period_s``
 (read by :mod:`flap_ros.bags.metrics`), and at the close ``flap_ros.received_counts`` (JSON ``{topic: messages
-received}``) and ``flap_ros.published_counts`` (the physics' own counts, from its final ``run`` diagnostic), which
+received}``) and ``flap_ros.published_counts`` (the physics' own counts, from its final ``run`` diagnostic, and
+the visualizer's), which
 :mod:`flap_ros.bags.completeness` checks against the bag and the stroke grid.
 
 Nothing is dropped on the recorder's side: its subscriptions to the reliable topics are keep-all (a recorder
@@ -92,6 +95,9 @@ class RecorderNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = None
         self._expected: dict = {}
+        self._physics_counts: dict = {}
+        self._view_counts: dict | None = None
+        self._await_view = False
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
 
     @staticmethod
@@ -100,18 +106,32 @@ class RecorderNode(Node):
             time.sleep(delay_s)
         return on_message
 
+    @staticmethod
+    def _counts(st) -> dict:
+        published = next((kv.value for kv in st.values if kv.key == "published"), None)
+        try:
+            return {str(k): int(v) for k, v in json.loads(published).items()} if published else {}
+        except (TypeError, ValueError, AttributeError):
+            return {}
+
+    def _set_expected(self) -> None:
+        self._expected = {**(self._view_counts or {}), **self._physics_counts}
+        if self._expected:
+            self.writer.custom_data["flap_ros.published_counts"] = json.dumps(self._expected)
+
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.endswith("/visualizer/run") and self._view_counts is None:
+                self._view_counts = self._counts(st)
+                self._set_expected()
         if self._timer is not None:
             return
         for st in msg.status:
             if st.name.endswith("/physics/run") and st.message != "started":
-                published = next((kv.value for kv in st.values if kv.key == "published"), None)
-                if published:
-                    self.writer.custom_data["flap_ros.published_counts"] = published
-                    try:
-                        self._expected = {str(k): int(v) for k, v in json.loads(published).items()}
-                    except (TypeError, ValueError):
-                        self._expected = {}
+                self._physics_counts = self._counts(st)
+                self._set_expected()
+                # a visualizer on the graph sends its own final count: wait for it too
+                self._await_view = self.count_publishers(self.resolve_topic_name(TOPICS["markers"])) > 0
                 if not self.stop_on_finish:
                     return
                 self.get_logger().info(f"physics: {st.message}; closing the bag after {self.grace_s:g} s without "
@@ -131,6 +151,8 @@ class RecorderNode(Node):
         # everything the physics says it published must be in (a sample lost in transport comes back only with
         # the writer's next heartbeat, seconds later), then a quiet ``finish_grace_s`` for the other topics
         behind = [t for t, k in self._expected.items() if self.rec.received.get(t, 0) < k]
+        if self._await_view and self._view_counts is None:
+            behind.append("the visualizer's final count")
         if (not behind and now - self._t_quiet >= self.grace_s) or now - self._t_finish >= self.max_s:
             self.finished = True
             self._timer.cancel()

@@ -10,7 +10,10 @@ late so that the stroke's applied perturbations are in, the geometry) is
 :class:`flap_ros.core.bee_view.SceneFeed`; :class:`flap_ros.ros.markers.MarkerEncoder` writes the arrays as CDR
 bytes (no message objects: about 0.1 ms per array instead of 8). Not part of the lockstep: the
 physics never waits for it. At the physics' ``run`` diagnostic (finished or stopped) it draws what it holds, and
-from then on each sample as soon as it is complete.
+from then on each sample as soon as it is complete. Once it has received every state, joints and force sample that
+diagnostic says the physics published (or ``finish_wait_s`` after it), it draws the rest and says so in its own
+``run`` diagnostic (``finished``), whose ``published`` value is ``{markers topic: arrays published}``: the recorder
+waits for that count before it closes the bag, so the last stroke's markers are not cut off.
 
 Parameters
 ----------
@@ -20,29 +23,33 @@ trail_length : int (100)             CoM trail: the position at the end of each 
 publish_every : int (1)              draw every n-th state sample
 kick_display_s : float (-1 = one stroke)  how long a kick's arrow shows
 wing_stations : int (12)             spanwise strips of the drawn planform
-nice : int (10)                      raise the process' niceness by this much (0: leave it): the markers come a
+finish_wait_s : float (10.0)         after the physics' final diagnostic, the longest wait (wall) for its samples
+nice : int (0)                       raise the process' niceness by this much (0: leave it): the markers come a
                                      stroke late anyway, so under CPU contention the lockstep processes go first
 """
 from __future__ import annotations
 
+import json
 import sys
+import time
 
 from flap_ros.ros.node_common import run_node
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.markers import MarkerEncoder  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics  # noqa: E402
 
 #: the node's parameters and their defaults (module docstring)
 PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 100, "publish_every": 1, "kick_display_s": -1.0,
-              "wing_stations": 12, "nice": 0}
+              "wing_stations": 12, "finish_wait_s": 10.0, "nice": 0}
 
 
 class VisualizerNode(Node):
@@ -71,6 +78,14 @@ class VisualizerNode(Node):
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
         self.drawn = 0
         self.finishing = False
+        self.announced = False
+        self.diag = Diagnostics(self, "visualizer")
+        self.inputs = {k: self.resolve_topic_name(TOPICS[k]) for k in ("state", "wing_joints", "aero_wrench")}
+        self.received = {k: 0 for k in self.inputs}
+        self.expected: dict[str, int] = {}
+        self.finish_wait_s = float(g("finish_wait_s"))
+        self._t_finish = 0.0
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.enc = None          # MarkerEncoder, made at the first scene (its layout)
         nice = int(g("nice"))
         if nice:                 # not in the lockstep: under CPU contention the loop goes first
@@ -87,20 +102,44 @@ class VisualizerNode(Node):
 
     def on_state(self, data: bytes) -> None:
         t_ns, p, q, _v, _w = cv.state_from_cdr(data)
+        self.received["state"] += 1
         self._publish(self.feed.on_state(t_ns, p, q))
-        if self.finishing:
-            self._publish(self.feed.drain())
+        self._after_input()
 
     def on_joints(self, msg: JointState) -> None:
+        self.received["wing_joints"] += 1
         self._publish(self.feed.on_joints(cv.stamp_ns(msg), msg.position[:6]))
-        if self.finishing:             # samples still queued when the run ended: drawn as they complete
-            self._publish(self.feed.drain())
+        self._after_input()
 
     def on_aero(self, msg: WrenchStamped) -> None:
         t_ns, _frame, f, _m = cv.wrench_from_msg(msg)
+        self.received["aero_wrench"] += 1
         self._publish(self.feed.on_aero(t_ns, f))
-        if self.finishing:
-            self._publish(self.feed.drain())
+        self._after_input()
+
+    def _after_input(self) -> None:
+        if not self.finishing:
+            return
+        self._publish(self.feed.drain())   # samples still queued when the run ended: drawn as they complete
+        if not self.announced and all(self.received[k] >= n for k, n in self.expected.items()):
+            self._announce()
+
+    def _announce(self) -> None:
+        """Draw what is left and publish the final count (module docstring)."""
+        self._publish(self.feed.flush())
+        self.announced = True
+        short = {self.inputs[k]: f"{self.received[k]} of {n}" for k, n in self.expected.items() if self.received[k] < n}
+        self.diag(self.feed_stamp_ns, "run", "warn" if short else "ok",
+                  "finished" + (f", inputs missing after {self.finish_wait_s:g} s: "
+                                + ", ".join(f"{t} {c}" for t, c in short.items()) if short else ""),
+                  published=json.dumps({self.resolve_topic_name(TOPICS["markers"]): self.drawn}), drawn=self.drawn,
+                  received=json.dumps({self.inputs[k]: v for k, v in self.received.items()}))
+
+    def _check_wait(self) -> None:
+        if not self.announced and time.monotonic() - self._t_finish >= self.finish_wait_s:
+            self._announce()
+        if self.announced:
+            self._timer.cancel()
 
     def on_kick(self, msg: TwistStamped) -> None:
         t_ns, _frame, lin, ang = cv.twist_from_msg(msg)
@@ -115,9 +154,20 @@ class VisualizerNode(Node):
         self.feed.on_wrench(t_ns, list(f) + list(m))
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
-        if any(st.name.endswith("/physics/run") and st.message != "started" for st in msg.status):
+        for st in msg.status:
+            if not (st.name.endswith("/physics/run") and st.message != "started") or self.finishing:
+                continue
             self.finishing = True
-            self._publish(self.feed.drain())
+            self.feed_stamp_ns = cv.stamp_ns(msg)
+            values = {kv.key: kv.value for kv in st.values}
+            try:
+                published = {str(k): int(v) for k, v in json.loads(values.get("published", "{}")).items()}
+            except (TypeError, ValueError):
+                published = {}
+            self.expected = {k: published[t] for k, t in self.inputs.items() if t in published}
+            self._t_finish = time.monotonic()
+            self._timer = self.create_timer(0.1, self._check_wait, clock=self._wall)
+            self._after_input()
 
 
 def main(args=None) -> int:

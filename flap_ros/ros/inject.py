@@ -29,7 +29,7 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
 
     ``values``: ``velocity_W_m_s`` (wind), ``delta_v_m_s`` and ``delta_w_rad_s`` (kick), ``force_B_N`` and
     ``torque_B_N_m`` (wrench), each 3 numbers. Raises :class:`InjectError` when nobody subscribes to the
-    request topic or no verdict comes within ``timeout_s`` (wall seconds).
+    request topic within ``timeout_s`` (wall seconds), or no verdict within ``timeout_s`` of the publication.
     """
     from flap_ros.ros.dds_env import apply_dds_environment
 
@@ -77,7 +77,9 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
         pub.publish(msg)
         from rclpy.duration import Duration
 
-        if not pub.wait_for_all_acked(Duration(nanoseconds=int(max(0.1, end - time.monotonic()) * 1e9))):
+        # the verdict gets a timeout of its own, from the publication (finding the run may have used most of the first)
+        end = time.monotonic() + timeout_s
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9))):
             raise InjectError(f"published on {topic}, but the gust injector did not acknowledge it within "
                               f"{timeout_s:g} s")
         stamp = repr(ns_to_s(t_ns))
@@ -88,7 +90,11 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
                     return {"accepted": v["level"] == 0, "message": v["message"], "values": v["values"],
                             "topic": topic, "stamp_s": ns_to_s(t_ns)}
             rclpy.spin_once(node, timeout_sec=0.05)
-        raise InjectError(f"published on {topic}, but no verdict from the gust injector within {timeout_s:g} s")
+        seen = [v["values"] for v in verdicts if v["name"] == "flap_ros/gust_injector/perturbation"]
+        last = (f" (its last verdict: {seen[-1].get('requests')} requests in all, the latest stamped "
+                f"{seen[-1].get('stamp_s')} s)") if seen else " (no verdict from it at all)"
+        raise InjectError(f"published on {topic} and acknowledged, but no verdict from the gust injector within "
+                          f"{timeout_s:g} s{last}")
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

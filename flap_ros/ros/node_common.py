@@ -89,9 +89,10 @@ def _debug_signal() -> None:
         pass
 
 
-def make_executor():
-    """EventsExecutor (default) or SingleThreadedExecutor (``FLAP_ROS_EXECUTOR=single``)."""
-    if os.environ.get("FLAP_ROS_EXECUTOR", "events") == "single":
+def make_executor(kind: str | None = None):
+    """EventsExecutor (default) or SingleThreadedExecutor (``kind="single"``, or ``FLAP_ROS_EXECUTOR=single``
+    for every node)."""
+    if (kind or os.environ.get("FLAP_ROS_EXECUTOR", "events")) == "single":
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor()
@@ -145,7 +146,8 @@ def load_node_inputs(scenario: str, insect: str = "", seed: int = -1):
     return sc, ins
 
 
-def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, finish=None) -> int:
+def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, finish=None,
+             executor: str | None = None) -> int:
     """The ``main()`` of every flap_ros node: DDS set-up, ``rclpy.init``, spin, clean shutdown.
 
     Parameters
@@ -161,6 +163,9 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
         Exit code after Ctrl-C / external shutdown (default 0).
     finish : callable(node), optional
         Run before the node is destroyed (e.g. close a bag).
+    executor : str, optional
+        ``"single"``: this node spins a SingleThreadedExecutor whatever ``FLAP_ROS_EXECUTOR`` says
+        (:func:`make_executor`).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -171,7 +176,7 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
     code = 0
     try:
         node = make_node()
-        ex = make_executor()
+        ex = make_executor(executor)
         ex.add_node(node)
         code = body(node, ex) if body is not None else spin(ex)
     except (KeyboardInterrupt, ExternalShutdownException):

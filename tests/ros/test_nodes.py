@@ -391,8 +391,8 @@ def test_flap_ros_inject_reports_the_injectors_verdict(tmp_path):
         ok = subprocess.run(cli + ["inject", "wind", "-0.5", "0", "0", "--domain-id", str(DOMAIN), "--json",
                                    "--timeout", "150"],        # it waits for the run's clock (a first run compiles)
                             capture_output=True, text=True, timeout=200)
-        bad = subprocess.run(cli + ["inject", "wind", "50", "0", "0", "--domain-id", str(DOMAIN)],
-                             capture_output=True, text=True, timeout=60)
+        bad = subprocess.run(cli + ["inject", "wind", "50", "0", "0", "--domain-id", str(DOMAIN), "--timeout", "60"],
+                             capture_output=True, text=True, timeout=150)
         time.sleep(1.0)
         os.killpg(p.pid, signal.SIGINT)
         p.communicate(timeout=90)

@@ -102,6 +102,20 @@ def test_every_state_sample_is_drawn_once(flight):
     assert sorted(stamps) == sorted(_by_stamp(flight["/flap/state"]))
 
 
+def test_the_recorder_waits_for_the_visualizers_count(flight):
+    """The visualizer's final ``run`` diagnostic counts its arrays; the recorder writes that count with the physics'
+    into the bag and closes only once it holds them all: published == received == recorded for the markers."""
+    import json
+
+    meta = yaml.safe_load((flight["_bag"] / "metadata.yaml").read_text())
+    custom = meta["rosbag2_bagfile_information"]["custom_data"]
+    published = json.loads(custom["flap_ros.published_counts"])
+    received = json.loads(custom["flap_ros.received_counts"])
+    n = len(flight["/flap/markers"])
+    assert published["/flap/markers"] == received["/flap/markers"] == n
+    assert published["/flap/state"] == len(flight["/flap/state"])
+
+
 def test_wing_triangles_are_the_planform_at_the_recorded_angles(flight):
     from flap_ros.core.insect_model import wing_geometry
     from flap_ros.core.params import load_insect
