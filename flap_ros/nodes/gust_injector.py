@@ -13,7 +13,8 @@ with a logged reason and a ``perturbation`` diagnostic otherwise). The core is
 Every request the injector receives gets a verdict on ``flap/diagnostics`` (``perturbation``: accepted, or
 rejected with the reason), each carrying the running totals ``requests``, ``accepted`` and ``rejected``. Its
 subscriptions keep the last :data:`BURST_DEPTH` requests, so a burst waits in the reader instead of overwriting
-itself. It spins a single-threaded executor, not the EventsExecutor the other nodes use: its traffic is one
+itself. Before each move of the horizon it takes and judges every request already queued, so a burst is judged
+against the horizon it was sent for, not after the run has moved on. It spins a single-threaded executor, not the EventsExecutor the other nodes use: its traffic is one
 ``/clock`` tick a stroke and the requests, and with the EventsExecutor a request the reader had acknowledged was
 now and then never delivered to its callback (no verdict; with a DDS message-lost event handler more often).
 
@@ -73,13 +74,24 @@ class GustInjectorNode(Node):
             "wrench": self.create_publisher(WrenchStamped, TOPICS["perturbation_wrench"], QOS["perturbation_wrench"]),
         }
         self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"])
-        self.diag = Diagnostics(self, "gust_injector")
+        self.diag = Diagnostics(self, "gust_injector", depth=BURST_DEPTH)   # a burst's verdicts go out at once
         self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"])
         self.totals = {"requests": 0, "accepted": 0, "rejected": 0}
-        for key, cls, cb in (("inject_velocity_kick", TwistStamped, self.on_inject_kick),
-                             ("inject_wind", Vector3Stamped, self.on_inject_wind),
-                             ("inject_wrench", WrenchStamped, self.on_inject_wrench)):
-            self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH))
+        self.requests = [self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH))
+                         for key, cls, cb in (("inject_velocity_kick", TwistStamped, self.on_inject_kick),
+                                              ("inject_wind", Vector3Stamped, self.on_inject_wind),
+                                              ("inject_wrench", WrenchStamped, self.on_inject_wrench))]
+
+    def _judge_queued_requests(self) -> None:
+        """Take and judge every request already in the readers, before the horizon moves: a request that came
+        in before a tick is judged against the horizon it was sent for, however long the queue."""
+        for sub in self.requests:
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                sub.callback(got[0])
 
     # ------------------------------------------------------------------ the timeline
     def on_clock(self, msg: Clock) -> None:
@@ -88,6 +100,7 @@ class GustInjectorNode(Node):
         h = stroke_stamp_ns(n + 1 + self.lookahead, self.T)
         if h <= self.player.horizon_ns:
             return
+        self._judge_queued_requests()
         for o in self.player.advance(h):
             if o.kind == "velocity_kick":
                 self.pub["velocity_kick"].publish(cv.fill_twist(TwistStamped(), o.t_ns, o.frame, o.a, o.b))

@@ -244,9 +244,10 @@ class Diagnostics:
     ``values``) stamped in sim time and logs the same line at the matching level.
 
     ``defaults`` is called at each publication for values every status of this node carries (e.g. the
-    stroke); the caller's values win."""
+    stroke); the caller's values win. ``depth`` replaces the topic's history depth for a node that may publish
+    more statuses at once than the reader acknowledges (the gust injector's verdicts on a burst)."""
 
-    def __init__(self, node, name: str, defaults=None):
+    def __init__(self, node, name: str, defaults=None, depth: int | None = None):
         from diagnostic_msgs.msg import DiagnosticArray
 
         from flap_ros.ros.conversions import diagnostic_array
@@ -255,7 +256,8 @@ class Diagnostics:
         self.node = node
         self.name = name
         self.defaults = defaults
-        self.pub = node.create_publisher(DiagnosticArray, TOPICS["diagnostics"], QOS["diagnostics"])
+        qos = QOS["diagnostics"] if depth is None else latched(int(depth))
+        self.pub = node.create_publisher(DiagnosticArray, TOPICS["diagnostics"], qos)
 
     def __call__(self, t_ns: int, what: str, level: str, message: str, **values) -> None:
         if self.defaults is not None:

@@ -147,6 +147,12 @@ def test_every_injection_of_a_burst_gets_a_verdict(tmp_path):
     reasons = [d["values"]["reason"] for d in judged if "reason" in d["values"]]
     assert sum("finite" in x for x in reasons) == 1000
     assert sum("nanosec = 4000000000 is not normalised" in x for x in reasons) == 1
+    # the burst came in long before stroke 20's horizon: every kick of it is judged against that horizon and
+    # applies when stamped (the injector takes its queued requests before each move of the horizon)
+    kicks = [d["values"] for d in judged if str(d["values"].get("topic")).endswith("inject/velocity_kick")
+             and "applies_from_s" in d["values"] and float(d["values"]["stamp_s"]) < 1.0]
+    assert len(kicks) == 1000
+    assert all(k["applies_from_s"] == k["stamp_s"] for k in kicks), [k for k in kicks if k["applies_from_s"] != k["stamp_s"]][:3]
     # the kick stamped after the end was accepted, and the run says it was never applied
     (u,) = r.report["unapplied_perturbations"]
     assert u["applies_from_s"] == 5e5 and u["run_end_s"] == pytest.approx(60 * T)
