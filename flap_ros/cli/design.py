@@ -117,7 +117,11 @@ def register(subparsers) -> None:
                     "the nodes' loop (run_closed_loop, bit-identical to the ROS runs): each small kick against "
                     "the unperturbed hover with the same gains (control/flown_tuning.py). The linear plants of "
                     "`design pd --loop sampled` miss the nonlinear couplings that set the worst flown times.")
-    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones)")
+    t.add_argument("--law", choices=("thesis_pd", "predictive"), default="thesis_pd",
+                   help="thesis_pd (default): the twelve modal and indirect numbers of the PD; predictive: twelve "
+                        "scale factors of the predicted-state feedback G, one per command row and DoF "
+                        "(control/predictive_tuning.py)")
+    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones of the law)")
     t.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
     t.add_argument("--objective", choices=("all", "kicked"), default="all",
                    help="worst z/roll/pitch/yaw over every DoF of the six small kicks (default) or over the DoF "
@@ -602,6 +606,73 @@ def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
             f"{format_strokes(report['start_worst_fast_strokes'])}, {format_strokes(report['start_worst_slow_strokes'])})."]
 
 
+def _tune_predictive(args) -> int:
+    import datetime as _dt
+
+    import yaml
+
+    from flap_ros.cli.output import emit, fail
+    from flap_ros.control import predictive_tuning as pt
+    from flap_ros.control.design_pd import format_strokes
+    from flap_ros.core.commands import COMMAND_NAMES
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.controller import default_gains_path
+    from flap_ros.core.laws import load_gains
+    from flap_ros.core.predictive import PredictiveGains
+
+    if args.rate_delay_strokes is not None or args.position_delay_strokes is not None:
+        return fail("--law predictive predicts over the one-stroke sensor delay: no --rate-delay-strokes or "
+                    "--position-delay-strokes")
+    start_path = args.gains or str(default_gains_path().with_name("controller_gains_predictive.yaml"))
+    try:
+        if not isinstance(load_gains(start_path), PredictiveGains):   # strict: a file the controller takes
+            return fail(f"{start_path}: --law predictive tunes predictive gains (law: predictive)")
+        with open(start_path) as fh:
+            start = yaml.safe_load(fh)
+        res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
+                                       workers=args.workers, insect=args.config,
+                                       kicks=tuple(args.kicks) if args.kicks else None)
+    except (ConfigError, ValueError, OSError) as exc:
+        return fail(str(exc))
+    out = {"law": "predictive", "restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
+           "worst_fast_strokes": _worst_flown(res.restoring, True),
+           "worst_slow_strokes": _worst_flown(res.restoring, False),
+           "start_worst_fast_strokes": _worst_flown(res.start_restoring, True),
+           "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
+           "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
+           "scale": {f"{COMMAND_NAMES[row]}.{dof}": float(math.exp(z)) for (row, dof), z in zip(pt.GROUPS, res.log_scale)},
+           "settings": dict(res.settings, start=start_path)}
+    gains = dict(res.gains)
+    stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    cmd = ("flap-ros design tune --law predictive" + (f" --gains {args.gains}" if args.gains else "")
+           + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+           + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
+    gains["source"] = (f"{cmd} ({stamp}): the predicted-state feedback G of [{start.get('source', start_path)}] "
+                       f"with its twelve row/DoF groups scaled by CMA-ES ({res.evaluations} evaluations) on the "
+                       f"restoring times of the nodes' loop flown in one process (control/predictive_tuning.py); "
+                       f"flown worst restoring time z/roll/pitch/yaw {format_strokes(out['worst_fast_strokes'])}, "
+                       f"x/y {format_strokes(out['worst_slow_strokes'])}")
+    gains["provenance"] = dict(start["provenance"], command=cmd, date=stamp)
+    out["gains"] = gains
+    if args.out:
+        what = "the six small kicks" if not args.kicks else ", ".join(args.kicks)
+        header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
+                  "# tune --law predictive`; loaded by the controller node. Regenerate, do not edit.",
+                  f"# `{cmd}`:",
+                  "# the forward model, bound and blend of the start gains kept (their design is in `source`), the",
+                  "# feedback G scaled per command row and DoF on the nodes' loop (control/predictive_tuning.py).",
+                  f"# Flown for {what}: worst restoring time of z/roll/pitch/yaw "
+                  f"{format_strokes(out['worst_fast_strokes'])}, of x/y {format_strokes(out['worst_slow_strokes'])} "
+                  f"(the start: {format_strokes(out['start_worst_fast_strokes'])}, "
+                  f"{format_strokes(out['start_worst_slow_strokes'])})."]
+        err = _write_gains(args.out, header, gains)
+        if err:
+            return fail(err)
+        out["out"] = str(args.out)
+    emit(out, args.json, _human_tune)
+    return 0
+
+
 def _tune(args) -> int:
     import datetime as _dt
 
@@ -618,6 +689,8 @@ def _tune(args) -> int:
     for name in ("evaluations", "workers"):
         if getattr(args, name) < 1:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.law == "predictive":
+        return _tune_predictive(args)
     bad = _finite_args(args, ["rate_delay_strokes", "position_delay_strokes"])
     if bad:
         return fail(bad)

@@ -1,0 +1,162 @@
+r"""The predictive law's feedback tuned on the nodes' nonlinear loop (``flap-ros design tune --law predictive``).
+
+Why this exists
+---------------
+:mod:`flap_ros.control.predictive_design` designs the predicted-state feedback ``G`` on the identified
+linear stroke map. The loop the nodes fly has what no linear map has: second-order couplings (z and
+pitch after a lateral kick, zero at hover by symmetry), the wing-command limits, the blend into the
+thesis PD. Those set the worst flown restoring times (docs/validation.md). This module keeps the
+designed ``G`` and searches a few numbers of it on the flown loop, as
+:mod:`flap_ros.control.flown_tuning` does for the thesis PD.
+
+What it searches
+----------------
+One scale factor per command row of a block and per DoF the block feeds back (the position/attitude
+entry and its velocity/rate entry scaled together, so each DoF's proportional-to-derivative ratio
+stays the design's): the longitudinal rows (amplitude, mean positional angle) on x, z, pitch, and the
+lateral rows (amplitude difference, feathering difference) on y, roll, yaw; twelve factors
+(:data:`GROUPS`), searched as their logarithms by seeded CMA-ES (``cma``) from 0 (the start ``G``).
+The forward model, the prediction bound and the blend into the PD are kept as they are.
+
+What it minimises
+-----------------
+:func:`flap_ros.control.sampled_loop.restoring_score` (worst z/roll/pitch/yaw restoring time over the
+small kicks against 10 strokes, x/y against 100) of the restoring times flown in one process
+(:func:`flap_ros.control.flown_tuning.flown_restoring_many`: :func:`flap_ros.core.closed_loop.
+run_closed_loop`, bit-identical to the ROS runs, each kick against the hover of the same gains). A
+run that diverges scores 1000.
+
+Pure numpy (and cma); no ROS import.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["GROUPS", "DOF_STATES", "scaled_gains", "tune_predictive_flown", "PredictiveTuning"]
+
+#: the two deviation states (position or attitude, velocity or rate) of each DoF, indices of
+#: :data:`flap_ros.control.sampled_loop.STATES`
+DOF_STATES = {"x": (0, 6), "y": (1, 7), "z": (2, 8), "roll": (3, 9), "pitch": (4, 10), "yaw": (5, 11)}
+
+#: the scaled groups of ``G``: (command row, DoF); rows 0, 1 amplitude and mean positional angle on the
+#: longitudinal DoFs, rows 2, 3 amplitude difference and feathering difference on the lateral ones
+GROUPS = tuple((row, dof) for rows, dofs in (((0, 1), ("x", "z", "pitch")), ((2, 3), ("y", "roll", "yaw")))
+               for row in rows for dof in dofs)
+
+
+def scaled_gains(start: Mapping, log_scale) -> dict:
+    """A copy of the predictive gains mapping ``start`` with each group of ``G`` (:data:`GROUPS`) multiplied
+    by ``exp(log_scale[i])`` (12,); everything else unchanged.
+
+    Raises
+    ------
+    ValueError
+        ``start`` is not a predictive gains mapping, or ``log_scale`` is not 12 finite numbers.
+    """
+    if start.get("law") != "predictive":
+        raise ValueError(f"the tuning needs predictive gains (law: predictive), got law {start.get('law')!r}")
+    z = np.asarray(log_scale, float).reshape(-1)
+    if z.shape != (len(GROUPS),) or not np.all(np.isfinite(z)):
+        raise ValueError(f"log_scale must be {len(GROUPS)} finite numbers, got {log_scale!r}")
+    G = np.array(start["feedback"]["G"], float)
+    for (row, dof), s in zip(GROUPS, z):
+        G[row, list(DOF_STATES[dof])] *= math.exp(float(s))
+    g = copy.deepcopy(dict(start))
+    g["feedback"] = dict(g["feedback"], G=G.tolist())
+    return g
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictiveTuning:
+    """Result of :func:`tune_predictive_flown`.
+
+    gains : dict -- the tuned gains mapping (``source`` and ``provenance`` those of the start).
+    log_scale : (12,) -- the factors' logarithms, in the order of :data:`GROUPS`.
+    restoring, start_restoring : dict -- flown restoring times of the result and of the start.
+    objective, start_objective : float; evaluations : int; settings : dict
+    """
+
+    gains: dict
+    log_scale: np.ndarray
+    restoring: dict
+    start_restoring: dict
+    objective: float
+    start_objective: float
+    evaluations: int
+    settings: dict
+
+
+def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations: int = 200, seed: int = 1,
+                          sigma0: float = 0.3, workers: int = 1, kicks: Sequence[str] | None = None,
+                          hover_strokes: int | None = 60, after_strokes: int | None = 150,
+                          popsize: int | None = None, insect=None) -> PredictiveTuning:
+    """CMA-ES over the twelve group factors of ``G`` on the flown loop (module docstring).
+
+    ``start``: a predictive gains mapping; the other arguments as
+    :func:`flap_ros.control.flown_tuning.tune_flown` (``kicks`` default the six small kicks). Seeded: the
+    same arguments give the same gains. The best of the search and the start is returned (the start as
+    given when it wins).
+    """
+    import cma
+
+    from flap_ros.control.flown_tuning import SMALL_KICKS, flown_restoring_many
+    from flap_ros.control.sampled_loop import OBJECTIVES, restoring_score
+
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    for name, v in (("evaluations", evaluations), ("workers", workers)):
+        if int(v) != v or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    kicks = tuple(SMALL_KICKS if kicks is None else kicks)
+    unknown = [k for k in kicks if k not in SMALL_KICKS]
+    if unknown or not kicks:
+        raise ValueError(f"kicks must be some of {SMALL_KICKS}, got {list(kicks)!r}")
+    z0 = np.zeros(len(GROUPS))
+    scaled_gains(start, z0)                                   # checks the start
+    horizon = int(after_strokes) if after_strokes is not None else 150
+    cache: dict = {}
+
+    def key_of(z):
+        return tuple(np.round(np.asarray(z, float), 15))
+
+    def evaluate(zs):
+        new = []
+        for z in zs:
+            if key_of(z) not in cache and key_of(z) not in [key_of(x) for x in new]:
+                new.append(z)
+        if new:
+            gl = [copy.deepcopy(dict(start)) if not np.any(z) else scaled_gains(start, z) for z in new]
+            tables = flown_restoring_many(gl, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
+                                          insect=insect, workers=int(workers))
+            for z, table in zip(new, tables):
+                cache[key_of(z)] = (1000.0 if table is None else restoring_score([table], horizon, objective=objective),
+                                    table)
+        return [cache[key_of(z)] for z in zs]
+
+    (start_score, start_table), = evaluate([z0])
+    opts = {"seed": int(seed), "maxfevals": int(evaluations), "verbose": -9}
+    if popsize is not None:
+        opts["popsize"] = int(popsize)
+    es = cma.CMAEvolutionStrategy(z0, float(sigma0), opts)
+    best_z, best = z0, start_score
+    while not es.stop():
+        X = es.ask()
+        F = [sc for sc, _ in evaluate(X)]
+        es.tell(X, F)
+        i = int(np.argmin(F))
+        if F[i] < best:
+            best_z, best = np.array(X[i]), float(F[i])
+    table = evaluate([best_z])[0][1]
+    gains = copy.deepcopy(dict(start)) if best_z is z0 else scaled_gains(start, best_z)
+    settings = {"objective": objective, "evaluations": int(evaluations), "seed": int(seed), "sigma0": float(sigma0),
+                "popsize": None if popsize is None else int(popsize), "kicks": list(kicks),
+                "hover_strokes": None if hover_strokes is None else int(hover_strokes),
+                "after_strokes": None if after_strokes is None else int(after_strokes)}
+    return PredictiveTuning(gains=gains, log_scale=np.asarray(best_z, float), restoring=table,
+                            start_restoring=start_table, objective=float(best), start_objective=float(start_score),
+                            evaluations=int(es.result.evaluations), settings=settings)

@@ -1,0 +1,103 @@
+"""The predictive law's feedback tuned on the flown loop (control/predictive_tuning.py, `flap-ros design
+tune --law predictive`): the scale factors touch exactly their group of G, the search is seeded, never
+returns worse than its start and reports the restoring times its gains fly, the result is a gains file
+the controller takes, and bad input is rejected with the reason."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from flap_ros.control import predictive_tuning as pt
+from flap_ros.control.flown_tuning import flown_restoring
+from flap_ros.core.laws import gains_from_data
+from flap_ros.core.predictive import PredictiveGains
+
+REPO = Path(__file__).resolve().parents[2]
+START = yaml.safe_load((REPO / "config" / "controller_gains_predictive.yaml").read_text())
+PD = yaml.safe_load((REPO / "config" / "controller_gains.yaml").read_text())
+
+
+def test_each_factor_scales_exactly_its_row_and_dof():
+    G0 = np.array(START["feedback"]["G"], float)
+    assert np.array_equal(np.array(pt.scaled_gains(START, np.zeros(12))["feedback"]["G"]), G0)
+    assert len(pt.GROUPS) == 12 and len(set(pt.GROUPS)) == 12
+    for i, (row, dof) in enumerate(pt.GROUPS):
+        z = np.zeros(12)
+        z[i] = np.log(2.0)
+        G = np.array(pt.scaled_gains(START, z)["feedback"]["G"], float)
+        cols = list(pt.DOF_STATES[dof])
+        expect = G0.copy()
+        expect[row, cols] *= 2.0
+        assert np.allclose(G, expect, rtol=1e-15, atol=0)
+    g = pt.scaled_gains(START, np.full(12, 0.1))
+    assert {k: v for k, v in g.items() if k != "feedback"} == {k: v for k, v in START.items() if k != "feedback"}
+    assert g["feedback"]["G"][4] == START["feedback"]["G"][4]           # mean feathering row: not fed back
+    assert isinstance(gains_from_data(g), PredictiveGains)               # still a file the controller takes
+
+
+@pytest.mark.parametrize("start,z,msg", [
+    (PD, np.zeros(12), "needs predictive gains"),
+    (START, np.zeros(11), "must be 12 finite numbers"),
+    (START, np.r_[np.zeros(11), np.nan], "must be 12 finite numbers"),
+], ids=["thesis_pd", "length", "nan"])
+def test_bad_scales_are_rejected(start, z, msg):
+    with pytest.raises(ValueError, match=msg):
+        pt.scaled_gains(start, z)
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(objective="fast"), "objective must be one of"),
+    (dict(kicks=("kick_vy_large",)), "kicks must be some of"),
+    (dict(evaluations=0), "evaluations must be an integer >= 1"),
+], ids=["objective", "kick", "evaluations"])
+def test_bad_arguments_are_rejected(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        pt.tune_predictive_flown(START, **kw)
+
+
+def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew():
+    kw = dict(kicks=("kick_wx",), evaluations=4, popsize=4, hover_strokes=30, after_strokes=60, seed=3)
+    a = pt.tune_predictive_flown(START, **kw)
+    b = pt.tune_predictive_flown(START, **kw)
+    assert a.gains == b.gains and a.objective == b.objective                   # seeded
+    assert 4 <= a.evaluations <= 8 and a.objective <= a.start_objective
+    assert a.gains == pt.scaled_gains(START, a.log_scale) or not np.any(a.log_scale)
+    again = flown_restoring(a.gains, ("kick_wx",), hover_strokes=30, after_strokes=60)
+    assert again == a.restoring                                                 # what its gains fly
+    assert a.start_restoring == flown_restoring(START, ("kick_wx",), hover_strokes=30, after_strokes=60)
+
+
+def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
+    out = tmp_path / "tuned.yaml"
+    exe = [sys.executable, "-m", "flap_ros.cli.main", "design", "tune", "--law", "predictive"]
+    p = subprocess.run(exe + ["--kicks", "kick_wx", "--evaluations", "1", "--workers", "1", "--out", str(out),
+                              "--json"], capture_output=True, text=True, timeout=900, cwd=REPO)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout)
+    assert set(r) >= {"law", "restoring_strokes", "start_restoring_strokes", "worst_fast_strokes", "scale",
+                      "objective", "start_objective", "evaluations", "gains", "out"}
+    assert list(r["restoring_strokes"]) == ["kick_wx"] and r["objective"] <= r["start_objective"]
+    assert set(r["scale"]) == {"amplitude.x", "amplitude.z", "amplitude.pitch", "mean_positional.x",
+                               "mean_positional.z", "mean_positional.pitch", "amplitude_rl.y", "amplitude_rl.roll",
+                               "amplitude_rl.yaw", "mean_feathering_rl.y", "mean_feathering_rl.roll",
+                               "mean_feathering_rl.yaw"}
+    text = out.read_text()
+    cmd = "flap-ros design tune --law predictive --objective all --evaluations 1 --seed 1 --kicks kick_wx"
+    assert cmd in text
+    from flap_ros.core.laws import load_gains
+
+    g = load_gains(out)
+    assert isinstance(g, PredictiveGains) and g.provenance.command == cmd
+    assert g.model == gains_from_data(START).model                             # the forward model kept
+    p = subprocess.run(exe + ["--gains", str(REPO / "config" / "controller_gains.yaml"), "--evaluations", "1"],
+                       capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "tunes predictive gains" in p.stderr
+    p = subprocess.run(exe + ["--delay-strokes", "1.5", "--evaluations", "1"], capture_output=True, text=True,
+                       timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "one-stroke sensor delay" in p.stderr
