@@ -132,6 +132,8 @@ def register(subparsers) -> None:
                    help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
                         "kick_wz)")
     t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    t.add_argument("--popsize", type=int, default=None,
+                   help="CMA-ES population per generation (default cma's: 11 for twelve numbers)")
     _add_delays(t, float, None, "haltere delay (strokes) in every run, recorded as the gains' "
                 "direct.rate_delay_strokes (default: the scenarios' sensor, one stroke)",
                 "vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
@@ -607,14 +609,10 @@ def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
 
 
 def _tune_predictive(args) -> int:
-    import datetime as _dt
-
     import yaml
 
-    from flap_ros.cli.output import emit, fail
+    from flap_ros.cli.output import fail
     from flap_ros.control import predictive_tuning as pt
-    from flap_ros.control.design_pd import format_strokes
-    from flap_ros.core.commands import COMMAND_NAMES
     from flap_ros.core.config import ConfigError
     from flap_ros.core.controller import default_gains_path
     from flap_ros.core.laws import load_gains
@@ -631,9 +629,22 @@ def _tune_predictive(args) -> int:
             start = yaml.safe_load(fh)
         res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                        workers=args.workers, insect=args.config,
-                                       kicks=tuple(args.kicks) if args.kicks else None)
+                                       kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
+    return _emit_predictive_tuning(args, start, start_path, res)
+
+
+def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
+    """Report (and with ``--out`` write) the result ``res`` of :func:`flap_ros.control.predictive_tuning.
+    tune_predictive_flown` started from ``start`` (the mapping of ``start_path``)."""
+    import datetime as _dt
+
+    from flap_ros.cli.output import emit, fail
+    from flap_ros.control import predictive_tuning as pt
+    from flap_ros.control.design_pd import format_strokes
+    from flap_ros.core.commands import COMMAND_NAMES
+
     out = {"law": "predictive", "restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
            "worst_fast_strokes": _worst_flown(res.restoring, True),
            "worst_slow_strokes": _worst_flown(res.restoring, False),
@@ -646,6 +657,7 @@ def _tune_predictive(args) -> int:
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = ("flap-ros design tune --law predictive" + (f" --gains {args.gains}" if args.gains else "")
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+           + (f" --popsize {args.popsize}" if args.popsize is not None else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
     gains["source"] = (f"{cmd} ({stamp}): the predicted-state feedback G of [{start.get('source', start_path)}] "
                        f"with its twelve row/DoF groups scaled by CMA-ES ({res.evaluations} evaluations) on the "
@@ -706,7 +718,7 @@ def _tune(args) -> int:
         W, P = modal_structure(rep)
         res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                             workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS),
-                            sensor=sensor or None)
+                            sensor=sensor or None, popsize=args.popsize)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     out = {"restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
@@ -721,6 +733,7 @@ def _tune(args) -> int:
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = ("flap-ros design tune" + (f" --gains {args.gains}" if args.gains else "")
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+           + (f" --popsize {args.popsize}" if args.popsize is not None else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else "")
            + (f" --rate-delay-strokes {args.rate_delay_strokes:g}" if args.rate_delay_strokes is not None else "")
            + (f" --position-delay-strokes {args.position_delay_strokes:g}"

@@ -76,8 +76,8 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew():
 def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     out = tmp_path / "tuned.yaml"
     exe = [sys.executable, "-m", "flap_ros.cli.main", "design", "tune", "--law", "predictive"]
-    p = subprocess.run(exe + ["--kicks", "kick_wx", "--evaluations", "1", "--workers", "1", "--out", str(out),
-                              "--json"], capture_output=True, text=True, timeout=900, cwd=REPO)
+    p = subprocess.run(exe + ["--kicks", "kick_wx", "--evaluations", "1", "--popsize", "2", "--workers", "1",
+                              "--out", str(out), "--json"], capture_output=True, text=True, timeout=900, cwd=REPO)
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout)
     assert set(r) >= {"law", "restoring_strokes", "start_restoring_strokes", "worst_fast_strokes", "scale",
@@ -88,7 +88,8 @@ def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
                                "amplitude_rl.yaw", "mean_feathering_rl.y", "mean_feathering_rl.roll",
                                "mean_feathering_rl.yaw"}
     text = out.read_text()
-    cmd = "flap-ros design tune --law predictive --objective all --evaluations 1 --seed 1 --kicks kick_wx"
+    cmd = ("flap-ros design tune --law predictive --objective all --evaluations 1 --seed 1 --popsize 2 "
+           "--kicks kick_wx")
     assert cmd in text
     from flap_ros.core.laws import load_gains
 
