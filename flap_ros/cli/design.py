@@ -132,6 +132,9 @@ def register(subparsers) -> None:
                    help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
                         "kick_wz)")
     t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    t.add_argument("--dofs", nargs="+", metavar="DOF", default=None, choices=("x", "y", "z", "roll", "pitch", "yaw"),
+                   help="--law predictive: search only the factors of G on these DoFs (e.g. x z pitch: the "
+                        "longitudinal block; default all)")
     t.add_argument("--popsize", type=int, default=None,
                    help="CMA-ES population per generation (default cma's: 11 for twelve numbers)")
     _add_delays(t, float, None, "haltere delay (strokes) in every run, recorded as the gains' "
@@ -629,7 +632,8 @@ def _tune_predictive(args) -> int:
             start = yaml.safe_load(fh)
         res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                        workers=args.workers, insect=args.config,
-                                       kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize)
+                                       kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize,
+                                       dofs=tuple(args.dofs) if args.dofs else None)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     return _emit_predictive_tuning(args, start, start_path, res)
@@ -658,9 +662,10 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
     cmd = ("flap-ros design tune --law predictive" + (f" --gains {args.gains}" if args.gains else "")
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
            + (f" --popsize {args.popsize}" if args.popsize is not None else "")
+           + (f" --dofs {' '.join(args.dofs)}" if args.dofs else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
     gains["source"] = (f"{cmd} ({stamp}): the predicted-state feedback G of [{start.get('source', start_path)}] "
-                       f"with its twelve row/DoF groups scaled by CMA-ES ({res.evaluations} evaluations) on the "
+                       f"with its row/DoF groups on {', '.join(args.dofs) if args.dofs else 'every DoF'} scaled by CMA-ES ({res.evaluations} evaluations) on the "
                        f"restoring times of the nodes' loop flown in one process (control/predictive_tuning.py); "
                        f"flown worst restoring time z/roll/pitch/yaw {format_strokes(out['worst_fast_strokes'])}, "
                        f"x/y {format_strokes(out['worst_slow_strokes'])}")

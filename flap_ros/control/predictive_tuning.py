@@ -94,13 +94,15 @@ class PredictiveTuning:
 def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations: int = 200, seed: int = 1,
                           sigma0: float = 0.3, workers: int = 1, kicks: Sequence[str] | None = None,
                           hover_strokes: int | None = 60, after_strokes: int | None = 150,
-                          popsize: int | None = None, insect=None) -> PredictiveTuning:
+                          popsize: int | None = None, insect=None,
+                          dofs: Sequence[str] | None = None) -> PredictiveTuning:
     """CMA-ES over the twelve group factors of ``G`` on the flown loop (module docstring).
 
     ``start``: a predictive gains mapping; the other arguments as
     :func:`flap_ros.control.flown_tuning.tune_flown` (``kicks`` default the six small kicks). Seeded: the
     same arguments give the same gains. The best of the search and the start is returned (the start as
-    given when it wins).
+    given when it wins). ``dofs``: search only the factors of these DoFs (e.g. ``("x", "z", "pitch")``, the
+    longitudinal block), the others kept at 1 (default: all twelve).
     """
     import cma
 
@@ -116,8 +118,17 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     unknown = [k for k in kicks if k not in SMALL_KICKS]
     if unknown or not kicks:
         raise ValueError(f"kicks must be some of {SMALL_KICKS}, got {list(kicks)!r}")
+    dofs = tuple(DOF_STATES if dofs is None else dofs)
+    if not dofs or any(d not in DOF_STATES for d in dofs) or len(set(dofs)) != len(dofs):
+        raise ValueError(f"dofs must be distinct names among {tuple(DOF_STATES)}, got {list(dofs)!r}")
+    free = [i for i, (_, dof) in enumerate(GROUPS) if dof in dofs]
     z0 = np.zeros(len(GROUPS))
     scaled_gains(start, z0)                                   # checks the start
+
+    def full(y):
+        z = np.zeros(len(GROUPS))
+        z[free] = y
+        return z
     horizon = int(after_strokes) if after_strokes is not None else 150
     cache: dict = {}
 
@@ -142,19 +153,19 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     opts = {"seed": int(seed), "maxfevals": int(evaluations), "verbose": -9}
     if popsize is not None:
         opts["popsize"] = int(popsize)
-    es = cma.CMAEvolutionStrategy(z0, float(sigma0), opts)
+    es = cma.CMAEvolutionStrategy(np.zeros(len(free)), float(sigma0), opts)
     best_z, best = z0, start_score
     while not es.stop():
         X = es.ask()
-        F = [sc for sc, _ in evaluate(X)]
+        F = [sc for sc, _ in evaluate([full(y) for y in X])]
         es.tell(X, F)
         i = int(np.argmin(F))
         if F[i] < best:
-            best_z, best = np.array(X[i]), float(F[i])
+            best_z, best = full(X[i]), float(F[i])
     table = evaluate([best_z])[0][1]
     gains = copy.deepcopy(dict(start)) if best_z is z0 else scaled_gains(start, best_z)
     settings = {"objective": objective, "evaluations": int(evaluations), "seed": int(seed), "sigma0": float(sigma0),
-                "popsize": None if popsize is None else int(popsize), "kicks": list(kicks),
+                "popsize": None if popsize is None else int(popsize), "kicks": list(kicks), "dofs": list(dofs),
                 "hover_strokes": None if hover_strokes is None else int(hover_strokes),
                 "after_strokes": None if after_strokes is None else int(after_strokes)}
     return PredictiveTuning(gains=gains, log_scale=np.asarray(best_z, float), restoring=table,

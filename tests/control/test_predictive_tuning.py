@@ -55,7 +55,9 @@ def test_bad_scales_are_rejected(start, z, msg):
     (dict(objective="fast"), "objective must be one of"),
     (dict(kicks=("kick_vy_large",)), "kicks must be some of"),
     (dict(evaluations=0), "evaluations must be an integer >= 1"),
-], ids=["objective", "kick", "evaluations"])
+    (dict(dofs=("z", "heave")), "dofs must be distinct names"),
+    (dict(dofs=()), "dofs must be distinct names"),
+], ids=["objective", "kick", "evaluations", "dof", "no_dofs"])
 def test_bad_arguments_are_rejected(kw, msg):
     with pytest.raises(ValueError, match=msg):
         pt.tune_predictive_flown(START, **kw)
@@ -71,6 +73,9 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew():
     again = flown_restoring(a.gains, ("kick_wx",), hover_strokes=30, after_strokes=60)
     assert again == a.restoring                                                 # what its gains fly
     assert a.start_restoring == flown_restoring(START, ("kick_wx",), hover_strokes=30, after_strokes=60)
+    c = pt.tune_predictive_flown(START, **dict(kw, evaluations=2, popsize=2, dofs=("roll",)))
+    moved = {pt.GROUPS[i][1] for i in np.flatnonzero(c.log_scale)}
+    assert moved <= {"roll"} and c.settings["dofs"] == ["roll"]                # only the DoFs searched
 
 
 def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
