@@ -17,6 +17,7 @@ from flap_ros.core.sensor import SensorReading, quat_exp, quat_mul
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "config" / "controller_gains_predictive.yaml"
+LINEAR = REPO / "config" / "controller_gains_predictive_linear.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -164,8 +165,14 @@ def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(in
             assert np.max(np.abs(c2.last_correction_scale * c / scale)) == pytest.approx(r)
 
 
-def test_steady_command_is_the_fixed_point_of_the_update(insect):
-    g = load_gains(SHIPPED)
+@pytest.mark.parametrize("path", [SHIPPED, LINEAR], ids=["shipped", "linear_design"])
+def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
+    """steady_command is the update's fixed point for a constant reading (with the efference copy holding it,
+    the update returns it). Iterated from the hover command it is reached only where the efference-copy
+    recursion ``du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})`` contracts: the linear design's does (spectral
+    radius 0.86); the flown-tuned G's does not (1.47: only the plant's response to the commands keeps that
+    loop stable, docs/validation.md), so the iteration is checked on the linear design only."""
+    g = load_gains(path)
     ctrl = make_controller(g, insect)
     s = np.zeros(12)
     s[2], s[4], s[8] = 0.01, 2e-3, 1e-3
@@ -174,6 +181,11 @@ def test_steady_command_is_the_fixed_point_of_the_update(insect):
     c = copy.deepcopy(ctrl)
     c.max_correction = np.inf
     c.fallback = None
+    f = copy.deepcopy(c)
+    f.last_command, f.prev_command = u_star.copy(), u_star.copy()
+    np.testing.assert_allclose(f.update(rd, 0).command_unlimited, u_star, atol=1e-12)
+    if path != LINEAR:
+        return
     for n in range(400):
         out = c.update(rd, n)
     np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)
