@@ -3,7 +3,7 @@
 ::
 
     flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--gains FILE] [--insect FILE]
-                 [--start periodic|rest] [--json]
+                 [--start periodic|rest] [--no-view] [--json]
 
 The run itself is :func:`flap_ros.ros.sim.run_simulation`; this module parses the arguments and prints
 the summary (a table, or with ``--json`` one object with the keys ``dofs`` (as ``flap-ros analyze``),
@@ -87,6 +87,11 @@ def register(subparsers) -> None:
     p.add_argument("--keep-going", action="store_true",
                    help="when a node exits during the run, fly on (physics keeps the last command and reports "
                         "lockstep timeouts) instead of stopping the run")
+    p.add_argument("--no-view", action="store_true",
+                   help="leave the visualizer out (no flap/markers in the bag)")
+    p.add_argument("--view-every", type=int, default=1, metavar="N",
+                   help="the visualizer draws every N-th state sample (default 1: all; the markers are most of "
+                        "the bag's size)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_main)
 
@@ -97,19 +102,39 @@ def _main(args) -> int:
 
     if args.strokes is not None and args.strokes < 1:
         return fail("--strokes must be >= 1")
+    if args.view_every < 1:
+        return fail("--view-every must be >= 1")
     from flap_ros.core.dynamics_fast import kernels_cached
 
     if not kernels_cached():
         sys.stderr.write("flap-ros sim: first run here: compiling the physics kernels (numba; cached for later "
                          "runs), which takes a minute or so before the first stroke\n")
+    from flap_ros.cli.progress import Progress
+
+    bar = Progress("sim", "stroke", as_json=args.json)
+    wall0 = [None]
+
+    def on_stroke(done, total, sim_s):
+        import time
+
+        if wall0[0] is None:
+            wall0[0] = (time.monotonic(), sim_s)
+        w = time.monotonic() - wall0[0][0]
+        rtf = (sim_s - wall0[0][1]) / w if w > 0 else 0.0
+        bar.update(done, total, sim=f"{sim_s:.3f} s", rtf=f"{rtf:.2f}")
+
     try:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
                              domain_id=args.domain_id, keep_going=args.keep_going, gains_file=args.gains,
-                             insect=args.insect, start=args.start,
+                             insect=args.insect, start=args.start, view=not args.no_view,
+                             on_stroke=on_stroke if bar.enabled else None,
+                             node_params={"visualizer": {"publish_every": int(args.view_every)}},
                              say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))
     except (ConfigError, FileExistsError, ValueError) as exc:
         return fail(str(exc))
+    finally:
+        bar.close()
     rep = res.report
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)

@@ -2,8 +2,8 @@
 
 ``ros2 run flap_ros physics --ros-args -p use_sim_time:=true -p scenario:=kick_wx``
 
-Publishes ``/clock``, ``flap/state``, ``flap/wing_joints``, ``flap/aero_wrench`` (``samples_per_stroke``
-samples per stroke), ``flap/stroke_power`` (per stroke), ``flap/applied/*`` and ``flap/diagnostics``;
+Publishes ``/clock``, ``flap/state``, ``flap/wing_joints``, ``flap/aero_wrench`` and each wing's share
+``flap/aero_wrench/left``, ``/right`` (``samples_per_stroke`` samples per stroke), ``flap/stroke_power`` (per stroke), ``flap/applied/*`` and ``flap/diagnostics``;
 subscribes to ``flap/wing_command`` and ``flap/perturbation/*`` (``msg_docs/``). The core is
 :class:`flap_ros.core.physics_stepper.PhysicsStepper`; this node converts messages and runs the
 lockstep:
@@ -206,7 +206,7 @@ class PhysicsNode(Node):
 
         sp = self.stepper
         self.wall_start = time.monotonic()
-        self.out.start(sp.x, *self.loads0)
+        self.out.start(sp.x, *self.loads0, wing0=sp.initial_wing_wrench_B())
         self.diag(0, "run", "ok", "started", strokes=self.n_strokes, samples_per_stroke=sp.samples_per_stroke,
                   steps_per_stroke=sp.steps_per_stroke, scenario=self.scenario.name, seed=self.scenario.seed,
                   period_s=repr(self.T))
@@ -217,7 +217,9 @@ class PhysicsNode(Node):
                 self.exit_code = EXIT_FAILED
                 break
             t_w = time.monotonic()
-            deadline = t_w + self.timeout_s
+            # the first command may wait for kernels the other nodes compile or load on first use (a fresh
+            # install): up to the start timeout, then the lockstep timeout per stroke
+            deadline = t_w + (max(self.timeout_s, self.start_timeout_s) if n == 0 else self.timeout_s)
             while not self.gate.ready(n):
                 rem = deadline - time.monotonic()
                 if rem <= 0:
@@ -237,7 +239,7 @@ class PhysicsNode(Node):
                 if exc.partial is not None and len(exc.partial.t_s):
                     p = exc.partial
                     self.out.samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
-                                         stamps=[s_to_ns(t) for t in p.t_s])
+                                         stamps=[s_to_ns(t) for t in p.t_s], wing=p.wing_wrench_B)
                 self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
                           quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
                 self.gate.stop(exc)
@@ -258,7 +260,7 @@ class PhysicsNode(Node):
                   timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
                   wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),
                   wall_publish_s=repr(self.wall_publish), published=json.dumps(self.out.published()))
-        wait_all_acked(self.out.reliable() + [self.diag.pub])
+        wait_all_acked(self.out.reliable() + [self.diag.pub], timeout_s=12.0)   # covers a resend at the next heartbeat
         return self.exit_code
 
 
