@@ -28,7 +28,7 @@ same keys), ``timeouts`` (lockstep timeouts over every run). The figures are mea
 assertions (no test fails on them).
 
 Usage: ``python bench/ros_targets.py [--laws thesis_pd predictive] [--scenarios ...] [--no-robustness]
-[--keep DIR] [--figure docs/laws_roll_kick_wx.png]`` (about 60 runs; 15-30 min on two cores).
+[--keep DIR] [--figure docs/laws_roll_kick_wx.png] [--predictive-gains FILE]`` (about 60 runs; 15-30 min on two cores).
 """
 from __future__ import annotations
 
@@ -254,7 +254,11 @@ def main(argv=None) -> int:
                     help="small kicks of the model-mismatch and delay cases (default: the six)")
     ap.add_argument("--keep", default=None, help="keep the bags in this directory")
     ap.add_argument("--figure", default=None, help="also draw roll after kick_wx for the laws flown (PNG)")
+    ap.add_argument("--predictive-gains", default=None,
+                    help="the predictive law's gains file (default config/controller_gains_predictive.yaml)")
     args = ap.parse_args(argv)
+    if args.predictive_gains:
+        GAINS["predictive"] = Path(args.predictive_gains).resolve()
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="flap_ros_targets_"))
     work.mkdir(parents=True, exist_ok=True)
     try:

@@ -137,6 +137,9 @@ def register(subparsers) -> None:
                         "longitudinal block; default all)")
     t.add_argument("--popsize", type=int, default=None,
                    help="CMA-ES population per generation (default cma's: 11 for twelve numbers)")
+    t.add_argument("--max-recursion-radius", type=float, default=None, metavar="RHO",
+                   help="--law predictive: bound of the spectral radius of the law's efference-copy recursion with "
+                        "the reading frozen (control/predictive_tuning.py; default 0.95; inf: unconstrained)")
     _add_delays(t, float, None, "haltere delay (strokes) in every run, recorded as the gains' "
                 "direct.rate_delay_strokes (default: the scenarios' sensor, one stroke)",
                 "vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
@@ -590,6 +593,11 @@ def _human_tune(r: dict) -> str:
              f"(start {format_strokes(r['start_worst_slow_strokes'])})"]
     if st.get("sensor"):
         lines.append("  every run with the sensor's " + ", ".join(f"{k} {v:g}" for k, v in st["sensor"].items()))
+    if "recursion_spectral_radius" in r:
+        bound = st.get("max_recursion_radius")
+        lines.append(f"  efference-copy recursion (reading frozen): spectral radius "
+                     f"{r['start_recursion_spectral_radius']:.3f} -> {r['recursion_spectral_radius']:.3f} "
+                     f"({'bound ' + format(bound, 'g') if bound is not None else 'unconstrained'})")
     lines += _kick_rows(r["restoring_strokes"])
     if r.get("out"):
         lines.append(f"wrote {r['out']}")
@@ -624,6 +632,12 @@ def _tune_predictive(args) -> int:
     if args.rate_delay_strokes is not None or args.position_delay_strokes is not None:
         return fail("--law predictive predicts over the one-stroke sensor delay: no --rate-delay-strokes or "
                     "--position-delay-strokes")
+    rho_max = pt.MAX_RECURSION_RADIUS if args.max_recursion_radius is None else args.max_recursion_radius
+    if math.isnan(rho_max) or rho_max <= 0:
+        return fail(f"--max-recursion-radius must be > 0 (inf: unconstrained), got {args.max_recursion_radius}")
+    from flap_ros.cli.progress import Progress
+
+    bar = Progress("design tune", "eval", as_json=args.json)
     start_path = args.gains or str(default_gains_path().with_name("controller_gains_predictive.yaml"))
     try:
         if not isinstance(load_gains(start_path), PredictiveGains):   # strict: a file the controller takes
@@ -633,9 +647,13 @@ def _tune_predictive(args) -> int:
         res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                        workers=args.workers, insect=args.config,
                                        kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize,
-                                       dofs=tuple(args.dofs) if args.dofs else None)
+                                       dofs=tuple(args.dofs) if args.dofs else None,
+                                       max_recursion_radius=None if math.isinf(rho_max) else rho_max,
+                                       progress=lambda n, total, best: bar.update(n, total, best=f"{best:.4g}"))
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
+    finally:
+        bar.close()
     return _emit_predictive_tuning(args, start, start_path, res)
 
 
@@ -656,6 +674,8 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
            "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
            "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
            "scale": {f"{COMMAND_NAMES[row]}.{dof}": float(math.exp(z)) for (row, dof), z in zip(pt.GROUPS, res.log_scale)},
+           "recursion_spectral_radius": res.recursion_radius,
+           "start_recursion_spectral_radius": res.start_recursion_radius,
            "settings": dict(res.settings, start=start_path)}
     gains = dict(res.gains)
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
@@ -663,12 +683,17 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
            + (f" --popsize {args.popsize}" if args.popsize is not None else "")
            + (f" --dofs {' '.join(args.dofs)}" if args.dofs else "")
+           + (f" --max-recursion-radius {args.max_recursion_radius:g}" if args.max_recursion_radius is not None else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
+    rho_max = res.settings.get("max_recursion_radius")
+    bound = (f"the efference-copy recursion's spectral radius kept <= {rho_max:g}" if rho_max is not None
+             else "the efference-copy recursion unconstrained")
     gains["source"] = (f"{cmd} ({stamp}): the predicted-state feedback G of [{start.get('source', start_path)}] "
                        f"with its row/DoF groups on {', '.join(args.dofs) if args.dofs else 'every DoF'} scaled by CMA-ES ({res.evaluations} evaluations) on the "
                        f"restoring times of the nodes' loop flown in one process (control/predictive_tuning.py); "
                        f"flown worst restoring time z/roll/pitch/yaw {format_strokes(out['worst_fast_strokes'])}, "
-                       f"x/y {format_strokes(out['worst_slow_strokes'])}")
+                       f"x/y {format_strokes(out['worst_slow_strokes'])}; {bound}: "
+                       f"{res.recursion_radius:.3f} (start {res.start_recursion_radius:.3f})")
     gains["provenance"] = dict(start["provenance"], command=cmd, date=stamp)
     out["gains"] = gains
     if args.out:
@@ -681,7 +706,9 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
                   f"# Flown for {what}: worst restoring time of z/roll/pitch/yaw "
                   f"{format_strokes(out['worst_fast_strokes'])}, of x/y {format_strokes(out['worst_slow_strokes'])} "
                   f"(the start: {format_strokes(out['start_worst_fast_strokes'])}, "
-                  f"{format_strokes(out['start_worst_slow_strokes'])})."]
+                  f"{format_strokes(out['start_worst_slow_strokes'])}).",
+                  f"# Efference-copy recursion with the reading frozen: spectral radius {res.recursion_radius:.3f} "
+                  f"(start {res.start_recursion_radius:.3f}; {bound.split(' kept ')[-1] if rho_max is not None else 'unconstrained'})."]
         err = _write_gains(args.out, header, gains)
         if err:
             return fail(err)

@@ -26,6 +26,22 @@ small kicks against 10 strokes, x/y against 100) of the restoring times flown in
 run_closed_loop`, bit-identical to the ROS runs, each kick against the hover of the same gains). A
 run that diverges scores 1000.
 
+The contraction constraint
+--------------------------
+The scaled ``G`` also changes the law's recursion on its own past commands with the reading frozen,
+``du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})`` (:mod:`flap_ros.core.predictive`, "Efference-copy
+recursion"). Unconstrained, the search can make that recursion expanding (the loop then stable only
+through the plant's response: a reading that stopped changing would not settle the commands). The
+search keeps its spectral radius (:func:`flap_ros.core.predictive.efference_recursion_radius`) at or
+below ``max_recursion_radius`` (default :data:`MAX_RECURSION_RADIUS`, 0.95: a margin below 1 for
+the model's own identification error): a candidate above it is not flown and scores
+``INFEASIBLE + (rho - max_recursion_radius)``, worse than any flown candidate (a diverging one included)
+and growing with the excess, so CMA-ES is pushed back into the feasible set (a death penalty with a
+slope; the radius costs a 10 x 10 eigenvalue problem, no flight). The start is always flown (its table
+is reported); it is returned only when it is feasible or nothing better was found. ``None``: unconstrained
+(the search as it was first written). The result's radius and the start's are reported
+(``recursion_spectral_radius``) and written into the gains file's ``source``.
+
 Pure numpy (and cma); no ROS import.
 """
 from __future__ import annotations
@@ -37,7 +53,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["GROUPS", "DOF_STATES", "scaled_gains", "tune_predictive_flown", "PredictiveTuning"]
+__all__ = ["GROUPS", "DOF_STATES", "MAX_RECURSION_RADIUS", "INFEASIBLE", "recursion_radius", "scaled_gains", "tune_predictive_flown", "PredictiveTuning"]
 
 #: the two deviation states (position or attitude, velocity or rate) of each DoF, indices of
 #: :data:`flap_ros.control.sampled_loop.STATES`
@@ -47,6 +63,20 @@ DOF_STATES = {"x": (0, 6), "y": (1, 7), "z": (2, 8), "roll": (3, 9), "pitch": (4
 #: longitudinal DoFs, rows 2, 3 amplitude difference and feathering difference on the lateral ones
 GROUPS = tuple((row, dof) for rows, dofs in (((0, 1), ("x", "z", "pitch")), ((2, 3), ("y", "roll", "yaw")))
                for row in rows for dof in dofs)
+
+
+#: default bound of the efference-copy recursion's spectral radius (module docstring)
+MAX_RECURSION_RADIUS = 0.95
+
+#: score of a candidate beyond the bound (plus its excess): above any flown score (a divergence scores 1000)
+INFEASIBLE = 2000.0
+
+
+def recursion_radius(gains: Mapping) -> float:
+    """Spectral radius of the efference-copy recursion of a predictive gains mapping (module docstring)."""
+    from flap_ros.core.predictive import efference_recursion_radius
+
+    return efference_recursion_radius(gains["feedback"]["G"], gains["model"]["B0"], gains["model"]["B1"])
 
 
 def scaled_gains(start: Mapping, log_scale) -> dict:
@@ -79,6 +109,8 @@ class PredictiveTuning:
     log_scale : (12,) -- the factors' logarithms, in the order of :data:`GROUPS`.
     restoring, start_restoring : dict -- flown restoring times of the result and of the start.
     objective, start_objective : float; evaluations : int; settings : dict
+    recursion_radius, start_recursion_radius : float -- the efference-copy recursion's spectral radius
+    (module docstring) of the result and of the start.
     """
 
     gains: dict
@@ -89,20 +121,26 @@ class PredictiveTuning:
     start_objective: float
     evaluations: int
     settings: dict
+    recursion_radius: float = math.nan
+    start_recursion_radius: float = math.nan
 
 
 def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations: int = 200, seed: int = 1,
                           sigma0: float = 0.3, workers: int = 1, kicks: Sequence[str] | None = None,
                           hover_strokes: int | None = 60, after_strokes: int | None = 150,
                           popsize: int | None = None, insect=None,
-                          dofs: Sequence[str] | None = None) -> PredictiveTuning:
+                          dofs: Sequence[str] | None = None,
+                          max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
+                          progress=None) -> PredictiveTuning:
     """CMA-ES over the twelve group factors of ``G`` on the flown loop (module docstring).
 
     ``start``: a predictive gains mapping; the other arguments as
     :func:`flap_ros.control.flown_tuning.tune_flown` (``kicks`` default the six small kicks). Seeded: the
     same arguments give the same gains. The best of the search and the start is returned (the start as
     given when it wins). ``dofs``: search only the factors of these DoFs (e.g. ``("x", "z", "pitch")``, the
-    longitudinal block), the others kept at 1 (default: all twelve).
+    longitudinal block), the others kept at 1 (default: all twelve). ``max_recursion_radius``: the bound of
+    the efference-copy recursion's spectral radius (module docstring; None: unconstrained). ``progress``:
+    called as ``progress(done, total, best)`` after each CMA-ES generation.
     """
     import cma
 
@@ -121,6 +159,8 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     dofs = tuple(DOF_STATES if dofs is None else dofs)
     if not dofs or any(d not in DOF_STATES for d in dofs) or len(set(dofs)) != len(dofs):
         raise ValueError(f"dofs must be distinct names among {tuple(DOF_STATES)}, got {list(dofs)!r}")
+    if max_recursion_radius is not None and not (math.isfinite(max_recursion_radius) and max_recursion_radius > 0):
+        raise ValueError(f"max_recursion_radius must be a positive finite number or None, got {max_recursion_radius!r}")
     free = [i for i, (_, dof) in enumerate(GROUPS) if dof in dofs]
     z0 = np.zeros(len(GROUPS))
     scaled_gains(start, z0)                                   # checks the start
@@ -135,21 +175,33 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     def key_of(z):
         return tuple(np.round(np.asarray(z, float), 15))
 
-    def evaluate(zs):
+    def excess(z):
+        if max_recursion_radius is None:
+            return 0.0
+        return max(0.0, recursion_radius(scaled_gains(start, z)) - float(max_recursion_radius))
+
+    def evaluate(zs, fly_anyway=False):
         new = []
         for z in zs:
-            if key_of(z) not in cache and key_of(z) not in [key_of(x) for x in new]:
+            if key_of(z) in cache or key_of(z) in [key_of(x) for x in new]:
+                continue
+            e = excess(z)
+            if e > 0 and not fly_anyway:
+                cache[key_of(z)] = (INFEASIBLE + e, None)          # not flown (module docstring)
+            else:
                 new.append(z)
         if new:
             gl = [copy.deepcopy(dict(start)) if not np.any(z) else scaled_gains(start, z) for z in new]
             tables = flown_restoring_many(gl, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
                                           insect=insect, workers=int(workers))
             for z, table in zip(new, tables):
-                cache[key_of(z)] = (1000.0 if table is None else restoring_score([table], horizon, objective=objective),
+                e = excess(z)
+                cache[key_of(z)] = (INFEASIBLE + e if e > 0 else
+                                    1000.0 if table is None else restoring_score([table], horizon, objective=objective),
                                     table)
         return [cache[key_of(z)] for z in zs]
 
-    (start_score, start_table), = evaluate([z0])
+    (start_score, start_table), = evaluate([z0], fly_anyway=True)
     opts = {"seed": int(seed), "maxfevals": int(evaluations), "verbose": -9}
     if popsize is not None:
         opts["popsize"] = int(popsize)
@@ -162,12 +214,16 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
         i = int(np.argmin(F))
         if F[i] < best:
             best_z, best = full(X[i]), float(F[i])
-    table = evaluate([best_z])[0][1]
+        if progress is not None:
+            progress(int(es.countevals), int(evaluations), float(best))
+    table = evaluate([best_z], fly_anyway=True)[0][1]
     gains = copy.deepcopy(dict(start)) if best_z is z0 else scaled_gains(start, best_z)
     settings = {"objective": objective, "evaluations": int(evaluations), "seed": int(seed), "sigma0": float(sigma0),
                 "popsize": None if popsize is None else int(popsize), "kicks": list(kicks), "dofs": list(dofs),
+                "max_recursion_radius": None if max_recursion_radius is None else float(max_recursion_radius),
                 "hover_strokes": None if hover_strokes is None else int(hover_strokes),
                 "after_strokes": None if after_strokes is None else int(after_strokes)}
     return PredictiveTuning(gains=gains, log_scale=np.asarray(best_z, float), restoring=table,
                             start_restoring=start_table, objective=float(best), start_objective=float(start_score),
-                            evaluations=int(es.result.evaluations), settings=settings)
+                            evaluations=int(es.result.evaluations), settings=settings,
+                            recursion_radius=recursion_radius(gains), start_recursion_radius=recursion_radius(start))

@@ -45,6 +45,19 @@ unit, after each state is divided by its ``prediction.state_scale``): within the
 is the model's, beyond it its size is capped (its direction kept). The efference copy holds the
 commands as applied (after the limits), so a saturated stroke is predicted with what the wings did.
 
+Efference-copy recursion. With the reading frozen (``s_{n-1} = s`` every stroke, as when the sensor
+stops changing or the plant does not respond), the law is a recursion on its own past commands::
+
+    du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})
+
+whose matrix on ``(du_{n-1}, du_{n-2})`` is ``[[-G B0, -G B1], [I, 0]]`` (10 x 10). Its spectral radius
+(:func:`efference_recursion_radius`, :meth:`PredictiveGains.recursion_spectral_radius`) below 1 means the
+commands settle on their own to :meth:`PredictiveController.steady_command`; above 1 the law's loop is
+stable only through the plant's response to the commands. The closed loop with the plant is a separate
+property (the design's). Not refused at load (a file may be designed either way); the designs report
+it, and ``design tune --law predictive`` keeps it at or below a bound
+(:mod:`flap_ros.control.predictive_tuning`).
+
 The hover the model was identified at is in the gains file (``hover``: the stroke-boundary attitude,
 velocity, rate and command, and the wingbeat frequency, amplitude, ``c_m``, ``U_ref`` it was made
 for); a gains file whose hover does not match the insect (another frequency, amplitude or unit
@@ -71,7 +84,7 @@ from flap_ros.core.config import ConfigError, field_spec, from_mapping
 from flap_ros.core.controller import ControllerLimits, ControllerOutput, NondimUnits, _NO_SAT, begin_update
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
-__all__ = ["N_STATE_REDUCED", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
+__all__ = ["N_STATE_REDUCED", "efference_recursion_radius", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
            "Provenance", "Fallback", "PredictiveGains", "PredictiveController", "reduced_deviation"]
 
 N_STATE_REDUCED = 12
@@ -225,6 +238,23 @@ class PredictiveGains:
         """``(A, B0, B1, G)`` as arrays."""
         return (np.array(self.model.A, float), np.array(self.model.B0, float), np.array(self.model.B1, float),
                 np.array(self.feedback.G, float))
+
+    def recursion_spectral_radius(self) -> float:
+        """Spectral radius of the efference-copy recursion with the reading frozen (module docstring)."""
+        _, B0, B1, G = self.arrays()
+        return efference_recursion_radius(G, B0, B1)
+
+
+def efference_recursion_radius(G, B0, B1) -> float:
+    """Spectral radius of ``du_n = -G (B0 du_{n-1} + B1 du_{n-2}) + const`` (the law with the reading frozen;
+    module docstring, "Efference-copy recursion"): the largest eigenvalue modulus of
+    ``[[-G B0, -G B1], [I, 0]]``. ``G`` (m, n), ``B0`` and ``B1`` (n, m)."""
+    G, B0, B1 = (np.asarray(a, float) for a in (G, B0, B1))
+    m = G.shape[0]
+    if G.ndim != 2 or B0.shape != (G.shape[1], m) or B1.shape != B0.shape:
+        raise ValueError(f"G (m, n) and B0, B1 (n, m) expected, got {G.shape}, {B0.shape}, {B1.shape}")
+    M = np.block([[-G @ B0, -G @ B1], [np.eye(m), np.zeros((m, m))]])
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
 def _matrix(key: str, M) -> np.ndarray:
