@@ -3,11 +3,12 @@
 # `flap-ros design tune --law predictive --gains config/controller_gains_predictive_linear.yaml --objective all --evaluations 90 --seed 1 --dofs x z pitch`:
 # the forward model, bound and blend of the start gains kept (their design is in `source`), the
 # feedback G scaled per command row and DoF on the nodes' loop (control/predictive_tuning.py).
-# Flown for the six small kicks: worst restoring time of z/roll/pitch/yaw 23.1 strokes, of x/y 73.0 strokes (the start: 32.4 strokes, 81.2 strokes).
+# Flown for the six small kicks: worst restoring time of z/roll/pitch/yaw 23.9 strokes, of x/y 79.5 strokes (the start: 32.4 strokes, 81.2 strokes).
+# Efference-copy recursion with the reading frozen: spectral radius 0.860 (start 0.860; <= 0.95).
 law: predictive
 units: thesis_nondimensional
 source: 'flap-ros design tune --law predictive --gains config/controller_gains_predictive_linear.yaml --objective
-  all --evaluations 90 --seed 1 --dofs x z pitch (2026-12-20T20:17:45+00:00): the predicted-state feedback G of
+  all --evaluations 90 --seed 1 --dofs x z pitch (2026-12-20T22:09:05+00:00): the predicted-state feedback G of
   [flap-ros design pd --law predictive --evaluations 1200 --restarts 1 --command-fraction 0.5 --seed 1 --out config/controller_gains_predictive_linear.yaml:
   feedback of the present state predicted by the identified stroke map from the stroke-old reading and the efference
   copy; CMA-ES (seed 1, 1200 evaluations x 1 runs per block, objective ''all'', small-kick commands within 0.5 of
@@ -15,10 +16,11 @@ source: 'flap-ros design tune --law predictive --gains config/controller_gains_p
   strokes; correction bounded at 3 x the small-kick state scale; beyond 2 small-kick state scales of deviation the
   command blends into the thesis PD''s (the start gains), entirely at 4] with its row/DoF groups on x, z, pitch
   scaled by CMA-ES (99 evaluations) on the restoring times of the nodes'' loop flown in one process (control/predictive_tuning.py);
-  flown worst restoring time z/roll/pitch/yaw 23.1 strokes, x/y 73.0 strokes'
+  flown worst restoring time z/roll/pitch/yaw 23.9 strokes, x/y 79.5 strokes; the efference-copy recursion''s spectral
+  radius kept <= 0.95: 0.860 (start 0.860)'
 provenance: {command: flap-ros design tune --law predictive --gains config/controller_gains_predictive_linear.yaml
     --objective all --evaluations 90 --seed 1 --dofs x z pitch, plant: identified stroke map of the nodes' physics
-    at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-20T20:17:45+00:00'}
+    at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-20T22:09:05+00:00'}
 hover:
   frequency_hz: 139.0
   phi_amplitude_rad: 2.3555534760503134
@@ -85,12 +87,12 @@ model:
 feedback:
   structure: static
   G:
-  - [-0.07591752976126585, 1.9526672663707364e-18, 2.394464330901884, -1.1071324185288996e-17, -0.08754028628636343,
-    3.830329436910343e-17, -22.914362566460483, 4.767096282481855e-16, 240.91108949401783, -2.778989540801857e-17,
-    33.492983260957786, 4.459410379240914e-17]
-  - [-0.31254636143408426, -1.208143603091313e-16, 0.0466026822370877, 6.849989100840236e-16, -3.330151717418742,
-    -4.780144552821561e-15, -122.36631769565639, -2.949471719114359e-14, 5.689814069699614, 4.005241144669008e-14,
-    -84.11225098340985, -3.547130580928643e-13]
+  - [-0.035054765926664386, 1.9526672663707364e-18, 1.0700228303791974, -1.1071324185288996e-17, -0.13203159343553292,
+    3.830329436910343e-17, -10.580660601733983, 4.767096282481855e-16, 107.65679927795422, -2.778989540801857e-17,
+    50.51539281455086, 4.459410379240914e-17]
+  - [-0.11628148925445315, -1.208143603091313e-16, 0.06160552629503007, 6.849989100840236e-16, -1.9700763995412083,
+    -4.780144552821561e-15, -45.52584644065786, -2.949471719114359e-14, 7.521541110046987, 4.005241144669008e-14,
+    -49.75976310867462, -3.547130580928643e-13]
   - [1.100299258521677e-16, 0.06815712099054498, 4.0995946228780896e-15, -0.8827480437869962, 9.298095157661714e-16,
     2.063352748314504, 2.684060259866043e-14, 28.14900571355535, 4.929866933680683e-13, -27.2625417416005, 8.281306028922473e-14,
     108.17077156760084]

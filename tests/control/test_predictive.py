@@ -168,10 +168,9 @@ def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(in
 @pytest.mark.parametrize("path", [SHIPPED, LINEAR], ids=["shipped", "linear_design"])
 def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
     """steady_command is the update's fixed point for a constant reading (with the efference copy holding it,
-    the update returns it). Iterated from the hover command it is reached only where the efference-copy
-    recursion ``du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})`` contracts: the linear design's does (spectral
-    radius 0.86); the flown-tuned G's does not (1.47: only the plant's response to the commands keeps that
-    loop stable, docs/validation.md), so the iteration is checked on the linear design only."""
+    the update returns it), and iterated from the hover command the update reaches it: the efference-copy
+    recursion ``du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})`` contracts for both files (the linear design's by
+    its design, the flown-tuned one's by the tuning's bound, control/predictive_tuning.py)."""
     g = load_gains(path)
     ctrl = make_controller(g, insect)
     s = np.zeros(12)
@@ -184,8 +183,7 @@ def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
     f = copy.deepcopy(c)
     f.last_command, f.prev_command = u_star.copy(), u_star.copy()
     np.testing.assert_allclose(f.update(rd, 0).command_unlimited, u_star, atol=1e-12)
-    if path != LINEAR:
-        return
+    assert g.recursion_spectral_radius() < 1.0
     for n in range(400):
         out = c.update(rd, n)
     np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)

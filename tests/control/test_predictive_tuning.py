@@ -1,7 +1,8 @@
 """The predictive law's feedback tuned on the flown loop (control/predictive_tuning.py, `flap-ros design
 tune --law predictive`): the scale factors touch exactly their group of G, the search is seeded, never
-returns worse than its start and reports the restoring times its gains fly, the result is a gains file
-the controller takes, and bad input is rejected with the reason."""
+returns worse than its start and reports the restoring times its gains fly, keeps the efference-copy
+recursion within its bound (the shipped file's included), the result is a gains file the controller takes,
+and bad input is rejected with the reason."""
 from __future__ import annotations
 
 import json
@@ -57,7 +58,9 @@ def test_bad_scales_are_rejected(start, z, msg):
     (dict(evaluations=0), "evaluations must be an integer >= 1"),
     (dict(dofs=("z", "heave")), "dofs must be distinct names"),
     (dict(dofs=()), "dofs must be distinct names"),
-], ids=["objective", "kick", "evaluations", "dof", "no_dofs"])
+    (dict(max_recursion_radius=0.0), "max_recursion_radius must be a positive finite number"),
+    (dict(max_recursion_radius=float("nan")), "max_recursion_radius must be a positive finite number"),
+], ids=["objective", "kick", "evaluations", "dof", "no_dofs", "radius_zero", "radius_nan"])
 def test_bad_arguments_are_rejected(kw, msg):
     with pytest.raises(ValueError, match=msg):
         pt.tune_predictive_flown(START, **kw)
@@ -78,6 +81,56 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew():
     assert moved <= {"roll"} and c.settings["dofs"] == ["roll"]                # only the DoFs searched
 
 
+def test_recursion_radius_is_the_growth_rate_of_the_recursion_it_names():
+    """Independent reference: iterate ``du_n = -G (B0 du_{n-1} + B1 du_{n-2})`` (the law with the reading frozen,
+    constant term dropped) and compare the asymptotic growth per stroke with the radius; and a scalar case
+    where the companion matrix's roots are known (``du_n = a du_{n-1} + b du_{n-2}``)."""
+    from flap_ros.core.predictive import efference_recursion_radius
+
+    for z in (np.zeros(12), np.r_[np.log([2.3, 3.6, 1.0, 3.2, 0.4, 1.7]), np.zeros(6)]):
+        g = pt.scaled_gains(START, z)
+        rho = pt.recursion_radius(g)
+        G, B0, B1 = (np.array(a, float) for a in (g["feedback"]["G"], g["model"]["B0"], g["model"]["B1"]))
+        rng = np.random.default_rng(0)
+        d1, d2 = rng.standard_normal(5), rng.standard_normal(5)
+        logs = []
+        for n in range(600):
+            d1, d2 = -G @ (B0 @ d1 + B1 @ d2), d1
+            size = np.linalg.norm(np.r_[d1, d2])
+            logs.append(np.log(size))
+            d1, d2 = d1 / size, d2 / size
+        assert np.mean(logs[300:]) == pytest.approx(np.log(rho), abs=2e-2)
+    a, b = 0.5, 0.24                          # roots of r^2 - a r - b: 0.8 and -0.3
+    G, B0, B1 = np.array([[1.0]]), np.array([[-a]]), np.array([[-b]])
+    assert efference_recursion_radius(G, B0, B1) == pytest.approx(0.8, rel=1e-12)
+    with pytest.raises(ValueError, match="B0, B1"):
+        efference_recursion_radius(np.ones((5, 12)), np.ones((12, 4)), np.ones((12, 4)))
+
+
+def test_the_shipped_file_keeps_the_recursion_contractive():
+    """The shipped tuned file: its recursion radius is within the tuning's default bound, and its provenance says
+    the bound it was tuned under."""
+    from flap_ros.core.laws import load_gains
+
+    g = load_gains(REPO / "config" / "controller_gains_predictive.yaml")
+    assert g.recursion_spectral_radius() <= pt.MAX_RECURSION_RADIUS
+    assert "recursion's spectral radius kept <=" in g.source
+
+
+def test_a_bounded_search_never_leaves_the_bound():
+    """With the bound just above the start's radius, the result stays within it, and a factor set beyond it
+    scores worse than any flown one without being flown; unconstrained (None) the same search is free to leave it."""
+    r0 = pt.recursion_radius(START)
+    kw = dict(kicks=("kick_wx",), evaluations=6, popsize=6, hover_strokes=30, after_strokes=60, seed=2,
+              sigma0=1.0, dofs=("z",))
+    a = pt.tune_predictive_flown(START, max_recursion_radius=r0 + 1e-6, **kw)
+    assert a.recursion_radius <= r0 + 1e-6 and a.start_recursion_radius == pytest.approx(r0)
+    assert a.objective < pt.INFEASIBLE and a.settings["max_recursion_radius"] == pytest.approx(r0 + 1e-6)
+    z = np.zeros(12)
+    z[[1, 4]] = np.log(8.0)                                   # amplitude and mean positional angle on z, x8
+    assert pt.recursion_radius(pt.scaled_gains(START, z)) > 1.0
+
+
 def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     out = tmp_path / "tuned.yaml"
     exe = [sys.executable, "-m", "flap_ros.cli.main", "design", "tune", "--law", "predictive"]
@@ -86,7 +139,9 @@ def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout)
     assert set(r) >= {"law", "restoring_strokes", "start_restoring_strokes", "worst_fast_strokes", "scale",
-                      "objective", "start_objective", "evaluations", "gains", "out"}
+                      "objective", "start_objective", "evaluations", "gains", "out", "recursion_spectral_radius",
+                      "start_recursion_spectral_radius"}
+    assert r["recursion_spectral_radius"] <= pt.MAX_RECURSION_RADIUS
     assert list(r["restoring_strokes"]) == ["kick_wx"] and r["objective"] <= r["start_objective"]
     assert set(r["scale"]) == {"amplitude.x", "amplitude.z", "amplitude.pitch", "mean_positional.x",
                                "mean_positional.z", "mean_positional.pitch", "amplitude_rl.y", "amplitude_rl.roll",
@@ -107,3 +162,6 @@ def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     p = subprocess.run(exe + ["--delay-strokes", "1.5", "--evaluations", "1"], capture_output=True, text=True,
                        timeout=120, cwd=REPO)
     assert p.returncode == 2 and "one-stroke sensor delay" in p.stderr
+    p = subprocess.run(exe + ["--max-recursion-radius", "0", "--evaluations", "1"], capture_output=True, text=True,
+                       timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "--max-recursion-radius must be > 0" in p.stderr
