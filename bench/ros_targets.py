@@ -22,7 +22,8 @@ outside their 5 % bands: restoring times then measure the drift, not the law).
 
 Prints one JSON object: ``laws.<law>.scenarios.<scenario>.dofs.<dof>.t_restore_strokes`` (and
 ``dofs_vs_hover``), ``laws.<law>.worst_fast`` (z/roll/pitch/yaw over the six small kicks; None if one
-is not restored), ``laws.<law>.worst_position`` (x/y), ``laws.<law>.large`` (every DoF of the 10x
+is not restored), ``laws.<law>.worst_position`` (x/y), ``laws.<law>.common_band`` (the fast DoFs' restoring
+times against 5 % of each DoF's largest small-kick peak, :func:`common_band`), ``laws.<law>.large`` (every DoF of the 10x
 kicks, the gust and the pulse returns, none diverges or ends saturated), ``robustness.<case>`` (the
 same keys), ``timeouts`` (lockstep timeouts over every run). The figures are measurements, not
 assertions (no test fails on them).
@@ -105,6 +106,29 @@ def _worst(results: dict, dofs, key: str = "dofs"):
     return None if not vals or any(v is None for v in vals) else float(max(vals))
 
 
+def common_band(results: dict) -> dict:
+    """Restoring time of every fast DoF after each small kick against one band per DoF: 5 % of that DoF's
+    largest peak over the six small kicks (not of its own peak in the run, as ``dofs`` is), from the bags;
+    a response that never leaves that band counts 0. ``{scenario: {dof: t}}`` and ``worst``: the largest
+    (None if one does not return or a run diverged)."""
+    from flap_ros.bags import metrics as bm
+
+    runs = {s: results[s] for s in SMALL if s in results}
+    if not runs or any(r["diverged"] for r in runs.values()):
+        return {"scenarios": None, "worst": None}
+    out = {s: {} for s in runs}
+    for dof in FAST_DOFS:
+        ref = max(abs(r["dofs"].get(dof, {}).get("peak") or 0.0) for r in runs.values())
+        for s, r in runs.items():
+            m = r["dofs"].get(dof)
+            if not m or not m["excited"]:
+                continue
+            frac = 0.05 * ref / abs(m["peak"])
+            out[s][dof] = 0.0 if frac >= 1.0 else bm.dof_metrics(r["bag"], restore_fraction=frac)[dof]["t_restore_strokes"]
+    vals = [t for d in out.values() for t in d.values()]
+    return {"scenarios": out, "worst": None if any(t is None for t in vals) else float(max(vals, default=0.0))}
+
+
 def _large(results: dict, key: str = "dofs") -> dict:
     out = {}
     for s in LARGE + OTHER:
@@ -134,7 +158,7 @@ def fly_law(gains: Path, scenarios: list, work: Path, tag: str, insect: Path | N
             "worst_fast": _worst(res, FAST_DOFS), "worst_position": _worst(res, SLOW_DOFS),
             "worst_fast_vs_hover": _worst(res, FAST_DOFS, "dofs_vs_hover"),
             "worst_position_vs_hover": _worst(res, SLOW_DOFS, "dofs_vs_hover"),
-            "large": _large(res), "timeouts": sum(int(r.get("timeouts") or 0) for r in [hover, *res.values()])}
+            "common_band": common_band(res), "large": _large(res), "timeouts": sum(int(r.get("timeouts") or 0) for r in [hover, *res.values()])}
 
 
 def _variant_insect(work: Path, name: str, mass_factor: float = 1.0, cdam_factor: float = 1.0) -> Path:
