@@ -117,7 +117,11 @@ def register(subparsers) -> None:
                     "the nodes' loop (run_closed_loop, bit-identical to the ROS runs): each small kick against "
                     "the unperturbed hover with the same gains (control/flown_tuning.py). The linear plants of "
                     "`design pd --loop sampled` miss the nonlinear couplings that set the worst flown times.")
-    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones)")
+    t.add_argument("--law", choices=("thesis_pd", "predictive"), default="thesis_pd",
+                   help="thesis_pd (default): the twelve modal and indirect numbers of the PD; predictive: twelve "
+                        "scale factors of the predicted-state feedback G, one per command row and DoF "
+                        "(control/predictive_tuning.py)")
+    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones of the law)")
     t.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
     t.add_argument("--objective", choices=("all", "kicked"), default="all",
                    help="worst z/roll/pitch/yaw over every DoF of the six small kicks (default) or over the DoF "
@@ -128,6 +132,14 @@ def register(subparsers) -> None:
                    help="small-kick scenarios to tune on (default all six: kick_vx kick_vy kick_vz kick_wx kick_wy "
                         "kick_wz)")
     t.add_argument("--seed", type=int, default=1, help="CMA-ES seed (default 1)")
+    t.add_argument("--dofs", nargs="+", metavar="DOF", default=None, choices=("x", "y", "z", "roll", "pitch", "yaw"),
+                   help="--law predictive: search only the factors of G on these DoFs (e.g. x z pitch: the "
+                        "longitudinal block; default all)")
+    t.add_argument("--popsize", type=int, default=None,
+                   help="CMA-ES population per generation (default cma's: 11 for twelve numbers)")
+    t.add_argument("--max-recursion-radius", type=float, default=None, metavar="RHO",
+                   help="--law predictive: bound of the spectral radius of the law's efference-copy recursion with "
+                        "the reading frozen (control/predictive_tuning.py; default 0.95; inf: unconstrained)")
     _add_delays(t, float, None, "haltere delay (strokes) in every run, recorded as the gains' "
                 "direct.rate_delay_strokes (default: the scenarios' sensor, one stroke)",
                 "vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
@@ -581,6 +593,11 @@ def _human_tune(r: dict) -> str:
              f"(start {format_strokes(r['start_worst_slow_strokes'])})"]
     if st.get("sensor"):
         lines.append("  every run with the sensor's " + ", ".join(f"{k} {v:g}" for k, v in st["sensor"].items()))
+    if "recursion_spectral_radius" in r:
+        bound = st.get("max_recursion_radius")
+        lines.append(f"  efference-copy recursion (reading frozen): spectral radius "
+                     f"{r['start_recursion_spectral_radius']:.3f} -> {r['recursion_spectral_radius']:.3f} "
+                     f"({'bound ' + format(bound, 'g') if bound is not None else 'unconstrained'})")
     lines += _kick_rows(r["restoring_strokes"])
     if r.get("out"):
         lines.append(f"wrote {r['out']}")
@@ -602,6 +619,104 @@ def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
             f"{format_strokes(report['start_worst_fast_strokes'])}, {format_strokes(report['start_worst_slow_strokes'])})."]
 
 
+def _tune_predictive(args) -> int:
+    import yaml
+
+    from flap_ros.cli.output import fail
+    from flap_ros.control import predictive_tuning as pt
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.controller import default_gains_path
+    from flap_ros.core.laws import load_gains
+    from flap_ros.core.predictive import PredictiveGains
+
+    if args.rate_delay_strokes is not None or args.position_delay_strokes is not None:
+        return fail("--law predictive predicts over the one-stroke sensor delay: no --rate-delay-strokes or "
+                    "--position-delay-strokes")
+    rho_max = pt.MAX_RECURSION_RADIUS if args.max_recursion_radius is None else args.max_recursion_radius
+    if math.isnan(rho_max) or rho_max <= 0:
+        return fail(f"--max-recursion-radius must be > 0 (inf: unconstrained), got {args.max_recursion_radius}")
+    from flap_ros.cli.progress import Progress
+
+    bar = Progress("design tune", "eval", as_json=args.json)
+    start_path = args.gains or str(default_gains_path().with_name("controller_gains_predictive.yaml"))
+    try:
+        if not isinstance(load_gains(start_path), PredictiveGains):   # strict: a file the controller takes
+            return fail(f"{start_path}: --law predictive tunes predictive gains (law: predictive)")
+        with open(start_path) as fh:
+            start = yaml.safe_load(fh)
+        res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
+                                       workers=args.workers, insect=args.config,
+                                       kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize,
+                                       dofs=tuple(args.dofs) if args.dofs else None,
+                                       max_recursion_radius=None if math.isinf(rho_max) else rho_max,
+                                       progress=lambda n, total, best: bar.update(n, total, best=f"{best:.4g}"))
+    except (ConfigError, ValueError, OSError) as exc:
+        return fail(str(exc))
+    finally:
+        bar.close()
+    return _emit_predictive_tuning(args, start, start_path, res)
+
+
+def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
+    """Report (and with ``--out`` write) the result ``res`` of :func:`flap_ros.control.predictive_tuning.
+    tune_predictive_flown` started from ``start`` (the mapping of ``start_path``)."""
+    import datetime as _dt
+
+    from flap_ros.cli.output import emit, fail
+    from flap_ros.control import predictive_tuning as pt
+    from flap_ros.control.design_pd import format_strokes
+    from flap_ros.core.commands import COMMAND_NAMES
+
+    out = {"law": "predictive", "restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
+           "worst_fast_strokes": _worst_flown(res.restoring, True),
+           "worst_slow_strokes": _worst_flown(res.restoring, False),
+           "start_worst_fast_strokes": _worst_flown(res.start_restoring, True),
+           "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
+           "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
+           "scale": {f"{COMMAND_NAMES[row]}.{dof}": float(math.exp(z)) for (row, dof), z in zip(pt.GROUPS, res.log_scale)},
+           "recursion_spectral_radius": res.recursion_radius,
+           "start_recursion_spectral_radius": res.start_recursion_radius,
+           "settings": dict(res.settings, start=start_path)}
+    gains = dict(res.gains)
+    stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    cmd = ("flap-ros design tune --law predictive" + (f" --gains {args.gains}" if args.gains else "")
+           + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+           + (f" --popsize {args.popsize}" if args.popsize is not None else "")
+           + (f" --dofs {' '.join(args.dofs)}" if args.dofs else "")
+           + (f" --max-recursion-radius {args.max_recursion_radius:g}" if args.max_recursion_radius is not None else "")
+           + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
+    rho_max = res.settings.get("max_recursion_radius")
+    bound = (f"the efference-copy recursion's spectral radius kept <= {rho_max:g}" if rho_max is not None
+             else "the efference-copy recursion unconstrained")
+    gains["source"] = (f"{cmd} ({stamp}): the predicted-state feedback G of [{start.get('source', start_path)}] "
+                       f"with its row/DoF groups on {', '.join(args.dofs) if args.dofs else 'every DoF'} scaled by CMA-ES ({res.evaluations} evaluations) on the "
+                       f"restoring times of the nodes' loop flown in one process (control/predictive_tuning.py); "
+                       f"flown worst restoring time z/roll/pitch/yaw {format_strokes(out['worst_fast_strokes'])}, "
+                       f"x/y {format_strokes(out['worst_slow_strokes'])}; {bound}: "
+                       f"{res.recursion_radius:.3f} (start {res.start_recursion_radius:.3f})")
+    gains["provenance"] = dict(start["provenance"], command=cmd, date=stamp)
+    out["gains"] = gains
+    if args.out:
+        what = "the six small kicks" if not args.kicks else ", ".join(args.kicks)
+        header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
+                  "# tune --law predictive`; loaded by the controller node. Regenerate, do not edit.",
+                  f"# `{cmd}`:",
+                  "# the forward model, bound and blend of the start gains kept (their design is in `source`), the",
+                  "# feedback G scaled per command row and DoF on the nodes' loop (control/predictive_tuning.py).",
+                  f"# Flown for {what}: worst restoring time of z/roll/pitch/yaw "
+                  f"{format_strokes(out['worst_fast_strokes'])}, of x/y {format_strokes(out['worst_slow_strokes'])} "
+                  f"(the start: {format_strokes(out['start_worst_fast_strokes'])}, "
+                  f"{format_strokes(out['start_worst_slow_strokes'])}).",
+                  f"# Efference-copy recursion with the reading frozen: spectral radius {res.recursion_radius:.3f} "
+                  f"(start {res.start_recursion_radius:.3f}; {bound.split(' kept ')[-1] if rho_max is not None else 'unconstrained'})."]
+        err = _write_gains(args.out, header, gains)
+        if err:
+            return fail(err)
+        out["out"] = str(args.out)
+    emit(out, args.json, _human_tune)
+    return 0
+
+
 def _tune(args) -> int:
     import datetime as _dt
 
@@ -618,6 +733,8 @@ def _tune(args) -> int:
     for name in ("evaluations", "workers"):
         if getattr(args, name) < 1:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.law == "predictive":
+        return _tune_predictive(args)
     bad = _finite_args(args, ["rate_delay_strokes", "position_delay_strokes"])
     if bad:
         return fail(bad)
@@ -636,7 +753,7 @@ def _tune(args) -> int:
         W, P = modal_structure(rep)
         res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                             workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS),
-                            sensor=sensor or None,
+                            sensor=sensor or None, popsize=args.popsize,
                             progress=lambda n, total, best: bar.update(n, total, best=f"{best:.4g}"))
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
@@ -654,6 +771,7 @@ def _tune(args) -> int:
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = ("flap-ros design tune" + (f" --gains {args.gains}" if args.gains else "")
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
+           + (f" --popsize {args.popsize}" if args.popsize is not None else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else "")
            + (f" --rate-delay-strokes {args.rate_delay_strokes:g}" if args.rate_delay_strokes is not None else "")
            + (f" --position-delay-strokes {args.position_delay_strokes:g}"

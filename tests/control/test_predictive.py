@@ -17,6 +17,7 @@ from flap_ros.core.sensor import SensorReading, quat_exp, quat_mul
 
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "config" / "controller_gains_predictive.yaml"
+LINEAR = REPO / "config" / "controller_gains_predictive_linear.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -164,8 +165,13 @@ def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(in
             assert np.max(np.abs(c2.last_correction_scale * c / scale)) == pytest.approx(r)
 
 
-def test_steady_command_is_the_fixed_point_of_the_update(insect):
-    g = load_gains(SHIPPED)
+@pytest.mark.parametrize("path", [SHIPPED, LINEAR], ids=["shipped", "linear_design"])
+def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
+    """steady_command is the update's fixed point for a constant reading (with the efference copy holding it,
+    the update returns it), and iterated from the hover command the update reaches it: the efference-copy
+    recursion ``du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})`` contracts for both files (the linear design's by
+    its design, the flown-tuned one's by the tuning's bound, control/predictive_tuning.py)."""
+    g = load_gains(path)
     ctrl = make_controller(g, insect)
     s = np.zeros(12)
     s[2], s[4], s[8] = 0.01, 2e-3, 1e-3
@@ -174,6 +180,10 @@ def test_steady_command_is_the_fixed_point_of_the_update(insect):
     c = copy.deepcopy(ctrl)
     c.max_correction = np.inf
     c.fallback = None
+    f = copy.deepcopy(c)
+    f.last_command, f.prev_command = u_star.copy(), u_star.copy()
+    np.testing.assert_allclose(f.update(rd, 0).command_unlimited, u_star, atol=1e-12)
+    assert g.recursion_spectral_radius() < 1.0
     for n in range(400):
         out = c.update(rd, n)
     np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)
