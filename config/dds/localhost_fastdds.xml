@@ -57,13 +57,12 @@
           </locator>
         </initialPeersList>
       </builtin>
-      <defaultUnicastLocatorList>
-        <locator>
-          <udpv4>
-            <address>127.0.0.1</address>
-          </udpv4>
-        </locator>
-      </defaultUnicastLocatorList>
+      <!-- No defaultUnicastLocatorList: with one given (a UDPv4 127.0.0.1 locator, as before) Fast DDS announces
+           only that locator for user data, so every sample went over UDP loopback and the SHM transport carried
+           nothing (profiled: sendto in the physics' publish path). Left to the transports, the UDP transport's
+           default locator is its whitelisted 127.0.0.1 and the SHM transport adds its own: samples between
+           processes of this host go through shared memory (docs/speed.md: about 3x less CPU per sample for
+           the writer and 2x for each reader). -->
     </rtps>
   </participant>
 </profiles>
