@@ -368,7 +368,8 @@ class LoopRun:
         self.scenario = scenario
         self.stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
                                                   max_position_deviation_m=max_position_deviation_m,
-                                                  max_attitude_deviation_rad=max_attitude_deviation_rad)
+                                                  max_attitude_deviation_rad=max_attitude_deviation_rad,
+                                                  wing_wrenches=False)      # no consumer here (the node publishes them)
         if initial is not None:             # (state, command) at t = 0, e.g. the periodic hover's
             x0, u0 = initial
             self.stepper.x, self.stepper.x0 = np.array(x0, float), np.array(x0, float)

@@ -173,7 +173,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     Tu = L / U
     T = insect.period_s
     stepper = PhysicsStepper(params, initial_state(params, body_pitch_rad=0.0), samples_per_stroke=samples_per_stroke,
-                             max_position_deviation_m=1e3, max_attitude_deviation_rad=10.0)
+                             max_position_deviation_m=1e3, max_attitude_deviation_rad=10.0, wing_wrenches=False)
 
     def state(z, u):
         q = quat_mul(q0, quat_exp(z[3:6]))

@@ -217,11 +217,14 @@ class PhysicsStepper:
     max_attitude_deviation_rad : float
         Rotation angle of ``q(0)^-1 q`` above this is a divergence (rad).
     limits : PerturbationLimits
+    wing_wrenches : bool
+        Compute each wing's body-frame wrench of the kept samples (``StrokeResult.wing_wrench_B``; the physics
+        node publishes them); False leaves it None (the in-process loop, which has no consumer for it).
     """
 
     def __init__(self, params: DynamicsParams, x0, samples_per_stroke: int = 10,
                  max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
-                 limits: gusts.PerturbationLimits = gusts.PerturbationLimits()):
+                 limits: gusts.PerturbationLimits = gusts.PerturbationLimits(), wing_wrenches: bool = True):
         from flap_ros.core.dynamics_fast import FastDynamics
 
         S = params.steps_per_stroke
@@ -241,6 +244,7 @@ class PhysicsStepper:
         self.steps_per_stroke = S
         self.samples_per_stroke = N
         self.limits = limits
+        self.wing_wrenches = bool(wing_wrenches)
         self.max_position_deviation_m = float(max_position_deviation_m)
         self.max_attitude_deviation_rad = float(max_attitude_deviation_rad)
         self.x = np.array(x0, float).reshape(-1).copy()
@@ -418,7 +422,7 @@ class PhysicsStepper:
         if bad is not None:
             k, qty, val, why = bad
             cut = res._replace(t_s=res.t_s[:k], x=res.x[:k], tau_N_m=res.tau_N_m[:k],
-                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=res.wing_wrench_B[:k]) if k else None
+                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=None if res.wing_wrench_B is None else res.wing_wrench_B[:k]) if k else None
             raise Divergence(float(res.t_s[k]), qty, val, why, cut)
         t_next = float(T_all[S])
         res = res._replace(wind_changes=self.wind.changes(t_n if n else -math.inf, t_next),
@@ -471,7 +475,7 @@ class PhysicsStepper:
         aero_all = col(3, 18)
         x_rows = col(1, X_all.shape[1])
         wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
-                               aero_all[:, 12:18].reshape(-1, 2, 3))
+                               aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
         return StrokeResult(n, col(0, 1)[:, 0], x_rows, col(2, 6), aero_all[:, :6],
                             pa if pa is not None else np.full(2, np.nan),
                             pp if pp is not None else float("nan"), u.copy(), applied, [], [], wing)
