@@ -19,7 +19,9 @@ scenario and prints one JSON object:
   physics node's own integration time over the run's wall time (the same physics timed at the same
   moment, so it holds when the machine's load changes during the run); ``publish_fraction``: the
   physics node's publishing share of its integrate + publish time.
-- ``without_visualizer``: the main run again without the visualizer node (``flap-ros sim --no-view``), and
+- ``without_visualizer``: the main run again without the visualizer node (``flap-ros sim --no-view``: the five
+  processes of issue 18's target), with ``pipeline_over_core_without_visualizer`` (its real-time factor over the
+  same ``core_real_time_factor``) and ``publish_fraction_without_visualizer``; and
   ``visualizer_rtf_ratio``: the real-time factor with the visualizer over that without it, the two runs
   alternated (``--view-pairs`` pairs, default 1) on the same machine, so the ratio survives a noisy one.
 
@@ -122,6 +124,12 @@ def main(argv=None) -> int:
             if k + 1 < args.view_pairs:
                 with_v.append(one_run(args.scenario, args.strokes, args.samples, work, tag=f"_{k}")["real_time_factor"])
         ok = [v for v in with_v + without if v]
+        nv = out["without_visualizer"]
+        # the five processes the issue names (recorder, haltere, controller, injector, physics): no visualizer
+        out["pipeline_over_core_without_visualizer"] = (nv["real_time_factor"] or 0.0) / core
+        npw = nv["physics_wall_s"]
+        if npw.get("integrate") is not None and npw.get("publish") is not None:
+            out["publish_fraction_without_visualizer"] = npw["publish"] / (npw["integrate"] + npw["publish"])
         out["visualizer_rtf_ratio"] = (sum(with_v) / len(with_v)) / (sum(without) / len(without)) \
             if len(ok) == len(with_v) + len(without) else None
         out["rtf_with_visualizer"], out["rtf_without_visualizer"] = with_v, without

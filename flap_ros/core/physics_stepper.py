@@ -186,13 +186,14 @@ def wing_wrenches_B(morph, x, F_aero_W, M_aero_W) -> np.ndarray:
     sums into ``aero_wrench_B``, eq. 2.37-2.46)."""
     x = np.asarray(x, float).reshape(-1, x.shape[-1])
     out = np.empty((x.shape[0], 2, 6))
+    R_BS = morph.R_BS                       # a property that builds the rotation: once, not per wing
     for k, side in enumerate(frames.SIDES):
         a = x[:, SL.angles][:, 3 * k:3 * k + 3]
-        R = morph.R_BS @ frames.R_SW(side, a[:, 0], a[:, 1], a[:, 2])           # (n, 3, 3) wing -> body
+        R = R_BS @ frames.R_SW(side, a[:, 0], a[:, 1], a[:, 2])                 # (n, 3, 3) wing -> body
         F = np.einsum("nij,nj->ni", R, F_aero_W[:, k])
         h = frames.hinge_B(side, morph.hinge_left_B_m)
         out[:, k, :3] = F
-        out[:, k, 3:] = np.cross(h, F) + np.einsum("nij,nj->ni", R, M_aero_W[:, k])
+        out[:, k, 3:] = frames.cross3(h, F) + np.einsum("nij,nj->ni", R, M_aero_W[:, k])
     return out
 
 
