@@ -87,3 +87,30 @@ def test_real_node_binds_udp_to_loopback_only():
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def test_real_node_listens_on_shared_memory():
+    """Samples between processes of this host go through shared memory: the node maps a Fast DDS SHM port (its
+    listening queue) besides its segment. With a ``defaultUnicastLocatorList`` of UDP locators in the profile
+    it maps no port, and every sample goes over UDP loopback at several times the CPU per sample
+    (docs/speed.md)."""
+    proc = subprocess.Popen([sys.executable, "-c", NODE_SCRIPT], env=dds_environment(),
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.strip() == "READY", proc.stderr.read() if proc.poll() is not None else line
+        with open(f"/proc/{proc.pid}/maps") as fh:
+            shm = {ln.split()[-1] for ln in fh if "/dev/shm/fastrtps" in ln}
+        ports = sorted(p for p in shm if "/fastrtps_port" in p)
+        assert ports, f"the node maps no Fast DDS shared-memory port (mapped: {sorted(shm)}): samples would go over UDP"
+    finally:
+        try:
+            proc.stdin.write("\n")
+            proc.stdin.flush()
+        except (BrokenPipeError, ValueError):
+            pass
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
