@@ -36,7 +36,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from flap_ros.core.closed_loop import LoopController  # noqa: E402
 from flap_ros.core.lockstep import StrokePairer, ns_to_s  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, wait_matched  # noqa: E402
 
 
 class ControllerNode(Node):
@@ -94,6 +94,8 @@ class ControllerNode(Node):
     def step(self, n: int, t_ns: int, imu: Imu, vision: Odometry) -> None:
         first = self.core.reference_t_ns is None
         out = self.core.on_reading(n, cv.wire_from_msgs(imu, vision))
+        if first:                       # the first command: not into a reader the writer has not matched yet
+            wait_matched(self, {self.pub_cmd: 1, self.pub_unlimited: 0})   # the physics
         self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
         self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
                                                                   out.command_unlimited))

@@ -6,7 +6,9 @@ Subscribes to ``flap/state``; publishes ``flap/haltere`` and ``flap/vision`` (``
 stroke boundaries (every state sample with ``publish_every_sample``). The core is
 :class:`flap_ros.core.closed_loop.LoopSensor` around :class:`flap_ros.core.sensor_fast.FastHaltereSensor`
 (the compiled twin of :class:`flap_ros.core.sensor.HaltereSensor`, bit-identical; delay default one stroke;
-noise and bias seeded and configured by the scenario's ``sensor`` section).
+noise and bias seeded and configured by the scenario's ``sensor`` section). Its first reading waits (at most 5 s,
+wall) until its writers are matched by the controller and every subscription the graph shows
+(:func:`flap_ros.ros.node_common.wait_matched`); the controller does the same with its first command.
 
 Parameters
 ----------
@@ -27,7 +29,7 @@ from sensor_msgs.msg import Imu  # noqa: E402
 
 from flap_ros.core.closed_loop import LoopSensor  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, wait_matched  # noqa: E402
 
 
 class HaltereNode(Node):
@@ -52,6 +54,7 @@ class HaltereNode(Node):
         self.pub_vision = self.create_publisher(Odometry, TOPICS["vision"], QOS["vision"])
         self.diag = Diagnostics(self, "haltere")
         self.declared = False
+        self.matched = False
         self.m_imu = cv.new_imu_msg()
         self.m_vision = cv.new_vision_msg(cfg.position_noise_sigma_m, cfg.velocity_noise_sigma_m_s)
         # raw: every state sample comes here; only stamp, pose and twist are read from the bytes
@@ -70,6 +73,9 @@ class HaltereNode(Node):
                       f"{d['position_delay_strokes']:.6g} strokes", **{k: repr(v) for k, v in d.items()})
             self.declared = True
         if wire is not None:
+            if not self.matched:        # the first reading: not into a reader the writer has not matched yet
+                wait_matched(self, {self.pub_imu: 1, self.pub_vision: 1})   # the controller
+                self.matched = True
             self.pub_imu.publish(cv.fill_imu(self.m_imu, wire, self.sigma))
             self.pub_vision.publish(cv.fill_vision(self.m_vision, wire))
 

@@ -25,7 +25,7 @@ from flap_ros.ros.qos import CLOCK_QOS
 
 __all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
            "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier",
-           "wait_for_graph", "Diagnostics", "wait_all_acked"]
+           "wait_for_graph", "Diagnostics", "wait_all_acked", "wait_matched"]
 
 def reliable(depth: int) -> QoSProfile:
     """Reliable, volatile, keep-last ``depth``."""
@@ -271,6 +271,29 @@ class Diagnostics:
             log.warning(text)
         else:
             log.error(text)
+
+
+def wait_matched(node, publishers, timeout_s: float = 5.0) -> list[str]:
+    """Wait (wall time, at most ``timeout_s``) until each publisher is matched by as many subscriptions as the
+    graph shows on its topic, and at least its given minimum; returns the topics still short (warned in the log).
+
+    ``publishers``: ``{publisher: minimum matched subscriptions}`` (a list: minimum 0). For a lockstep node's first
+    publication: a volatile sample sent before the reader is matched is lost (the physics' start barrier sees
+    its own graph, not whether the haltere's writer and the controller's reader have matched each other)."""
+    import time
+
+    need = publishers if isinstance(publishers, dict) else {p: 0 for p in publishers}
+    end = time.monotonic() + timeout_s
+    while True:
+        short = [p.topic_name for p, n in need.items()
+                 if p.get_subscription_count() < max(int(n), node.count_subscribers(p.topic_name))]
+        if not short or time.monotonic() >= end:
+            break
+        time.sleep(0.005)
+    if short:
+        node.get_logger().warning(f"publishing before every subscription matched after {timeout_s:g} s: "
+                                  + ", ".join(f"{t} ({node.count_subscribers(t)} on the graph)" for t in short))
+    return short
 
 
 def wait_all_acked(publishers, timeout_s: float = 5.0) -> None:
