@@ -32,7 +32,7 @@ import numpy as np
 from flap_ros.bags import reader as br
 from flap_ros.core.topics import TOPICS as CONTRACT, absolute
 
-__all__ = ["recording_check", "describe_gaps", "stroke_ranges", "GRID_TOPICS", "PHYSICS_TOPICS", "VIEW_TOPICS"]
+__all__ = ["recording_check", "describe_gaps", "json_counts", "stroke_ranges", "GRID_TOPICS", "PHYSICS_TOPICS", "VIEW_TOPICS"]
 
 #: contract topic -> its grid: ``samples`` (t = 0 + S per stroke), ``strokes`` (n T, n < N), ``boundaries`` (n T, n <= N)
 GRID_TOPICS = {"state": "samples", "wing_joints": "samples", "aero_wrench": "samples", "aero_wrench_left": "samples",
@@ -95,14 +95,16 @@ def _grid_gaps(kind: str, stamps: np.ndarray, n_strokes: int, samples: int | Non
     return 1 + n_strokes * S, sorted(short)
 
 
-def _json_counts(text: str | None) -> dict:
+def json_counts(text: str | None) -> dict:
+    """``{topic: count}`` from a JSON counts string (a ``published`` diagnostic value, a bag's
+    ``flap_ros.*_counts``); ``{}`` for none or anything that is not such a mapping."""
     if not text:
         return {}
     try:
         d = json.loads(text)
+        return {str(k): int(v) for k, v in d.items()} if isinstance(d, Mapping) else {}
     except (TypeError, ValueError):
         return {}
-    return {str(k): int(v) for k, v in d.items()} if isinstance(d, Mapping) else {}
 
 
 def recording_check(bag: br.Bag, period_s: float | None, topics: Mapping[str, str], *, runs=(),
@@ -136,8 +138,8 @@ def recording_check(bag: br.Bag, period_s: float | None, topics: Mapping[str, st
     started = next((r["values"] for r in runs if r["message"] == "started"), {})
     final = next((r["values"] for r in reversed(runs) if r["message"] != "started"), {})
     cd = dict(custom or {})
-    published = {**_json_counts(cd.get("flap_ros.published_counts")), **_json_counts(final.get("published"))}
-    received = _json_counts(cd.get("flap_ros.received_counts"))
+    published = {**json_counts(cd.get("flap_ros.published_counts")), **json_counts(final.get("published"))}
+    received = json_counts(cd.get("flap_ros.received_counts"))
     notes: list[str] = []
     n_strokes = int(final["strokes"]) if "strokes" in final else None
     samples = int(started["samples_per_stroke"]) if "samples_per_stroke" in started else None

@@ -47,6 +47,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
+from flap_ros.bags.completeness import json_counts  # noqa: E402
 from flap_ros.ros.bag_writer import BagWriter  # noqa: E402
 from flap_ros.ros.node_common import (QOS, TOPIC_TYPES, TOPICS, best_effort, keep_all_like,  # noqa: E402
                                       load_node_inputs, spin)
@@ -108,11 +109,7 @@ class RecorderNode(Node):
 
     @staticmethod
     def _counts(st) -> dict:
-        published = next((kv.value for kv in st.values if kv.key == "published"), None)
-        try:
-            return {str(k): int(v) for k, v in json.loads(published).items()} if published else {}
-        except (TypeError, ValueError, AttributeError):
-            return {}
+        return json_counts(next((kv.value for kv in st.values if kv.key == "published"), None))
 
     def _set_expected(self) -> None:
         self._expected = {**(self._view_counts or {}), **self._physics_counts}

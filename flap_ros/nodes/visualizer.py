@@ -43,6 +43,7 @@ from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from flap_ros.bags.completeness import json_counts  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.markers import MarkerEncoder  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics  # noqa: E402
@@ -159,11 +160,7 @@ class VisualizerNode(Node):
                 continue
             self.finishing = True
             self.feed_stamp_ns = cv.stamp_ns(msg)
-            values = {kv.key: kv.value for kv in st.values}
-            try:
-                published = {str(k): int(v) for k, v in json.loads(values.get("published", "{}")).items()}
-            except (TypeError, ValueError):
-                published = {}
+            published = json_counts(next((kv.value for kv in st.values if kv.key == "published"), None))
             self.expected = {k: published[t] for k, t in self.inputs.items() if t in published}
             self._t_finish = time.monotonic()
             self._timer = self.create_timer(0.1, self._check_wait, clock=self._wall)
