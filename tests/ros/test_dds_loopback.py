@@ -1,6 +1,7 @@
 """A real rclpy node started with the project's DDS profile binds every UDP socket to 127.0.0.1."""
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -64,18 +65,16 @@ def test_profile_is_localhost_only():
     assert env["ROS_DOMAIN_ID"] == str(FLAP_ROS_DOMAIN_ID)
 
 
-def test_real_node_binds_udp_to_loopback_only():
+@contextlib.contextmanager
+def _running_node():
+    """A real rclpy node in a subprocess with the project's DDS environment, up (``READY``) while the block runs;
+    told to exit, and killed if it does not, afterwards."""
     proc = subprocess.Popen([sys.executable, "-c", NODE_SCRIPT], env=dds_environment(),
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
         assert line.strip() == "READY", proc.stderr.read() if proc.poll() is not None else line
-        time.sleep(0.2)
-        socks = _udp_sockets(proc.pid)
-        assert socks, "the node opened no UDP socket at all (is Fast DDS running?)"
-        loopback_v4 = "0100007F"  # 127.0.0.1, little-endian hex as in /proc/net/udp
-        bad = [s for s in socks if s != (loopback_v4, "ipv4")]
-        assert not bad, f"UDP sockets not bound to 127.0.0.1: {bad} (all: {socks})"
+        yield proc
     finally:
         try:
             proc.stdin.write("\n")
@@ -87,6 +86,16 @@ def test_real_node_binds_udp_to_loopback_only():
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def test_real_node_binds_udp_to_loopback_only():
+    with _running_node() as proc:
+        time.sleep(0.2)
+        socks = _udp_sockets(proc.pid)
+        assert socks, "the node opened no UDP socket at all (is Fast DDS running?)"
+        loopback_v4 = "0100007F"  # 127.0.0.1, little-endian hex as in /proc/net/udp
+        bad = [s for s in socks if s != (loopback_v4, "ipv4")]
+        assert not bad, f"UDP sockets not bound to 127.0.0.1: {bad} (all: {socks})"
 
 
 def test_real_node_listens_on_shared_memory():
@@ -94,23 +103,8 @@ def test_real_node_listens_on_shared_memory():
     listening queue) besides its segment. With a ``defaultUnicastLocatorList`` of UDP locators in the profile
     it maps no port, and every sample goes over UDP loopback at several times the CPU per sample
     (docs/speed.md)."""
-    proc = subprocess.Popen([sys.executable, "-c", NODE_SCRIPT], env=dds_environment(),
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert line.strip() == "READY", proc.stderr.read() if proc.poll() is not None else line
+    with _running_node() as proc:
         with open(f"/proc/{proc.pid}/maps") as fh:
             shm = {ln.split()[-1] for ln in fh if "/dev/shm/fastrtps" in ln}
         ports = sorted(p for p in shm if "/fastrtps_port" in p)
         assert ports, f"the node maps no Fast DDS shared-memory port (mapped: {sorted(shm)}): samples would go over UDP"
-    finally:
-        try:
-            proc.stdin.write("\n")
-            proc.stdin.flush()
-        except (BrokenPipeError, ValueError):
-            pass
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
