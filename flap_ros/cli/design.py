@@ -582,6 +582,18 @@ def _worst_flown(table: dict, fast: bool) -> float | None:
     return sl.worst_restoring_time(table, lambda kick, dof: dof in (sl.FAST_DOFS if fast else sl.SLOW_DOFS))
 
 
+def _flown_tuning_report(res, start_path: str) -> dict:
+    """The keys every flown tuning reports (either law): the restoring tables of the result and the start, their
+    worst fast and slow DoFs, the objectives, the evaluations and the settings."""
+    return {"restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
+            "worst_fast_strokes": _worst_flown(res.restoring, True),
+            "worst_slow_strokes": _worst_flown(res.restoring, False),
+            "start_worst_fast_strokes": _worst_flown(res.start_restoring, True),
+            "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
+            "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
+            "settings": dict(res.settings, start=start_path)}
+
+
 def _human_tune(r: dict) -> str:
     from flap_ros.control.design_pd import format_strokes
 
@@ -667,16 +679,10 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
     from flap_ros.control.design_pd import format_strokes
     from flap_ros.core.commands import COMMAND_NAMES
 
-    out = {"law": "predictive", "restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
-           "worst_fast_strokes": _worst_flown(res.restoring, True),
-           "worst_slow_strokes": _worst_flown(res.restoring, False),
-           "start_worst_fast_strokes": _worst_flown(res.start_restoring, True),
-           "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
-           "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
+    out = {"law": "predictive", **_flown_tuning_report(res, start_path),
            "scale": {f"{COMMAND_NAMES[row]}.{dof}": float(math.exp(z)) for (row, dof), z in zip(pt.GROUPS, res.log_scale)},
            "recursion_spectral_radius": res.recursion_radius,
-           "start_recursion_spectral_radius": res.start_recursion_radius,
-           "settings": dict(res.settings, start=start_path)}
+           "start_recursion_spectral_radius": res.start_recursion_radius}
     gains = dict(res.gains)
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = ("flap-ros design tune --law predictive" + (f" --gains {args.gains}" if args.gains else "")
@@ -759,14 +765,8 @@ def _tune(args) -> int:
         return fail(str(exc))
     finally:
         bar.close()
-    out = {"restoring_strokes": res.restoring, "start_restoring_strokes": res.start_restoring,
-           "worst_fast_strokes": _worst_flown(res.restoring, True),
-           "worst_slow_strokes": _worst_flown(res.restoring, False),
-           "start_worst_fast_strokes": _worst_flown(res.start_restoring, True),
-           "start_worst_slow_strokes": _worst_flown(res.start_restoring, False),
-           "objective": res.objective, "start_objective": res.start_objective, "evaluations": res.evaluations,
-           "k": res.k.tolist(), "tau": res.tau.tolist(), "indirect": list(res.indirect),
-           "settings": dict(res.settings, start=start_path)}
+    out = {**_flown_tuning_report(res, start_path),
+           "k": res.k.tolist(), "tau": res.tau.tolist(), "indirect": list(res.indirect)}
     gains = dict(res.gains)
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = ("flap-ros design tune" + (f" --gains {args.gains}" if args.gains else "")
