@@ -68,26 +68,13 @@ def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path, vie
 
 
 def core_real_time_factor(strokes: int, repeat: int = 3) -> float:
-    """Simulated over wall time of the compiled dynamics alone, hover commands, stroke by stroke."""
-    import time
+    """Simulated over wall time of the compiled dynamics alone, hover commands, stroke by stroke
+    (``bench/design_tune.py``'s ``core_stroke_s``)."""
+    from design_tune import core_stroke_s      # bench/, the script's own directory
 
-    import numpy as np
+    from flap_ros.core.params import load_insect
 
-    from flap_ros.core.lockstep import stroke_start_s
-    from flap_ros.core.physics_stepper import PhysicsStepper
-
-    st = PhysicsStepper.from_insect(None)
-    fd, S, T = st.fd, st.steps_per_stroke, st.period_s
-    u = np.zeros(5)
-    fd.integrate(st.x0.copy(), 0.0, 2, [u, u])
-    best = float("inf")
-    for _ in range(repeat):
-        x = st.x0.copy()
-        t = time.perf_counter()
-        for n in range(strokes):
-            x = fd.integrate(x, stroke_start_s(n, T) if n else 0.0, S, [u, u], u_before=u).x[-1]
-        best = min(best, time.perf_counter() - t)
-    return strokes * T / best
+    return load_insect().period_s / core_stroke_s(strokes, repeat)
 
 
 def main(argv=None) -> int:
