@@ -79,6 +79,13 @@ def register(subparsers) -> None:
     d.add_argument("--command-fraction", type=float, default=None,
                    help="--law predictive: fraction of each wing input's range (section 5.3.3) the small kicks may "
                         "use (default 0.5)")
+    d.add_argument("--max-recursion-radius", type=float, default=None, metavar="RHO",
+                   help="--law predictive: bound of the spectral radius of the law's efference-copy recursion with "
+                        "the reading frozen, kept by the search (core/predictive.py; default 0.95; inf: unconstrained)")
+    d.add_argument("--forward-model", choices=("identified", "physics"), default="identified",
+                   help="--law predictive: what predicts the present state in the flown law: the identified stroke map "
+                        "(default) or the insect's own physics run one stroke ahead (core/internal_model.py; the "
+                        "feedback is designed on its linearisation, the identified map)")
     d.add_argument("--max-correction", type=float, default=None,
                    help="--law predictive: the prediction's correction bound, in small-kick state scales (default 3)")
     _add_delays(d, float, 1.0, "sensor delay of the direct loop (strokes)",
@@ -478,11 +485,19 @@ def _pd_predictive(args) -> int:
         if len(sys.argv) > 2 and sys.argv[1] == "design" else \
         (f"flap-ros design pd --law predictive --evaluations {args.evaluations} --restarts {args.restarts} "
          f"--seed {args.seed} --command-fraction {cf:g}")
+    fm = "physics_one_stroke" if args.forward_model == "physics" else "identified_stroke_map"
+    from flap_ros.core.predictive import MAX_RECURSION_RADIUS
+
+    rho_max = MAX_RECURSION_RADIUS if args.max_recursion_radius is None else args.max_recursion_radius
+    if math.isnan(rho_max) or rho_max <= 0:
+        return fail(f"--max-recursion-radius must be > 0 (inf: unconstrained), got {args.max_recursion_radius}")
     try:
         insect = load_insect(args.config)
         start = load_controller_gains(args.gains) if args.gains else None
         res = design_predictive(insect, start, evaluations=args.evaluations, restarts=args.restarts, seed=args.seed,
-                                objective=args.objective, max_correction=mc, command_fraction=cf, command=cmd)
+                                objective=args.objective, max_correction=mc, command_fraction=cf, command=cmd,
+                                forward_model=fm, model_insect=_relative_to_out(args.config, args.out),
+                                max_recursion_radius=None if math.isinf(rho_max) else rho_max)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     if args.out:
@@ -490,7 +505,9 @@ def _pd_predictive(args) -> int:
         header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
                   "# pd --law predictive`; loaded by the controller node. Regenerate, do not edit.",
                   f"# `{cmd}`",
-                  "# Forward model: the stroke map identified from the nodes' physics at the controlled hover; feedback of",
+                  ("# Forward model: the insect's physics one stroke ahead (designed on its linearisation, the stroke map"
+                   if fm == "physics_one_stroke" else
+                   "# Forward model: the stroke map identified from the nodes' physics at the controlled hover; feedback of"),
                   "# the predicted present state. On that linear loop, six small kicks: worst restoring time of",
                   f"# z/roll/pitch/yaw {format_strokes(b['worst_fast_strokes'])}, x/y {format_strokes(b['worst_slow_strokes'])} "
                   "(flown: docs/validation.md)."]
@@ -501,6 +518,17 @@ def _pd_predictive(args) -> int:
     emit({"law": "predictive", "search": res["search"], "gains": res["gains"], **({"out": res["out"]} if "out" in res else {})},
          args.json, _human_predictive)
     return 0
+
+
+def _relative_to_out(path, out) -> str | None:
+    """A file named in a written gains file: relative to the file's folder (None stays None)."""
+    import os
+    from pathlib import Path
+
+    if path is None:
+        return None
+    p = Path(path).resolve()
+    return os.path.relpath(p, Path(out).resolve().parent) if out else str(p)
 
 
 def _pd(args) -> int:
@@ -632,6 +660,8 @@ def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
 
 
 def _tune_predictive(args) -> int:
+    from pathlib import Path
+
     import yaml
 
     from flap_ros.cli.output import fail
@@ -656,6 +686,9 @@ def _tune_predictive(args) -> int:
             return fail(f"{start_path}: --law predictive tunes predictive gains (law: predictive)")
         with open(start_path) as fh:
             start = yaml.safe_load(fh)
+        insect_file = (start.get("model") or {}).get("insect")
+        if insect_file:                         # the batch's workers resolve nothing relative to the file
+            start["model"]["insect"] = str((Path(start_path).parent / insect_file).resolve())
         res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                        workers=args.workers, insect=args.config,
                                        kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize,
@@ -703,6 +736,8 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
     gains["provenance"] = dict(start["provenance"], command=cmd, date=stamp)
     out["gains"] = gains
     if args.out:
+        if (gains.get("model") or {}).get("insect"):
+            gains["model"] = dict(gains["model"], insect=_relative_to_out(gains["model"]["insect"], args.out))
         what = "the six small kicks" if not args.kicks else ", ".join(args.kicks)
         header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
                   "# tune --law predictive`; loaded by the controller node. Regenerate, do not edit.",

@@ -36,6 +36,7 @@ import datetime as _dt
 import numpy as np
 
 from flap_ros.core.dynamics import SL
+from flap_ros.core.predictive import FORWARD_MODELS, MAX_RECURSION_RADIUS, efference_recursion_radius
 from flap_ros.core.frames import quat_to_R
 
 __all__ = ["DEFAULT_MAX_CORRECTION", "DEFAULT_COMMAND_FRACTION", "command_budget", "search_feedback",
@@ -66,13 +67,17 @@ def _blocks():
 
 
 def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int = 2, seed: int = 1,
-                    objective: str = "all", strokes: int = 150) -> dict:
+                    objective: str = "all", strokes: int = 150,
+                    max_recursion_radius: float | None = MAX_RECURSION_RADIUS) -> dict:
     """CMA-ES over every entry of the longitudinal and lateral blocks of the predicted-state feedback ``G``
     (5 x 12), each block with its three kicks, as :func:`flap_ros.control.sampled_loop.static_feedback_bound`
     does, with the small kicks' commands kept within ``budget`` (rad per input; a peak above it adds
     ``5 (peak / budget - 1)`` per input to the objective, so the search stays inside the limits of section
-    5.3.3, which the unconstrained search leaves far behind). Returns ``{"G", "restoring_strokes",
-    "worst_fast_strokes", "worst_slow_strokes", "peak_command_rad", "spectral_radius", "objective"}``."""
+    5.3.3, which the unconstrained search leaves far behind), and the efference-copy recursion's spectral radius
+    (:func:`flap_ros.core.predictive.efference_recursion_radius`) at or below ``max_recursion_radius`` (a candidate
+    beyond it scores ``2000 + excess``, above any other; None: unbounded). Returns ``{"G", "restoring_strokes",
+    "worst_fast_strokes", "worst_slow_strokes", "peak_command_rad", "spectral_radius", "recursion_spectral_radius",
+    "objective"}``."""
     import cma
 
     from flap_ros.control.sampled_loop import (FAST_DOFS, KICKS, SLOW_DOFS, SampledLoop, restoring_score,
@@ -83,7 +88,13 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
     G = np.array(G0, float)
     Z = np.zeros_like(G)
 
+    B0, B1 = model.sub[-1][1], model.sub[-1][2]
+
     def score(Gt, kicks):
+        if max_recursion_radius is not None:
+            excess = efference_recursion_radius(Gt, B0, B1) - float(max_recursion_radius)
+            if excess > 0:
+                return 2000.0 + excess
         rho = loop.spectral_radius(Gt, Z)
         if not rho < 1.0:
             return 1000.0 + rho
@@ -124,9 +135,11 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
             "worst_fast_strokes": worst_restoring_time(table, lambda n, k: k in FAST_DOFS),
             "worst_slow_strokes": worst_restoring_time(table, lambda n, k: k in SLOW_DOFS),
             "peak_command_rad": peak.tolist(), "command_budget_rad": budget.tolist(),
-            "spectral_radius": loop.spectral_radius(G, Z), "objective": float(total),
+            "spectral_radius": loop.spectral_radius(G, Z), "recursion_spectral_radius": efference_recursion_radius(G, B0, B1),
+            "objective": float(total),
             "settings": {"evaluations": int(evaluations), "restarts": int(restarts), "seed": int(seed),
-                         "objective": objective, "strokes": int(strokes)}}
+                         "objective": objective, "strokes": int(strokes),
+                         "max_recursion_radius": None if max_recursion_radius is None else float(max_recursion_radius)}}
 
 
 def state_scale(model, G, strokes: int = 150) -> np.ndarray:
@@ -153,9 +166,14 @@ def _plain(obj):
 
 def gains_mapping(model, G, insect, *, scale, max_correction: float, command: str, source: str,
                   limits: dict | None = None, date: str | None = None, fallback_gains=None,
-                  blend: tuple[float, float] = DEFAULT_BLEND) -> dict:
+                  blend: tuple[float, float] = DEFAULT_BLEND, forward_model: str = "identified_stroke_map",
+                  model_insect: str | None = None) -> dict:
     """The gains file contents (``law: predictive``) of a forward model and a feedback (with the thesis-PD
-    ``fallback_gains`` blended in between ``blend`` small-kick state scales, when given)."""
+    ``fallback_gains`` blended in between ``blend`` small-kick state scales, when given). ``forward_model``:
+    the ``model.kind`` (``physics_one_stroke``: the insect's physics predicts, the identified map is its
+    linearisation; ``model_insect`` the insect file it is of, None: the shipped one)."""
+    if forward_model not in FORWARD_MODELS:
+        raise ValueError(f"forward_model must be one of {FORWARD_MODELS}, got {forward_model!r}")
     if model.x_ref is None or model.u_ref is None:
         raise ValueError("the stroke map has no linearisation point (x_ref, u_ref): identify it with "
                          "identified_stroke_map")
@@ -179,8 +197,8 @@ def gains_mapping(model, G, insect, *, scale, max_correction: float, command: st
                   "v_WB_W_m_s": [float(v) for v in quat_to_R(x[SL.q]) @ x[SL.v]],
                   "w_WB_B_rad_s": [float(v) for v in x[SL.w]],
                   "command_rad": [float(v) for v in model.u_ref]},
-        "model": {"kind": "identified_stroke_map", "A": fl(Phi), "B0": fl(G0), "B1": fl(G1),
-                  "rate_delay_strokes": 1.0},
+        "model": {"kind": forward_model, "A": fl(Phi), "B0": fl(G0), "B1": fl(G1), "rate_delay_strokes": 1.0,
+                  **({"insect": model_insect} if forward_model == "physics_one_stroke" and model_insect else {})},
         "feedback": {"structure": "static", "G": fl(G)},
         "prediction": {"state_scale": [float(v) for v in scale], "max_correction": float(max_correction)},
         **({"fallback": {"blend_from": float(blend[0]), "blend_to": float(blend[1]),
@@ -192,7 +210,9 @@ def gains_mapping(model, G, insect, *, scale, max_correction: float, command: st
 def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000, restarts: int = 2, seed: int = 1,
                       objective: str = "all", max_correction: float = DEFAULT_MAX_CORRECTION,
                       command_fraction: float = DEFAULT_COMMAND_FRACTION, blend=DEFAULT_BLEND,
-                      command: str = "flap-ros design pd --law predictive", model=None) -> dict:
+                      command: str = "flap-ros design pd --law predictive", model=None,
+                      forward_model: str = "identified_stroke_map", model_insect: str | None = None,
+                      max_recursion_radius: float | None = MAX_RECURSION_RADIUS) -> dict:
     """Design the predictive law (module docstring).
 
     Parameters
@@ -209,6 +229,11 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
         Fraction of each wing input's range the small kicks may use (:func:`command_budget`).
     model : StrokeMap, optional
         A map already identified (it must carry its linearisation point).
+    max_recursion_radius : float or None
+        Of :func:`search_feedback` (the efference-copy recursion kept contractive; None: unbounded).
+    forward_model, model_insect
+        The file's ``model.kind`` and ``model.insect`` (:func:`gains_mapping`); the feedback is designed on the
+        identified map either way (the physics model's linearisation at the hover).
 
     Returns
     -------
@@ -233,11 +258,13 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
     Kp, Kd = g.matrices()
     Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
     res = search_feedback(model, Gp + Ga, command_budget(insect, command_fraction), evaluations=evaluations,
-                          restarts=restarts, seed=seed, objective=objective)
+                          restarts=restarts, seed=seed, objective=objective, max_recursion_radius=max_recursion_radius)
     G = np.asarray(res["G"], float)
     scale = state_scale(model, G)
     fmt = lambda v: "-" if v is None else f"{v:.1f}"          # noqa: E731
-    source = (f"{command}: feedback of the present state predicted by the identified stroke map from the "
+    predictor = ("the insect's physics run one stroke ahead (its linearisation, the identified stroke map, for the "
+                 "design)" if forward_model == "physics_one_stroke" else "the identified stroke map")
+    source = (f"{command}: feedback of the present state predicted by {predictor} from the "
               f"stroke-old reading and the efference copy; CMA-ES (seed {seed}, {evaluations} evaluations x "
               f"{restarts} runs per block, objective {objective!r}, small-kick commands within "
               f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
@@ -248,5 +275,6 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
                    f"PD's (the start gains), entirely at {blend[1]:g}")
     gains = gains_mapping(model, G, insect, scale=scale, max_correction=max_correction, command=command,
                           source=source, fallback_gains=g if blend is not None else None,
-                          blend=blend if blend is not None else DEFAULT_BLEND)
+                          blend=blend if blend is not None else DEFAULT_BLEND, forward_model=forward_model,
+                          model_insect=model_insect)
     return {"gains": gains, "search": res}

@@ -65,8 +65,7 @@ GROUPS = tuple((row, dof) for rows, dofs in (((0, 1), ("x", "z", "pitch")), ((2,
                for row in rows for dof in dofs)
 
 
-#: default bound of the efference-copy recursion's spectral radius (module docstring)
-MAX_RECURSION_RADIUS = 0.95
+from flap_ros.core.predictive import MAX_RECURSION_RADIUS  # noqa: E402  (the default bound, module docstring)
 
 #: score of a candidate beyond the bound (plus its excess): above any flown score (a divergence scores 1000)
 INFEASIBLE = 2000.0

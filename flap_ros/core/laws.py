@@ -32,15 +32,16 @@ def law_of(gains) -> str:
     return "predictive" if isinstance(gains, PredictiveGains) else "thesis_pd"
 
 
-def gains_from_data(data, source: str = "gains"):
-    """Gains of either law from a mapping (strict; ``law`` chooses the schema)."""
+def gains_from_data(data, source: str = "gains", base_dir=None):
+    """Gains of either law from a mapping (strict; ``law`` chooses the schema; ``base_dir``: the folder relative
+    paths in it are resolved against, the file's)."""
     from flap_ros.core.controller import gains_from_mapping
 
     law = data.get("law", "thesis_pd") if isinstance(data, Mapping) else "thesis_pd"
     if law not in LAWS:
         raise ConfigError(source, "law", f"unknown law {law!r} (allowed: {', '.join(LAWS)})")
     if law == "predictive":
-        return predictive_gains_from_mapping(data, source=source)
+        return predictive_gains_from_mapping(data, source=source, base_dir=base_dir)
     g = gains_from_mapping(data, source=source)
     try:
         g.validate()
@@ -63,7 +64,7 @@ def load_gains(path: str | Path | None = None):
     data = load_yaml(path)
     if isinstance(data, Mapping) and data.get("law", "thesis_pd") == "thesis_pd":
         return load_controller_gains(path)
-    return gains_from_data(data, source=str(path))
+    return gains_from_data(data, source=str(path), base_dir=path.parent)
 
 
 def make_controller(gains, insect, p_ref_W_m=(0.0, 0.0, 0.0)):

@@ -30,6 +30,19 @@ The reading of stroke ``n`` carries ``s_{n-1}`` (one-stroke delay); the commands
     s_hat_n = s_{n-1} + beta_n c_n,        c_n = (A - I) s_{n-1} + B0 du_{n-1} + B1 du_{n-2}
     u_n = u_h - G s_hat_n                  (G: 5 x 12, any static feedback; limits of section 5.3.3)
 
+Physics forward model (``model.kind: physics_one_stroke``): the prediction is the insect's own nonlinear
+dynamics run over the stroke since the reading, from the read body state with the commands the efference
+copy holds (:class:`flap_ros.core.internal_model.OneStrokeModel`, the compiled core, about one stroke of
+physics per update)::
+
+    s_hat_n = s_{n-1} + beta_n c_n,        c_n = dev(Phi(x_{n-1}; u_{n-2} -> u_{n-1})) - s_{n-1}
+
+It predicts what the linear map leaves out (the second-order couplings of the hover, the aerodynamics'
+nonlinearity in large commands); ``A``, ``B0``, ``B1`` stay in the file as its linearisation (the design,
+the recursion radius). The model is of the insect ``model.insect`` names (the gains' design insect), not of
+the insect flown: another mass or CDAM is model mismatch for it too. Where the physics cannot predict (a
+state beyond the integrator's bounds) the linear map does, with a note.
+
 Blend (``fallback``, optional): far from hover the linear model and the feedback designed on it do not
 hold (a 10x kick drives them past the wing-command limits, where the prediction from the commands
 sent no longer matches, and the loop tumbles). Beyond ``blend_from`` small-kick state scales of the
@@ -84,13 +97,20 @@ from flap_ros.core.config import ConfigError, field_spec, from_mapping
 from flap_ros.core.controller import ControllerLimits, ControllerOutput, NondimUnits, _NO_SAT, begin_update
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
-__all__ = ["N_STATE_REDUCED", "efference_recursion_radius", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
-           "Provenance", "Fallback", "PredictiveGains", "PredictiveController", "reduced_deviation"]
+__all__ = ["N_STATE_REDUCED", "FORWARD_MODELS", "MAX_RECURSION_RADIUS", "efference_recursion_radius", "PredictiveHover", "ForwardModel", "PredictiveFeedback", "PredictionBound",
+           "Provenance", "Fallback", "PredictiveGains", "PredictiveController", "reduced_deviation", "model_insect"]
 
 N_STATE_REDUCED = 12
 
 Matrix = tuple[tuple[float, ...], ...]
 Vec3 = tuple[float, float, float]
+
+#: default bound of the efference-copy recursion's spectral radius that the designs and tunings keep
+#: (module docstring, "Efference-copy recursion"; a margin below 1)
+MAX_RECURSION_RADIUS = 0.95
+
+#: the forward models a gains file may name (``model.kind``)
+FORWARD_MODELS = ("identified_stroke_map", "physics_one_stroke")
 
 #: relative tolerance of the hover match (frequency, amplitude, units) between gains and insect
 HOVER_MATCH_RTOL = 1e-6
@@ -119,14 +139,23 @@ class PredictiveHover:
 
 @dataclasses.dataclass(frozen=True)
 class ForwardModel:
-    """``s_{n+1} = A s_n + B0 du_n + B1 du_{n-1}`` (module docstring): A (12, 12), B0 and B1 (12, 5).
-    ``rate_delay_strokes``: the sensor delay it predicts over (one stroke)."""
+    """The forward model (module docstring).
 
-    kind: Literal["identified_stroke_map"]
+    kind : ``identified_stroke_map`` (the prediction is ``s_{n+1} = A s_n + B0 du_n + B1 du_{n-1}``) or
+        ``physics_one_stroke`` (the nonlinear physics of the insect ``insect`` one stroke ahead,
+        :class:`flap_ros.core.internal_model.OneStrokeModel`; ``A``, ``B0``, ``B1`` are then its linearisation
+        at the hover, which the design and the efference-copy recursion use);
+    A (12, 12), B0 and B1 (12, 5); ``rate_delay_strokes``: the sensor delay it predicts over (one stroke);
+    insect : the insect file the physics model is of (``physics_one_stroke``; relative to the gains
+        file's folder; None: the shipped bumblebee). Another insect may be flown (model mismatch).
+    """
+
+    kind: Literal["identified_stroke_map", "physics_one_stroke"]
     A: Matrix
     B0: Matrix
     B1: Matrix
     rate_delay_strokes: float = field_spec(1.0, positive=True)
+    insect: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,8 +294,13 @@ def _matrix(key: str, M) -> np.ndarray:
     return a if a.ndim == 2 else a.reshape(0, 0) if a.size == 0 else a.reshape(1, -1) if a.ndim == 1 else a
 
 
-def predictive_gains_from_mapping(data, source: str = "gains") -> PredictiveGains:
-    """:class:`PredictiveGains` from a mapping, strictly, and validated (errors name the file and the dotted key)."""
+def predictive_gains_from_mapping(data, source: str = "gains", base_dir=None) -> PredictiveGains:
+    """:class:`PredictiveGains` from a mapping, strictly, and validated (errors name the file and the dotted key).
+
+    ``base_dir``: the folder a relative ``model.insect`` is resolved against (the gains file's); the resolved path
+    must exist."""
+    from pathlib import Path
+
     try:
         g = from_mapping(PredictiveGains, data, source=source)       # (calls validate)
         g.validate()
@@ -274,7 +308,21 @@ def predictive_gains_from_mapping(data, source: str = "gains") -> PredictiveGain
         if exc.source == "":
             raise ConfigError(source, exc.key, str(exc).split(": ", 2)[-1]) from None
         raise
+    if g.model.insect is not None:
+        path = Path(g.model.insect)
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+        if not path.is_file():
+            raise ConfigError(source, "model.insect", f"insect file {str(path)!r} not found")
+        g = dataclasses.replace(g, model=dataclasses.replace(g.model, insect=str(path.resolve())))
     return g
+
+
+def model_insect(gains: PredictiveGains):
+    """The insect a ``physics_one_stroke`` model is of (:class:`flap_ros.core.params.InsectParams`)."""
+    from flap_ros.core.params import load_insect
+
+    return load_insect(gains.model.insect)
 
 
 def reduced_deviation(p_W_m, q_WB, v_W_m_s, w_B_rad_s, p_ref_W_m, hover: PredictiveHover) -> np.ndarray:
@@ -309,8 +357,13 @@ class PredictiveController:
     """
 
     def __init__(self, gains: PredictiveGains, units: NondimUnits, hover_amplitude_rad: float,
-                 p_ref_W_m=(0.0, 0.0, 0.0), period_s: float | None = None):
+                 p_ref_W_m=(0.0, 0.0, 0.0), period_s: float | None = None, internal_model=None):
         gains.validate()
+        if gains.model.kind == "physics_one_stroke" and internal_model is None:
+            raise ValueError("a physics_one_stroke forward model needs its internal model (OneStrokeModel of the "
+                             "gains' insect): build the controller with PredictiveController.from_insect")
+        self.internal_model = internal_model if gains.model.kind == "physics_one_stroke" else None
+        self.model_failures = 0
         if not (math.isfinite(hover_amplitude_rad) and hover_amplitude_rad > 0):
             raise ValueError(f"hover_amplitude_rad must be finite and > 0, got {hover_amplitude_rad!r}")
         self.gains = gains
@@ -353,8 +406,13 @@ class PredictiveController:
                 raise ConfigError("", f"hover.{key}", f"{got!r} does not match the insect's {want!r}: the forward "
                                                       f"model was identified on another hover (redesign with "
                                                       f"`flap-ros design pd --law predictive`)")
+        model = None
+        if gains.model.kind == "physics_one_stroke":
+            from flap_ros.core.internal_model import OneStrokeModel
+
+            model = OneStrokeModel(model_insect(gains))
         return cls(gains, NondimUnits.from_morphology(m), float(hover.phi_amplitude), p_ref_W_m,
-                   period_s=insect.period_s)
+                   period_s=insect.period_s, internal_model=model)
 
     def set_reference(self, p_ref_W_m) -> None:
         """Set the position to hold (world frame, m)."""
@@ -383,18 +441,38 @@ class PredictiveController:
         return reduced_deviation(reading.p_WB_W_m, reading.q_WB, reading.v_WB_W_m_s, reading.w_WB_B_rad_s,
                                  self.p_ref_W_m, self.gains.hover)
 
-    def _predict(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray) -> tuple[np.ndarray, float]:
-        c = self.A_minus_I @ s + self.B0 @ du1 + self.B1 @ du2
+    def _correction(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray, reading=None) -> np.ndarray:
+        """``c_n``: the predicted change of the deviation state over the stroke since the reading."""
+        if self.internal_model is not None and reading is not None:
+            u1, u2 = self.u_h + du1, self.u_h + du2
+            nxt = self.internal_model.predict(reading.p_WB_W_m, reading.q_WB, reading.v_WB_W_m_s,
+                                              reading.w_WB_B_rad_s, u2, u1)
+            if nxt is not None:
+                return reduced_deviation(*nxt, self.p_ref_W_m, self.gains.hover) - s
+            self.model_failures += 1
+            if self.model_failures == 1:
+                self.notes.append("the physics forward model left its bounds; the linear map predicted instead")
+        return self.A_minus_I @ s + self.B0 @ du1 + self.B1 @ du2
+
+    def _predict(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray, reading=None) -> tuple[np.ndarray, float]:
+        c = self._correction(s, du1, du2, reading)
         size = float(np.max(np.abs(c / self.scale)))
         beta = 1.0 if size <= self.max_correction else self.max_correction / size
         return s + beta * c, beta
 
     def steady_command(self, reading) -> np.ndarray:
         """The command a constant reading settles to (``u_n = u_{n-1} = u_{n-2}``; unlimited), rad: solves
-        ``du = -G (A s + (B0 + B1) du)`` (the periodic-hover solver's law at a fixed point)."""
+        ``du = -G (A s + (B0 + B1) du)`` (the periodic-hover solver's law at a fixed point); with the physics
+        model ``du = -G s_hat(s, du, du)``, its prediction of the stroke with ``du`` held."""
         s = self.deviation(reading)
         M = np.eye(N_COMMAND) + self.G @ (self.B0 + self.B1)
         du = np.linalg.solve(M, -self.G @ (self.A @ s))
+        if self.internal_model is not None:        # the same fixed point with the physics' prediction (Newton,
+            for _ in range(8):                       # the linear map's Jacobian)
+                r = du + self.G @ (s + self._correction(s, du, du, reading))
+                if float(np.max(np.abs(r))) <= 1e-15 * max(1.0, float(np.max(np.abs(du)))):
+                    break
+                du = du - np.linalg.solve(M, r)
         return self.u_h + du
 
     def _hold(self, reason: str, stroke) -> ControllerOutput:
@@ -416,7 +494,7 @@ class PredictiveController:
         if not self._checked_delays:
             self.check_sensor_delays(reading.rate_delay_s, reading.position_delay_s)
         s = self.deviation(reading)
-        s_hat, beta = self._predict(s, self.last_command - self.u_h, self.prev_command - self.u_h)
+        s_hat, beta = self._predict(s, self.last_command - self.u_h, self.prev_command - self.u_h, reading)
         self.last_correction_scale = beta
         u = self.u_h - self.G @ s_hat
         if self.fallback is not None:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import yaml
 import pytest
 
 from flap_ros.cli import main as cli
@@ -276,3 +277,31 @@ def test_design_pd_law_predictive_writes_a_gains_file_the_controller_takes(capsy
     assert g.hover.frequency_hz == insect.hover().frequency_hz
     assert isinstance(make_controller(g, insect), PredictiveController)
     assert f.read_text().startswith("# Controller gains of the predictive law")
+
+
+def test_design_pd_forward_model_physics_names_the_model_and_its_insect(capsys, tmp_path):
+    """`--forward-model physics` writes model.kind physics_one_stroke and, with --config, the insect file relative
+    to the gains file; the controller it makes predicts with that insect's physics."""
+    import shutil
+
+    from flap_ros.core.laws import load_gains, make_controller
+    from flap_ros.core.params import load_insect
+
+    cfg = Path(__file__).resolve().parents[2] / "config"
+    f = tmp_path / "gains" / "pred.yaml"
+    f.parent.mkdir()
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--forward-model", "physics",
+                                   "--config", str(cfg / "bumblebee.yaml"), "--evaluations", "2", "--restarts", "1",
+                                   "--out", str(f), "--json"])
+    assert code == 0, err
+    model = yaml.safe_load(f.read_text())["model"]
+    assert model["kind"] == "physics_one_stroke" and not Path(model["insect"]).is_absolute()
+    g = load_gains(f)
+    assert Path(g.model.insect) == (cfg / "bumblebee.yaml").resolve()
+    ctrl = make_controller(g, load_insect(None))
+    assert ctrl.internal_model is not None
+    moved = tmp_path / "a" / "b" / "c" / "d" / "pred.yaml"
+    moved.parent.mkdir(parents=True)
+    shutil.copy(f, moved)                          # the relative insect path no longer resolves: named
+    with pytest.raises(Exception, match=r"model\.insect"):
+        load_gains(moved)
