@@ -1,26 +1,22 @@
 # Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design
-# tune --law predictive`; loaded by the controller node. Regenerate, do not edit.
-# `flap-ros design tune --law predictive --gains config/controller_gains_predictive_linear.yaml --objective all --evaluations 90 --seed 1 --dofs x z pitch`:
-# the forward model, bound and blend of the start gains kept (their design is in `source`), the
-# feedback G scaled per command row and DoF on the nodes' loop (control/predictive_tuning.py).
-# Flown for the six small kicks: worst restoring time of z/roll/pitch/yaw 23.9 strokes, of x/y 79.5 strokes (the start: 32.4 strokes, 81.2 strokes).
-# Efference-copy recursion with the reading frozen: spectral radius 0.860 (start 0.860; <= 0.95).
+# pd --law predictive`; loaded by the controller node. Regenerate, do not edit.
+# `flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml`
+# Forward model: the insect's physics one stroke ahead (designed on its linearisation); feedback of
+# the predicted present state. On that linear loop, six small kicks: worst restoring time of
+# z/roll/pitch/yaw 13.3 strokes, x/y 61.8 strokes (flown: docs/validation.md).
 law: predictive
 units: thesis_nondimensional
-source: 'flap-ros design tune --law predictive --gains config/controller_gains_predictive_linear.yaml --objective
-  all --evaluations 90 --seed 1 --dofs x z pitch (2026-12-20T22:09:05+00:00): the predicted-state feedback G of
-  [flap-ros design pd --law predictive --evaluations 1200 --restarts 1 --command-fraction 0.5 --seed 1 --out config/controller_gains_predictive_linear.yaml:
-  feedback of the present state predicted by the identified stroke map from the stroke-old reading and the efference
-  copy; CMA-ES (seed 1, 1200 evaluations x 1 runs per block, objective ''all'', small-kick commands within 0.5 of
-  the ranges of section 5.3.3) on the linear loop: worst restoring time z/roll/pitch/yaw 19.4 strokes, x/y 68.5
-  strokes; correction bounded at 3 x the small-kick state scale; beyond 2 small-kick state scales of deviation the
-  command blends into the thesis PD''s (the start gains), entirely at 4] with its row/DoF groups on x, z, pitch
-  scaled by CMA-ES (99 evaluations) on the restoring times of the nodes'' loop flown in one process (control/predictive_tuning.py);
-  flown worst restoring time z/roll/pitch/yaw 23.9 strokes, x/y 79.5 strokes; the efference-copy recursion''s spectral
-  radius kept <= 0.95: 0.860 (start 0.860)'
-provenance: {command: flap-ros design tune --law predictive --gains config/controller_gains_predictive_linear.yaml
-    --objective all --evaluations 90 --seed 1 --dofs x z pitch, plant: identified stroke map of the nodes' physics
-    at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-20T22:09:05+00:00'}
+source: 'flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction
+  1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml: feedback of the present state predicted
+  by the insect''s physics run one stroke ahead (its linearisation, the identified stroke map, for the design) from
+  the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500 evaluations x 2 runs per block, objective
+  ''all'', small-kick commands within 1 of the ranges of section 5.3.3) on the linear loop: worst restoring time
+  z/roll/pitch/yaw 13.3 strokes, x/y 61.8 strokes; correction bounded at 3 x the small-kick state scale; the efference-copy
+  recursion''s spectral radius kept <= 0.95: 0.949; beyond 2 small-kick state scales of deviation the command blends
+  into the thesis PD''s (the start gains), entirely at 4'
+provenance: {command: flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts
+    2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml, plant: identified
+    stroke map of the nodes' physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T01:06:42+00:00'}
 hover:
   frequency_hz: 139.0
   phi_amplitude_rad: 2.3555534760503134
@@ -31,7 +27,7 @@ hover:
   w_WB_B_rad_s: [2.325963390350604e-15, 4.214450091949346, 2.642029213094051e-15]
   command_rad: [0.010018877034783998, 0.0037240160438237607, -2.0672827927501669e-16, -4.4798367397017494e-17, 0.0]
 model:
-  kind: identified_stroke_map
+  kind: physics_one_stroke
   A:
   - [0.9999999999982921, 0.0, 0.0, 0.0, 0.061269968642171185, 0.0, 17.534789246421973, 0.0, 0.007625769441300233,
     0.0, 0.2937212400002678, 0.0]
@@ -87,23 +83,23 @@ model:
 feedback:
   structure: static
   G:
-  - [-0.035054765926664386, 1.9526672663707364e-18, 1.0700228303791974, -1.1071324185288996e-17, -0.13203159343553292,
-    3.830329436910343e-17, -10.580660601733983, 4.767096282481855e-16, 107.65679927795422, -2.778989540801857e-17,
-    50.51539281455086, 4.459410379240914e-17]
-  - [-0.11628148925445315, -1.208143603091313e-16, 0.06160552629503007, 6.849989100840236e-16, -1.9700763995412083,
-    -4.780144552821561e-15, -45.52584644065786, -2.949471719114359e-14, 7.521541110046987, 4.005241144669008e-14,
-    -49.75976310867462, -3.547130580928643e-13]
-  - [1.100299258521677e-16, 0.06815712099054498, 4.0995946228780896e-15, -0.8827480437869962, 9.298095157661714e-16,
-    2.063352748314504, 2.684060259866043e-14, 28.14900571355535, 4.929866933680683e-13, -27.2625417416005, 8.281306028922473e-14,
-    108.17077156760084]
-  - [-1.169958416528065e-16, 0.1443909976053317, 1.498211223621918e-15, -0.6083610359985631, -9.886750902659862e-16,
-    -0.9855425864856945, -2.853986192554465e-14, 45.77029244740245, 1.9631843957512678e-13, 1.8338295752047706,
-    -5.237976967138086e-14, -73.40982838834584]
+  - [-0.06132890855535918, 1.9526672663707364e-18, 2.7642179709138928, -1.1071324185288996e-17, 0.2636093363721507,
+    3.830329436910343e-17, -23.051308543975086, 4.767096282481855e-16, 104.84931687619454, -2.778989540801857e-17,
+    -36.1719977214347, 4.459410379240914e-17]
+  - [-0.19003687719160262, -1.208143603091313e-16, -0.5477570910481214, 6.849989100840236e-16, -2.954111177862442,
+    -4.780144552821561e-15, -68.21503034648494, -2.949471719114359e-14, -35.32692620325377, 4.005241144669008e-14,
+    -59.156666023224275, -3.547130580928643e-13]
+  - [1.100299258521677e-16, 0.11948758028546841, 4.0995946228780896e-15, -1.1723198025457369, 9.298095157661714e-16,
+    2.668113258110544, 2.684060259866043e-14, 44.29111425325323, 4.929866933680683e-13, -29.026075805070583, 8.281306028922473e-14,
+    129.41802769164582]
+  - [-1.169958416528065e-16, 0.10486639156265681, 1.498211223621918e-15, -0.5326774445730448, -9.886750902659862e-16,
+    -1.125495375442285, -2.853986192554465e-14, 31.936128767579557, 1.9631843957512678e-13, -0.9926935832601789,
+    -5.237976967138086e-14, -76.82646189677253]
   - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 prediction:
-  state_scale: [0.3084189004080932, 0.2082602796077518, 0.11442341823543459, 0.21736230137397775, 0.0736579387890319,
-    0.05089190031668165, 0.0030535562304065955, 0.002985074626865671, 0.002985074626865674, 0.006133784021236246,
-    0.0020627848841275735, 0.0020398009950248755]
+  state_scale: [0.2435413019484931, 0.21515009056811518, 0.08396768662144245, 0.19142709928944227, 0.0972885786451286,
+    0.05084969265917225, 0.0031626477780031456, 0.002985074626865671, 0.0030296683810110106, 0.005430054925215879,
+    0.002677324907046321, 0.0020398009950248755]
   max_correction: 3.0
 fallback:
   blend_from: 2.0

@@ -436,6 +436,9 @@ def _write_gains(out, header: list[str], gains: dict) -> str | None:
     except ConfigError as exc:
         os.unlink(tmp)
         return f"generated gains rejected by the controller schema: {exc}"
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)            # a file's usual mode (mkstemp makes it private)
     os.replace(tmp, out)
     return None
 
@@ -505,7 +508,7 @@ def _pd_predictive(args) -> int:
         header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
                   "# pd --law predictive`; loaded by the controller node. Regenerate, do not edit.",
                   f"# `{cmd}`",
-                  ("# Forward model: the insect's physics one stroke ahead (designed on its linearisation, the stroke map"
+                  ("# Forward model: the insect's physics one stroke ahead (designed on its linearisation); feedback of"
                    if fm == "physics_one_stroke" else
                    "# Forward model: the stroke map identified from the nodes' physics at the controlled hover; feedback of"),
                   "# the predicted present state. On that linear loop, six small kicks: worst restoring time of",

@@ -269,7 +269,10 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
               f"{restarts} runs per block, objective {objective!r}, small-kick commands within "
               f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
               f"z/roll/pitch/yaw {fmt(res['worst_fast_strokes'])} strokes, x/y {fmt(res['worst_slow_strokes'])} "
-              f"strokes; correction bounded at {max_correction:g} x the small-kick state scale")
+              f"strokes; correction bounded at {max_correction:g} x the small-kick state scale; the efference-copy "
+              f"recursion's spectral radius "
+              + (f"kept <= {max_recursion_radius:g}" if max_recursion_radius is not None else "unconstrained")
+              + f": {res['recursion_spectral_radius']:.3f}")
     if blend is not None:
         source += (f"; beyond {blend[0]:g} small-kick state scales of deviation the command blends into the thesis "
                    f"PD's (the start gains), entirely at {blend[1]:g}")

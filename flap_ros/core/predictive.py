@@ -411,6 +411,7 @@ class PredictiveController:
             from flap_ros.core.internal_model import OneStrokeModel
 
             model = OneStrokeModel(model_insect(gains))
+            model.warm_up()                  # its kernels compiled or loaded before the first reading
         return cls(gains, NondimUnits.from_morphology(m), float(hover.phi_amplitude), p_ref_W_m,
                    period_s=insect.period_s, internal_model=model)
 

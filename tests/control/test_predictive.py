@@ -99,7 +99,7 @@ def test_the_law_is_the_designed_linear_loop_on_its_own_model(insect, kick):
     the kick keeps the commands inside the limits of section 5.3.3, which the linear loop does not have.)"""
     from flap_ros.control.sampled_loop import SampledLoop
 
-    g = load_gains(SHIPPED)
+    g = load_gains(LINEAR)                       # the identified map as the forward model
     ctrl = make_controller(g, insect)
     ctrl.max_correction = np.inf
     ctrl.fallback = None
@@ -144,7 +144,7 @@ def test_far_from_hover_the_command_is_the_thesis_pds_and_near_it_the_laws(insec
 
 
 def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(insect):
-    g = load_gains(SHIPPED)
+    g = load_gains(LINEAR)                       # the identified map (the physics model's: test_internal_model.py)
     ctrl = make_controller(g, insect)
     ctrl.fallback = None
     T = insect.period_s

@@ -116,3 +116,30 @@ def test_the_physics_law_needs_its_model_and_settles_on_the_periodic_hover(insec
         out = ctrl.update(r, n)
         np.testing.assert_allclose(out.command_unlimited, ph.command, atol=1e-10)
     np.testing.assert_allclose(ctrl.steady_command(r), ph.command, atol=1e-12)
+
+
+def test_the_physics_correction_is_bounded_like_the_linear_one(insect):
+    """The correction the physics predicts is used in full within the bound and scaled to it beyond."""
+    from tests.control.test_predictive import _reading
+
+    g = load_gains(SHIPPED)
+    assert g.model.kind == "physics_one_stroke"
+    _, _, _, G = g.arrays()
+    scale = np.array(g.prediction.state_scale)
+    r = g.prediction.max_correction
+    T = insect.period_s
+    for size, full in ((0.2, True), (30.0, False)):
+        s = np.zeros(12)
+        s[9] = size * scale[9]                       # a roll-rate deviation
+        ctrl = make_controller(g, insect)
+        ctrl.fallback = None
+        rd = _reading(s, ctrl, T)
+        nxt = ctrl.internal_model.predict(rd.p_WB_W_m, rd.q_WB, rd.v_WB_W_m_s, rd.w_WB_B_rad_s, ctrl.u_h, ctrl.u_h)
+        from flap_ros.core.predictive import reduced_deviation
+
+        c = reduced_deviation(*nxt, ctrl.p_ref_W_m, g.hover) - ctrl.deviation(rd)
+        c_size = np.max(np.abs(c / scale))
+        out = ctrl.update(rd, 0)
+        u_expect = ctrl.u_h - G @ (ctrl.deviation(rd) + min(1.0, r / c_size) * c)
+        np.testing.assert_allclose(out.command_unlimited, u_expect, rtol=1e-9, atol=1e-12)
+        assert (ctrl.last_correction_scale == 1.0) == full
