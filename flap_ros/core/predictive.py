@@ -49,7 +49,10 @@ sent no longer matches, and the loop tumbles). Beyond ``blend_from`` small-kick 
 reading's deviation the command goes over linearly to the thesis PD's (the PD whose hover the model
 was identified at, kept in the file), entirely at ``blend_to``, and back as the insect returns: the
 law is never worse than the PD where the PD is the better law. The PD runs every stroke (its state
-kept current).
+kept current). The deviation that sets the blend is that of the attitude, velocity and rate states,
+not of the position: the dynamics, and so the model, are the same at any position, and a position the
+PD alone holds off its reference (its steady-state error, 4.4 mm at its periodic hover) must not keep
+the law in the PD.
 
 Bounded correction (``prediction.max_correction``): large perturbations leave the linear model's
 range, where a wrong prediction can push harder than the reading alone. The correction ``c_n`` is
@@ -183,7 +186,7 @@ class PredictionBound:
 class Fallback:
     """The thesis PD the law blends into far from hover (module docstring, "Blend").
 
-    blend_from, blend_to : deviation sizes ``|s / state_scale|_inf`` of the reading (in small-kick state scales)
+    blend_from, blend_to : deviation sizes ``|s / state_scale|_inf`` of the reading's attitude, velocity and rate (in small-kick state scales)
     between which the command goes over linearly from the predictive law's to the PD's;
     thesis_pd : the PD's gains (the schema of :class:`flap_ros.core.controller.ControllerGains`).
     """
@@ -500,7 +503,7 @@ class PredictiveController:
         u = self.u_h - self.G @ s_hat
         if self.fallback is not None:
             fb = self.gains.fallback
-            size = float(np.max(np.abs(s / self.scale)))
+            size = float(np.max(np.abs(s[3:] / self.scale[3:])))       # not the position (module docstring)
             w = min(1.0, max(0.0, (fb.blend_to - size) / (fb.blend_to - fb.blend_from)))
             u_pd = self.fallback.update(reading, stroke).command_unlimited
             self.last_blend = w

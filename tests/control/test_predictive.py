@@ -143,6 +143,21 @@ def test_far_from_hover_the_command_is_the_thesis_pds_and_near_it_the_laws(insec
         np.testing.assert_allclose(out.command_unlimited, want, rtol=1e-12, atol=1e-15)
 
 
+def test_a_position_error_alone_does_not_blend_into_the_pd(insect):
+    """The blend is set by the attitude, velocity and rate deviations: a position error of any size (here beyond
+    blend_to, like the PD's own steady-state offset after a 10x kick) keeps the predictive law's command, an attitude
+    error of the same size in scales gets the PD's."""
+    g = load_gains(SHIPPED)
+    fb = g.fallback
+    scale = np.array(g.prediction.state_scale)
+    for i, w in ((0, 1.0), (1, 1.0), (2, 1.0), (4, 0.0)):     # x, y, z; pitch
+        ctrl = make_controller(g, insect)
+        s = np.zeros(12)
+        s[i] = 2.0 * fb.blend_to * scale[i]
+        ctrl.update(_reading(s, ctrl, insect.period_s), 0)
+        assert ctrl.last_blend == w, i
+
+
 def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(insect):
     g = load_gains(LINEAR)                       # the identified map (the physics model's: test_internal_model.py)
     ctrl = make_controller(g, insect)
