@@ -15,7 +15,9 @@ Executable resolution (:func:`resolve_executable`), in this order:
 Every process gets the localhost-only DDS environment (:func:`flap_ros.ros.dds_env.dds_environment`),
 ``--ros-args -p use_sim_time:=true`` (unless the spec says otherwise) and the spec's node name,
 namespace, remaps, parameters and parameter files; its stdout and stderr go to
-``<log_dir>/<label>.stdout.log`` / ``.stderr.log``. It runs in its own session (a terminal's Ctrl-C
+``<log_dir>/<label>.stdout.log`` / ``.stderr.log``. Unless the base environment sets ``FLAP_ROS_SCHED``,
+each process runs under ``SCHED_BATCH`` (``FLAP_ROS_SCHED=batch``, :func:`flap_ros.ros.node_common.apply_scheduling`:
+a node woken by a message does not preempt the one publishing it). It runs in its own session (a terminal's Ctrl-C
 reaches only the launcher, which then stops the nodes in order) and gets SIGTERM if the launcher
 dies (Linux ``PR_SET_PDEATHSIG``). :meth:`NodeProcess.stop` sends SIGINT (rclpy shuts down
 cleanly, a recorder closes its bag), then SIGTERM, then SIGKILL, each after a timeout, and always
@@ -380,6 +382,9 @@ class Launcher:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.base_env = dds_environment(env, domain_id=domain_id)
         self.base_env["PYTHONUNBUFFERED"] = "1"
+        # the nodes' processes under SCHED_BATCH (flap_ros.ros.node_common.apply_scheduling), unless the base
+        # environment says otherwise (FLAP_ROS_SCHED= leaves the default policy)
+        self.base_env.setdefault("FLAP_ROS_SCHED", "batch")
         self.sigint_timeout_s = sigint_timeout_s
         self.sigterm_timeout_s = sigterm_timeout_s
         self.processes: list[NodeProcess] = []

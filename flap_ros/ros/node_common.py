@@ -11,6 +11,14 @@ alone.
 
 Executor. Nodes spin with ``rclpy.experimental.EventsExecutor`` (it kept up with higher message rates
 than the single-threaded executor on rclpy 7.1 from PyPI); ``FLAP_ROS_EXECUTOR=single`` selects the single-threaded one.
+
+Scheduling. ``FLAP_ROS_SCHED=batch`` (the launcher sets it for the processes it starts, see
+:mod:`flap_ros.ros.launcher`) puts the node's process under Linux's ``SCHED_BATCH`` policy before rclpy starts
+its threads (they inherit it): the same fair share of the CPU, but a thread woken by a message does not preempt
+the thread that is running. In the lockstep pipeline every published sample wakes a reader (and the writer's
+own event thread); under the default policy the publishing physics is preempted about twice per sample on a
+2-core machine, under ``SCHED_BATCH`` it finishes its burst and the readers run after it or on the other core.
+Unset, or any other value, leaves the policy alone (``ros2 run`` as usual).
 """
 from __future__ import annotations
 
@@ -23,7 +31,7 @@ from flap_ros.core.exit_codes import EXIT_USAGE
 from flap_ros.core.topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
-__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
+__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "apply_scheduling", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
            "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier",
            "wait_for_graph", "Diagnostics", "wait_all_acked", "wait_matched"]
 
@@ -76,6 +84,19 @@ def prepare_dds() -> bool:
 
     apply_dds_environment()
     return True
+
+
+def apply_scheduling() -> str | None:
+    """``FLAP_ROS_SCHED=batch``: this process (and the threads it starts from now on) under ``SCHED_BATCH``
+    (module docstring). Returns the policy applied, None when nothing was changed (unset, another value, or a
+    platform without it)."""
+    if os.environ.get("FLAP_ROS_SCHED", "") != "batch" or not hasattr(os, "SCHED_BATCH"):
+        return None
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except OSError:  # pragma: no cover - a sandbox refusing it: run under the default policy
+        return None
+    return "batch"
 
 
 def _debug_signal() -> None:
@@ -171,6 +192,7 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
     from rclpy.executors import ExternalShutdownException
 
     prepare_dds()
+    apply_scheduling()
     rclpy.init(args=args)
     node = None
     code = 0
