@@ -17,6 +17,10 @@ itself. Before each move of the horizon it takes and judges every request alread
 against the horizon it was sent for, not after the run has moved on. It spins a single-threaded executor, not the EventsExecutor the other nodes use: its traffic is one
 ``/clock`` tick a stroke and the requests, and with the EventsExecutor a request the reader had acknowledged was
 now and then never delivered to its callback (no verdict; with a DDS message-lost event handler more often).
+That executor rebuilds its wait set at every spin from every entity of the node, rclpy's QoS-event handlers
+(waitables) included: the injector's own lockstep endpoints (its publishers and its ``/clock`` subscription) are
+created without them; the ``flap/inject/*`` subscriptions keep them (an injecting tool with an incompatible QoS
+is warned about in the log).
 
 Parameters
 ----------
@@ -33,6 +37,7 @@ import sys
 from flap_ros.ros.node_common import run_node
 
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
@@ -67,15 +72,20 @@ class GustInjectorNode(Node):
         if self.lookahead < 1:
             raise ValueError(f"lookahead_strokes must be >= 1, got {self.lookahead}")
         self.player = PerturbationPlayer(sc.timeline(self.T), self.T, int(g("wind_samples_per_stroke")))
+        # no QoS-event handlers on its own lockstep endpoints (module docstring)
+        quiet = {"event_callbacks": PublisherEventCallbacks(use_default_callbacks=False)}
         self.pub = {
             "velocity_kick": self.create_publisher(TwistStamped, TOPICS["perturbation_velocity_kick"],
-                                                   QOS["perturbation_velocity_kick"]),
-            "wind": self.create_publisher(Vector3Stamped, TOPICS["perturbation_wind"], QOS["perturbation_wind"]),
-            "wrench": self.create_publisher(WrenchStamped, TOPICS["perturbation_wrench"], QOS["perturbation_wrench"]),
+                                                   QOS["perturbation_velocity_kick"], **quiet),
+            "wind": self.create_publisher(Vector3Stamped, TOPICS["perturbation_wind"], QOS["perturbation_wind"], **quiet),
+            "wrench": self.create_publisher(WrenchStamped, TOPICS["perturbation_wrench"], QOS["perturbation_wrench"],
+                                            **quiet),
         }
-        self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"])
+        self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"],
+                                                 **quiet)
         self.diag = Diagnostics(self, "gust_injector", depth=BURST_DEPTH)   # a burst's verdicts go out at once
-        self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"])
+        self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"],
+                                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.totals = {"requests": 0, "accepted": 0, "rejected": 0}
         self.requests = [self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH))
                          for key, cls, cb in (("inject_velocity_kick", TwistStamped, self.on_inject_kick),
