@@ -58,6 +58,8 @@ ROSBAG2_METADATA_RECORD = "rosbag2"
 METADATA_FILENAME = "metadata.yaml"
 #: bytes of an MCAP Message record besides its payload (opcode, length, channel, seq, 2 stamps)
 _MESSAGE_RECORD_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+#: placeholder around a number's index in the cached metadata.yaml text (plain letters: dumped unquoted)
+_HOLE = "zqxflaprosholeqxz"
 
 
 class _NoAliasDumper(yaml.SafeDumper):
@@ -186,6 +188,7 @@ class BagWriter:
         self._last_flush_wall = 0.0
         self._last_metadata_wall = 0.0
         self._metadata_dirty = False
+        self._metadata_cache: tuple[str, list[str]] | None = None
         self._closed = False
         self._opened = False
         self._stop = threading.Event()
@@ -470,8 +473,40 @@ class BagWriter:
             "ros_distro": self.ros_distro,
         }
 
+    def metadata_text(self, final: bool) -> str:
+        """The text of ``metadata.yaml`` (what :func:`dump_yaml` makes of :meth:`_bag_metadata`).
+
+        Rewritten every ``metadata_interval_s`` while recording, and PyYAML's pure-Python dumper took about a
+        tenth of the recorder's time: the text is dumped once per set of topics and custom data with a
+        placeholder in each number (counts, start, duration), and the numbers are put in afterwards (an
+        integer dumps as its decimal digits, so the text is the one :func:`dump_yaml` gives)."""
+        meta = self._bag_metadata(final)
+        nums: list[int] = []
+
+        def hole(value: int) -> str:
+            nums.append(int(value))
+            return f"{_HOLE}{len(nums) - 1}{_HOLE}"
+
+        meta["duration"]["nanoseconds"] = hole(meta["duration"]["nanoseconds"])
+        meta["starting_time"]["nanoseconds_since_epoch"] = hole(meta["starting_time"]["nanoseconds_since_epoch"])
+        meta["message_count"] = hole(meta["message_count"])
+        for t in meta["topics_with_message_count"]:
+            t["message_count"] = hole(t["message_count"])
+        for f in meta["files"]:
+            f["starting_time"]["nanoseconds_since_epoch"] = hole(f["starting_time"]["nanoseconds_since_epoch"])
+            f["duration"]["nanoseconds"] = hole(f["duration"]["nanoseconds"])
+            f["message_count"] = hole(f["message_count"])
+        key = repr(meta)
+        if self._metadata_cache is None or self._metadata_cache[0] != key:
+            parts = dump_yaml({"rosbag2_bagfile_information": meta}).split(_HOLE)
+            if len(parts) != 2 * len(nums) + 1 or any(parts[2 * i + 1] != str(i) for i in range(len(nums))):
+                raise AssertionError("metadata.yaml placeholders did not come out as plain scalars")  # pragma: no cover
+            self._metadata_cache = (key, parts[0::2])
+        text = self._metadata_cache[1]
+        return "".join(p + (str(nums[i]) if i < len(nums) else "") for i, p in enumerate(text))
+
     def _write_metadata_yaml(self, final: bool) -> None:
-        text = dump_yaml({"rosbag2_bagfile_information": self._bag_metadata(final)})
+        text = self.metadata_text(final)
         tmp = self.metadata_path.with_name(METADATA_FILENAME + ".tmp")
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)

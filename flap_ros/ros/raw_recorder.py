@@ -119,13 +119,14 @@ class RawTopicRecorder:
 
     def _callback(self, topic: str):
         writer, received = self.writer, self.received
-        clock = self.node.get_clock()
+        # the node clock's rcl handle: Clock.now() without building an rclpy Time per message (same value)
+        clock_now = self.node.get_clock().handle.get_now
         mode = self.log_clock
         notify = self._on_message
 
         def on_raw(data: bytes, info: dict) -> None:
             if mode == "node":
-                log_ns = clock.now().nanoseconds
+                log_ns = clock_now().nanoseconds
             elif mode == "system":
                 log_ns = time.time_ns()
             else:
@@ -137,7 +138,7 @@ class RawTopicRecorder:
                 notify(topic)
 
         def on_raw_only(data: bytes) -> None:
-            log_ns = clock.now().nanoseconds if mode == "node" else time.time_ns()
+            log_ns = clock_now().nanoseconds if mode == "node" else time.time_ns()
             writer.write(topic, data, log_time_ns=log_ns, publish_time_ns=log_ns)
             received[topic] += 1
             if notify is not None:

@@ -157,6 +157,37 @@ def test_metadata_yaml_is_rosbag2_v9(tmp_path):
     assert topics["/clock"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "best_effort"
 
 
+def test_metadata_text_is_the_dump_of_the_metadata_at_every_stage(tmp_path):
+    """The cached metadata.yaml text (numbers put into a text dumped once) equals dump_yaml of the metadata, as
+    topics, messages, flushes and custom data change it, recording and final."""
+    from std_msgs.msg import String
+
+    from flap_ros.ros.bag_writer import dump_yaml
+
+    w = BagWriter(tmp_path / "b", flush_interval_s=None, custom_data={"scenario": "unit: quoted?", "n": "12"})
+
+    def same():
+        for final in (False, True):
+            assert w.metadata_text(final) == dump_yaml({"rosbag2_bagfile_information": w._bag_metadata(final)})
+
+    with w:
+        same()
+        w.add_topic("/a", "std_msgs/msg/String")
+        same()
+        w.add_topic("/flap/state", "nav_msgs/msg/Odometry",
+                    [QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)])
+        for i in range(7):
+            w.write("/a", String(data="x"), log_time_ns=10**18 + 3 * i)
+            w.write("/flap/state", _odom(i), log_time_ns=5 + i)
+            same()
+        w.flush()
+        same()
+        w.custom_data["flap_ros.published_counts"] = json.dumps({"/a": 7})
+        same()
+    assert yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text()) == {
+        "rosbag2_bagfile_information": w._bag_metadata(True)}
+
+
 def test_mcap_file_as_rosbag2_writes_it(tmp_path):
     """Read with the mcap library itself: profile, schemas, channels, QoS metadata, rosbag2 record."""
     bag_dir = tmp_path / "run2"
