@@ -67,8 +67,9 @@ class ControllerNode(Node):
         self.diag = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.pairer.last_stroke,
                                                                   "t_s": repr(ns_to_s(t_ns))})
         self.saturated = False
-        self.create_subscription(Imu, TOPICS["haltere"], self.on_imu, QOS["haltere"])
-        self.create_subscription(Odometry, TOPICS["vision"], self.on_vision, QOS["vision"])
+        # raw: the readings' few fields are read from the CDR bytes (cv.wire_from_cdr), no message objects
+        self.create_subscription(Imu, TOPICS["haltere"], self.on_imu, QOS["haltere"], raw=True)
+        self.create_subscription(Odometry, TOPICS["vision"], self.on_vision, QOS["vision"], raw=True)
         self.create_subscription(DiagnosticArray, TOPICS["diagnostics"], self.on_diagnostics, QOS["diagnostics"])
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -79,21 +80,22 @@ class ControllerNode(Node):
                 for note in self.core.new_notes():
                     self.diag(st["t_ns"], "config", "warn", note)
 
-    def on_imu(self, msg: Imu) -> None:
-        self._offer("haltere", msg)
+    def on_imu(self, data: bytes) -> None:
+        self._offer("haltere", data)
 
-    def on_vision(self, msg: Odometry) -> None:
-        self._offer("vision", msg)
+    def on_vision(self, data: bytes) -> None:
+        self._offer("vision", data)
 
-    def _offer(self, channel: str, msg) -> None:
-        paired = self.pairer.offer(channel, cv.stamp_ns(msg), msg)
+    def _offer(self, channel: str, data: bytes) -> None:
+        paired = self.pairer.offer(channel, cv.cdr_stamp_ns(data), data)
         if paired is not None:
             n, t_ns, got = paired
             self.step(n, t_ns, got["haltere"], got["vision"])
 
-    def step(self, n: int, t_ns: int, imu: Imu, vision: Odometry) -> None:
+    def step(self, n: int, t_ns: int, imu: bytes, vision: bytes) -> None:
+        """Stroke ``n``'s command from the CDR bytes of its haltere and vision readings."""
         first = self.core.reference_t_ns is None
-        out = self.core.on_reading(n, cv.wire_from_msgs(imu, vision))
+        out = self.core.on_reading(n, cv.wire_from_cdr(imu, vision))
         if first:                       # the first command: not into a reader the writer has not matched yet
             wait_matched(self, {self.pub_cmd: 1, self.pub_unlimited: 0})   # the physics
         self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))

@@ -25,7 +25,8 @@ __all__ = [
     "WORLD", "BODY", "WING_JOINT_NAMES", "COMMAND_NAMES", "set_time", "time_ns", "stamp_ns", "clock_msg",
     "fill_state", "state_from_odometry", "state_from_cdr", "CdrTemplate", "state_template",
     "wing_joints_template", "wrench_template", "fill_wing_joints", "fill_wrench", "wrench_from_msg", "fill_stroke_power",
-    "fill_wing_command", "fill_wing_command_unlimited", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "fill_twist",
+    "fill_wing_command", "fill_wing_command_unlimited", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "imu_template", "vision_template",
+    "encode_imu", "encode_vision", "cdr_stamp_ns", "imu_from_cdr", "vision_from_cdr", "wire_from_cdr", "fill_twist",
     "twist_from_msg", "fill_vector3", "vector3_from_msg", "diagnostic_array", "diagnostic_from_msg",
 ]
 
@@ -108,6 +109,7 @@ def state_from_odometry(msg: Odometry):
 
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
 _ODOM_POSE = struct.Struct("<7d")
 _ODOM_TWIST_OFFSET = 8 * (7 + 36)
 _ODOM_TWIST = struct.Struct("<6d")
@@ -223,6 +225,7 @@ class CdrTemplate:
                 runs.append((off, k, 1))
         self._runs = [(off, first, cnt, struct.Struct(f"<{cnt}d")) for off, first, cnt in runs]
         self.n = n
+        self._rows = np.frombuffer(data, np.uint8)
 
     def encode(self, t_ns: int, values) -> bytes:
         """Serialized message with ``header.stamp = t_ns`` and the slots set to ``values`` (n floats)."""
@@ -233,6 +236,23 @@ class CdrTemplate:
         for off, first, cnt, st in self._runs:
             st.pack_into(buf, off, *v[first:first + cnt])
         return bytes(buf)
+
+    def encode_many(self, t_ns, values) -> list[bytes]:
+        """:meth:`encode` of many messages at once (the same bytes): stamps ``t_ns`` (M,) ns, ``values``
+        (M, n) floats. A few numpy operations for the whole batch instead of a Python call per message."""
+        st = np.asarray(t_ns, dtype=np.int64).reshape(-1)
+        m = st.size
+        vals = np.asarray(values, dtype="<f8").reshape(m, self.n)
+        buf = np.empty((m, self._rows.size), np.uint8)
+        buf[:] = self._rows
+        sec, nsec = np.divmod(st, 1_000_000_000)
+        stamp = np.empty((m, 2), "<u4")
+        stamp[:, 0] = sec.astype("<i4").view("<u4")
+        stamp[:, 1] = nsec
+        buf[:, 4:12] = stamp.view(np.uint8)
+        for off, first, cnt, _st in self._runs:
+            buf[:, off:off + 8 * cnt] = np.ascontiguousarray(vals[:, first:first + cnt]).view(np.uint8)
+        return [r.tobytes() for r in buf]
 
 
 def _attr_slot(path: str):
@@ -332,6 +352,13 @@ def fill_imu(msg: Imu, w, rate_sigma_rad_s=(0.0, 0.0, 0.0)) -> Imu:
     return msg
 
 
+class _Reading:
+    t_ns, w_B_rad_s, q_WB = 0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+
+
+_ZERO_READING = _Reading()
+
+
 def new_vision_msg(position_sigma_m=(0.0, 0.0, 0.0), velocity_sigma_m_s=(0.0, 0.0, 0.0)) -> Odometry:
     m = Odometry()
     m.header.frame_id = WORLD
@@ -353,6 +380,87 @@ def fill_vision(msg: Odometry, w) -> Odometry:
     _v3(msg.pose.pose.position, w.p_W_m)
     _v3(msg.twist.twist.linear, w.v_W_m_s)
     return msg
+
+
+def imu_template(rate_sigma_rad_s=(0.0, 0.0, 0.0)) -> CdrTemplate:
+    """/flap/haltere pre-serialised (:func:`fill_imu`'s bytes): values = w_B (3), q_WB (w, x, y, z)."""
+    m = fill_imu(new_imu_msg(), _ZERO_READING, rate_sigma_rad_s)
+    paths = ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z",
+             "orientation.w", "orientation.x", "orientation.y", "orientation.z"]
+    return CdrTemplate(m, [_attr_slot(p) for p in paths])
+
+
+def vision_template(position_sigma_m=(0.0, 0.0, 0.0), velocity_sigma_m_s=(0.0, 0.0, 0.0)) -> CdrTemplate:
+    """/flap/vision pre-serialised (:func:`fill_vision`'s bytes): values = p_W (3), v_W (3)."""
+    m = new_vision_msg(position_sigma_m, velocity_sigma_m_s)
+    paths = ["pose.pose.position.x", "pose.pose.position.y", "pose.pose.position.z",
+             "twist.twist.linear.x", "twist.twist.linear.y", "twist.twist.linear.z"]
+    return CdrTemplate(m, [_attr_slot(p) for p in paths])
+
+
+def encode_imu(template: CdrTemplate, w) -> bytes:
+    """/flap/haltere bytes of a WireReading (``template`` from :func:`imu_template`)."""
+    return template.encode(w.t_ns, [*w.w_B_rad_s, *w.q_WB])
+
+
+def encode_vision(template: CdrTemplate, w) -> bytes:
+    """/flap/vision bytes of a WireReading (``template`` from :func:`vision_template`)."""
+    return template.encode(w.t_ns, [*w.p_W_m, *w.v_W_m_s])
+
+
+_IMU_ORIENTATION = struct.Struct("<4d")
+_IMU_RATE_OFFSET = 8 * (4 + 9)
+_V3D = struct.Struct("<3d")
+
+
+def _cdr_body(data):
+    """The payload after a little-endian CDR encapsulation header and the offset of the first field after the
+    header (stamp, frame_id string, aligned to 8), or None for any other encoding."""
+    mv = memoryview(data)
+    if len(mv) < 4 or mv[1] != 0x01:
+        return None
+    b = mv[4:]
+    (n1,) = _U32.unpack_from(b, 8)
+    return b, (8 + 4 + n1 + 7) & ~7
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """``header.stamp`` in integer ns of any stamped message's CDR bytes (the stamp comes first)."""
+    mv = memoryview(data)
+    sec, nsec = (_STAMP if mv[1] & 0x01 else _STAMP_BE).unpack_from(mv, 4)    # encapsulation: LE or BE
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def imu_from_cdr(data: bytes):
+    """``(t_ns, w_B (3,), q_WB (4,) w-first)`` of a /flap/haltere message straight from its CDR bytes (raw
+    subscription; :func:`wire_from_msgs` reads the same fields from the message object)."""
+    got = _cdr_body(data)
+    if got is None:
+        from rclpy.serialization import deserialize_message
+
+        m = deserialize_message(bytes(data), Imu)
+        o = m.orientation
+        return stamp_ns(m), _a3(m.angular_velocity), np.array([o.w, o.x, o.y, o.z])
+    b, off = got
+    sec, nsec = _STAMP.unpack_from(b, 0)
+    qx, qy, qz, qw = _IMU_ORIENTATION.unpack_from(b, off)
+    return (int(sec) * 1_000_000_000 + int(nsec), np.array(_V3D.unpack_from(b, off + _IMU_RATE_OFFSET)),
+            np.array([qw, qx, qy, qz]))
+
+
+def vision_from_cdr(data: bytes):
+    """``(t_ns, p_W (3,), v_W (3,))`` of a /flap/vision message straight from its CDR bytes."""
+    t_ns, p, _q, v, _w = state_from_cdr(data)
+    return t_ns, p, v
+
+
+def wire_from_cdr(imu: bytes, vision: bytes):
+    """:func:`wire_from_msgs` from the CDR bytes of a /flap/haltere and a /flap/vision message."""
+    from flap_ros.core.closed_loop import WireReading
+
+    t_ns, w_B, q = imu_from_cdr(imu)
+    _t, p, v = vision_from_cdr(vision)
+    return WireReading(t_ns, w_B, q, p, v)
 
 
 def wire_from_msgs(imu: Imu, vision: Odometry):

@@ -77,6 +77,37 @@ def test_haltere_and_vision_round_trip_with_rep145_conventions():
         assert np.array_equal(a, b)
 
 
+def test_reading_templates_and_raw_readers_match_rclpy():
+    """The haltere's pre-serialised readings are the bytes rclpy makes of the filled messages, and the
+    controller's CDR readers get back what the message objects carry."""
+    sig, ps, vs = (0.1, 0.2, 0.3), (1e-3, 2e-3, 3e-3), (4e-3,) * 3
+    it, vt = cv.imu_template(sig), cv.vision_template(ps, vs)
+    for _ in range(50):
+        w = WireReading(int(RNG.integers(0, 10**13)), RNG.normal(size=3), RNG.normal(size=4), RNG.normal(size=3),
+                        RNG.normal(size=3))
+        imu, vis = cv.encode_imu(it, w), cv.encode_vision(vt, w)
+        assert imu == bytes(serialize_message(cv.fill_imu(cv.new_imu_msg(), w, sig)))
+        assert vis == bytes(serialize_message(cv.fill_vision(cv.new_vision_msg(ps, vs), w)))
+        assert cv.cdr_stamp_ns(imu) == cv.cdr_stamp_ns(vis) == w.t_ns
+        ref = cv.wire_from_msgs(deserialize_message(imu, Imu), deserialize_message(vis, Odometry))
+        got = cv.wire_from_cdr(imu, vis)
+        assert got.t_ns == ref.t_ns and all(np.array_equal(a, b) for a, b in zip(got[1:], ref[1:]))
+    m = cv.fill_imu(cv.new_imu_msg(), w, sig)
+    m.header.frame_id = "a_longer_frame"                  # another string length moves every field
+    got, o = cv.imu_from_cdr(serialize_message(m)), m.orientation
+    assert got[0] == w.t_ns and np.array_equal(got[1], cv._a3(m.angular_velocity))
+    assert np.array_equal(got[2], [o.w, o.x, o.y, o.z])
+
+
+def test_encode_many_is_encode_per_message():
+    for tmpl in (cv.state_template(), cv.wing_joints_template(), cv.wrench_template(), cv.imu_template()):
+        for m in (1, 4, 11):
+            t = RNG.integers(0, 10**13, size=m)
+            v = RNG.normal(size=(m, tmpl.n)) * 10.0 ** RNG.integers(-300, 300, size=(m, tmpl.n))
+            v[0, 0] = -0.0
+            assert tmpl.encode_many(t, v) == [tmpl.encode(a, b) for a, b in zip(t.tolist(), v.tolist())]
+
+
 def test_diagnostics_round_trip():
     arr = cv.diagnostic_array(5, "physics", "lockstep", "warn", "timeout", {"stroke": 3, "missing": "wing_command"})
     (d,) = cv.diagnostic_from_msg(arr)
