@@ -6,6 +6,8 @@ this is the node's hot path.
 """
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
@@ -67,30 +69,39 @@ class PhysicsOutputs:
         """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples; with
         ``wing`` (N, 2, 6) also each wing's wrench (``flap/aero_wrench/left``, ``/right``)."""
         st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
-        st = [int(v) for v in st]
+        st = np.array([int(v) for v in st], dtype=np.int64)
         x = np.asarray(x, float)
         if "state" in what:
-            ps, enc = self.pub["state"], self.enc_state.encode
-            for t_ns, row in zip(st, x[:, SL.body].tolist()):
-                ps.publish(enc(t_ns, row))
-            self.count["state"] += len(st)
+            self._burst("state", self.enc_state.encode_many(st, x[:, SL.body]))
         if "aux" in what:
-            pj, pw = self.pub["wing_joints"], self.pub["aero_wrench"]
-            ej, ew = self.enc_joints.encode, self.enc_wrench.encode
-            rows = np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1).tolist()
-            for t_ns, jr, wr in zip(st, rows, np.asarray(aero, float).tolist()):
-                pj.publish(ej(t_ns, jr))
-                pw.publish(ew(t_ns, wr))
-            self.count["wing_joints"] += len(st)
-            self.count["aero_wrench"] += len(st)
+            ew = self.enc_wrench.encode_many
+            joints = self.enc_joints.encode_many(st, np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1))
+            wrench = ew(st, np.asarray(aero, float))
+            self._burst(("wing_joints", "aero_wrench"), joints, wrench)
             if wing is not None:
-                pl, pr = self.pub["aero_wrench_left"], self.pub["aero_wrench_right"]
                 w = np.asarray(wing, float)
-                for t_ns, wl, wr in zip(st, w[:, 0].tolist(), w[:, 1].tolist()):
-                    pl.publish(ew(t_ns, wl))
-                    pr.publish(ew(t_ns, wr))
-                self.count["aero_wrench_left"] += len(st)
-                self.count["aero_wrench_right"] += len(st)
+                self._burst(("aero_wrench_left", "aero_wrench_right"), ew(st, w[:, 0]), ew(st, w[:, 1]))
+
+    def _burst(self, keys, *columns) -> None:
+        """Publish pre-serialised samples: ``columns[j][i]`` on ``keys[j]``, sample by sample (i), the topics of a
+        sample one after the other, as they always went out. Through the publishers' rclpy handles
+        (``Publisher.publish`` checks the type and enters the handle again for every message)."""
+        keys = (keys,) if isinstance(keys, str) else tuple(keys)
+        handles = [self.pub[k].handle for k in keys]
+        with contextlib.ExitStack() as stack:
+            for h in handles:
+                stack.enter_context(h)
+            raw = [h.publish_raw for h in handles]
+            if len(raw) == 1:
+                pub = raw[0]
+                for b in columns[0]:
+                    pub(b)
+            else:
+                for row in zip(*columns):
+                    for pub, b in zip(raw, row):
+                        pub(b)
+        for k, c in zip(keys, columns):
+            self.count[k] += len(c)
 
     def stroke(self, n: int, res) -> None:
         """Everything of stroke ``n`` (a :class:`~flap_ros.core.physics_stepper.StrokeResult`), in the order of
