@@ -25,8 +25,7 @@ __all__ = [
     "WORLD", "BODY", "WING_JOINT_NAMES", "COMMAND_NAMES", "set_time", "time_ns", "stamp_ns", "clock_msg",
     "fill_state", "state_from_odometry", "state_from_cdr", "CdrTemplate", "state_template",
     "wing_joints_template", "wrench_template", "fill_wing_joints", "fill_wrench", "wrench_from_msg", "fill_stroke_power",
-    "fill_wing_command", "fill_wing_command_unlimited", "wing_command_template", "encode_wing_commands",
-    "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "imu_template", "vision_template",
+    "fill_wing_command", "fill_wing_command_unlimited", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "imu_template", "vision_template",
     "encode_imu", "encode_vision", "cdr_stamp_ns", "imu_from_cdr", "vision_from_cdr", "wire_from_cdr", "fill_twist",
     "twist_from_msg", "fill_vector3", "vector3_from_msg", "diagnostic_array", "diagnostic_from_msg",
 ]
@@ -321,26 +320,6 @@ def fill_wing_command_unlimited(msg: JointState, t_ns: int, applied, unlimited) 
     fill_wing_command(msg, t_ns, applied, unlimited)
     msg.position = np.asarray(unlimited, float).tolist()
     return msg
-
-
-def wing_command_template() -> CdrTemplate:
-    """/flap/wing_command and /flap/wing_command/unlimited pre-serialised: values = position (5), effort (5)
-    (:func:`encode_wing_commands`)."""
-    m = JointState()
-    m.name = list(COMMAND_NAMES)
-    n = len(COMMAND_NAMES)
-    m.position = [0.0] * n
-    m.effort = [0.0] * n
-    return CdrTemplate(m, [_seq_slot(f, i, n) for f in ("position", "effort") for i in range(n)])
-
-
-def encode_wing_commands(template: CdrTemplate, t_ns: int, applied, unlimited) -> tuple[bytes, bytes]:
-    """The bytes of :func:`fill_wing_command` and :func:`fill_wing_command_unlimited` (``template`` from
-    :func:`wing_command_template`)."""
-    a = np.asarray(applied, float).tolist()
-    u = np.asarray(unlimited, float).tolist()
-    flags = [1.0 if ai != ui else 0.0 for ai, ui in zip(a, u)]
-    return template.encode(t_ns, a + flags), template.encode(t_ns, u + flags)
 
 
 def wing_command_from_msg(msg: JointState):

@@ -99,17 +99,6 @@ def test_reading_templates_and_raw_readers_match_rclpy():
     assert np.array_equal(got[2], [o.w, o.x, o.y, o.z])
 
 
-def test_wing_command_template_is_the_filled_messages_bytes():
-    tmpl = cv.wing_command_template()
-    for _ in range(30):
-        a = RNG.normal(size=5)
-        u = np.where(RNG.random(5) < 0.5, a, RNG.normal(size=5))
-        t = int(RNG.integers(0, 10**13))
-        cmd, unl = cv.encode_wing_commands(tmpl, t, a, u)
-        assert cmd == bytes(serialize_message(cv.fill_wing_command(JointState(), t, a, u)))
-        assert unl == bytes(serialize_message(cv.fill_wing_command_unlimited(JointState(), t, a, u)))
-
-
 def test_encode_many_is_encode_per_message():
     for tmpl in (cv.state_template(), cv.wing_joints_template(), cv.wrench_template(), cv.imu_template()):
         for m in (1, 4, 11):
