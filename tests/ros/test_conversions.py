@@ -99,6 +99,21 @@ def test_reading_templates_and_raw_readers_match_rclpy():
     assert np.array_equal(got[2], [o.w, o.x, o.y, o.z])
 
 
+def test_templates_hold_exactly_one_message():
+    """A template is exactly a message's bytes, nothing after it: rclpy's serialize_message can return a buffer
+    longer than the message (a JointState with an empty sequence: 8 bytes more than its publisher sends), which
+    rosbags refuses in a bag ("CDR message size mismatch"). rosbags reads each template back."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    for tmpl, name in ((cv.state_template(), "nav_msgs/msg/Odometry"),
+                       (cv.wing_joints_template(), "sensor_msgs/msg/JointState"),
+                       (cv.wrench_template(), "geometry_msgs/msg/WrenchStamped"),
+                       (cv.imu_template((0.1, 0.2, 0.3)), "sensor_msgs/msg/Imu"),
+                       (cv.vision_template((1e-3,) * 3, (2e-3,) * 3), "nav_msgs/msg/Odometry")):
+        ts.deserialize_cdr(tmpl.encode(123, RNG.normal(size=tmpl.n)), name)
+
+
 def test_encode_many_is_encode_per_message():
     for tmpl in (cv.state_template(), cv.wing_joints_template(), cv.wrench_template(), cv.imu_template()):
         for m in (1, 4, 11):
