@@ -70,8 +70,9 @@ class VisualizerNode(Node):
                               kd if kd >= 0 else None)
         self.pub = self.create_publisher(MarkerArray, TOPICS["markers"], QOS["markers"])
         self.create_subscription(Odometry, TOPICS["state"], self.on_state, QOS["state"], raw=True)
-        self.create_subscription(JointState, TOPICS["wing_joints"], self.on_joints, QOS["wing_joints"])
-        self.create_subscription(WrenchStamped, TOPICS["aero_wrench"], self.on_aero, QOS["aero_wrench"])
+        # raw, as the states: the few fields it draws read from the CDR bytes (no message objects, 20 a stroke)
+        self.create_subscription(JointState, TOPICS["wing_joints"], self.on_joints, QOS["wing_joints"], raw=True)
+        self.create_subscription(WrenchStamped, TOPICS["aero_wrench"], self.on_aero, QOS["aero_wrench"], raw=True)
         self.create_subscription(TwistStamped, TOPICS["applied_velocity_kick"], self.on_kick,
                                  QOS["applied_velocity_kick"])
         self.create_subscription(Vector3Stamped, TOPICS["applied_wind"], self.on_wind, QOS["applied_wind"])
@@ -107,13 +108,14 @@ class VisualizerNode(Node):
         self._publish(self.feed.on_state(t_ns, p, q))
         self._after_input()
 
-    def on_joints(self, msg: JointState) -> None:
+    def on_joints(self, data: bytes) -> None:
+        t_ns, position = cv.joint_positions_from_cdr(data)
         self.received["wing_joints"] += 1
-        self._publish(self.feed.on_joints(cv.stamp_ns(msg), msg.position[:6]))
+        self._publish(self.feed.on_joints(t_ns, position[:6]))
         self._after_input()
 
-    def on_aero(self, msg: WrenchStamped) -> None:
-        t_ns, _frame, f, _m = cv.wrench_from_msg(msg)
+    def on_aero(self, data: bytes) -> None:
+        t_ns, _frame, f, _m = cv.wrench_from_cdr(data)
         self.received["aero_wrench"] += 1
         self._publish(self.feed.on_aero(t_ns, f))
         self._after_input()

@@ -24,7 +24,8 @@ from flap_ros.core.dynamics import SL
 __all__ = [
     "WORLD", "BODY", "WING_JOINT_NAMES", "COMMAND_NAMES", "set_time", "time_ns", "stamp_ns", "clock_msg",
     "fill_state", "state_from_odometry", "state_from_cdr", "CdrTemplate", "state_template",
-    "wing_joints_template", "wrench_template", "fill_wing_joints", "fill_wrench", "wrench_from_msg", "fill_stroke_power",
+    "wing_joints_template", "wrench_template", "fill_wing_joints", "fill_wrench", "wrench_from_msg", "wrench_from_cdr",
+    "joint_positions_from_cdr", "fill_stroke_power",
     "fill_wing_command", "fill_wing_command_unlimited", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "imu_template", "vision_template",
     "encode_imu", "encode_vision", "cdr_stamp_ns", "imu_from_cdr", "vision_from_cdr", "wire_from_cdr", "fill_twist",
     "twist_from_msg", "fill_vector3", "vector3_from_msg", "diagnostic_array", "diagnostic_from_msg",
@@ -139,6 +140,48 @@ def state_from_cdr(data: bytes):
     vx, vy, vz, wx, wy, wz = _ODOM_TWIST.unpack_from(b, off + _ODOM_TWIST_OFFSET)
     return (int(sec) * 1_000_000_000 + int(nsec), np.array([px, py, pz]), np.array([qw, qx, qy, qz]),
             np.array([vx, vy, vz]), np.array([wx, wy, wz]))
+
+
+_F6 = struct.Struct("<6d")
+
+
+def wrench_from_cdr(data: bytes):
+    """:func:`wrench_from_msg` straight from the CDR bytes of a WrenchStamped (raw subscription):
+    ``(t_ns, frame_id, force (3,), torque (3,))``."""
+    got = _cdr_body(data)
+    if got is None:
+        from rclpy.serialization import deserialize_message
+
+        return wrench_from_msg(deserialize_message(bytes(data), WrenchStamped))
+    b, off = got
+    sec, nsec = _STAMP.unpack_from(b, 0)
+    (n1,) = _U32.unpack_from(b, 8)
+    frame = bytes(b[12:12 + n1 - 1]).decode("utf-8") if n1 else ""
+    f = _F6.unpack_from(b, off)
+    return int(sec) * 1_000_000_000 + int(nsec), frame, np.array(f[:3]), np.array(f[3:])
+
+
+def joint_positions_from_cdr(data: bytes):
+    """``(t_ns, position (n,))`` of a sensor_msgs/JointState straight from its CDR bytes (raw subscription; the
+    names are skipped)."""
+    got = _cdr_body(data)
+    if got is None:
+        from rclpy.serialization import deserialize_message
+
+        m = deserialize_message(bytes(data), JointState)
+        return stamp_ns(m), np.array(m.position, float)
+    b, _off = got
+    sec, nsec = _STAMP.unpack_from(b, 0)
+    (n1,) = _U32.unpack_from(b, 8)
+    off = (12 + n1 + 3) & ~3
+    (n_names,) = _U32.unpack_from(b, off)
+    off += 4
+    for _ in range(n_names):
+        (n,) = _U32.unpack_from(b, off)
+        off = (off + 4 + n + 3) & ~3
+    (n_pos,) = _U32.unpack_from(b, off)
+    off = (off + 4 + 7) & ~7 if n_pos else off + 4
+    return int(sec) * 1_000_000_000 + int(nsec), np.frombuffer(b, "<f8", n_pos, off).astype(float)
 
 
 def new_wing_joints_msg() -> JointState:

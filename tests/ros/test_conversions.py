@@ -114,6 +114,20 @@ def test_templates_hold_exactly_one_message():
         ts.deserialize_cdr(tmpl.encode(123, RNG.normal(size=tmpl.n)), name)
 
 
+@pytest.mark.parametrize("frame", ["body", "", "abcd", "abcde"])
+def test_wrench_and_joint_readers_read_what_deserialization_reads(frame):
+    for names in ([], ["a"], ["ab", "abcde", "x"], list(cv.WING_JOINT_NAMES)):
+        for n in (0, 1, 6):
+            w = cv.fill_wrench(WrenchStamped(), int(RNG.integers(0, 10**13)), RNG.normal(size=6), frame)
+            got, ref = cv.wrench_from_cdr(serialize_message(w)), cv.wrench_from_msg(w)
+            assert got[:2] == ref[:2] and np.array_equal(got[2], ref[2]) and np.array_equal(got[3], ref[3])
+            j = JointState(name=names, position=RNG.normal(size=n).tolist(), effort=[1.0])
+            j.header.frame_id = frame
+            j.header.stamp.sec = 7
+            t, p = cv.joint_positions_from_cdr(serialize_message(j))
+            assert t == 7_000_000_000 and np.array_equal(p, np.array(j.position, float))
+
+
 def test_encode_many_is_encode_per_message():
     for tmpl in (cv.state_template(), cv.wing_joints_template(), cv.wrench_template(), cv.imu_template()):
         for m in (1, 4, 11):
