@@ -128,16 +128,20 @@ def make_executor(kind: str | None = None):
 
 
 def spin(executor, stop=lambda: False, poll_s: float = 0.25) -> None:
-    """Spin until shutdown (or ``stop()``), one ``spin_once`` at a time.
+    """Spin until shutdown (or ``stop()``), ``poll_s`` of wall time at a time.
 
     ``EventsExecutor.spin()`` of rclpy 7.1 from PyPI did not deliver subscription callbacks here
-    (and busy-waited, ignoring SIGTERM), while ``spin_once`` does: every flap_ros node spins this way.
-    ``poll_s`` only bounds how long a shutdown or ``stop()`` waits to be noticed.
+    (and busy-waited, ignoring SIGTERM), while ``spin_once`` and ``spin_until_future_complete`` do. Each turn is
+    ``spin_until_future_complete`` on a future nothing completes, with ``poll_s`` as its timeout: the
+    EventsExecutor then runs every callback of that time from its own loop, instead of returning to Python after
+    each one as ``spin_once`` does (half the executor's CPU per message in a burst of raw messages:
+    ``docs/speed.md``, the pipeline). ``poll_s`` bounds how long a shutdown or ``stop()`` waits to be noticed.
     """
     import rclpy
+    from rclpy.task import Future
 
     while rclpy.ok() and not stop():
-        executor.spin_once(timeout_sec=poll_s)
+        executor.spin_until_future_complete(Future(), timeout_sec=poll_s)    # a fresh one: no callbacks pile up
 
 
 def scenario_path(name_or_path: str):
