@@ -54,7 +54,8 @@ setup(
     extras_require={
         # rclpy and the message packages from PyPI (a full ROS 2 Jazzy install provides them instead)
         "ros-pypi": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest>=7", "rosbags>=0.9", "colcon-common-extensions", "setuptools<80", "gymnasium>=1.0"],
+        "test": ["pytest>=7", "rosbags>=0.9", "colcon-common-extensions", "setuptools<80", "gymnasium>=1.0",
+                 "py-spy>=0.3"],      # py-spy: profiling the nodes (docs/speed.md)
         # the Gymnasium environment (flap_ros.control.gym_env)
         "gym": ["gymnasium>=1.0"],
     },
