@@ -11,6 +11,14 @@ alone.
 
 Executor. Nodes spin with ``rclpy.experimental.EventsExecutor`` (it kept up with higher message rates
 than the single-threaded executor on rclpy 7.1 from PyPI); ``FLAP_ROS_EXECUTOR=single`` selects the single-threaded one.
+
+Scheduling. ``FLAP_ROS_SCHED=batch`` (the launcher sets it for the processes it starts, see
+:mod:`flap_ros.ros.launcher`) puts the node's process under Linux's ``SCHED_BATCH`` policy before rclpy starts
+its threads (they inherit it): the same fair share of the CPU, but a thread woken by a message does not preempt
+the thread that is running. In the lockstep pipeline every published sample wakes a reader (and the writer's
+own event thread); under the default policy the publishing physics is preempted about twice per sample on a
+2-core machine, under ``SCHED_BATCH`` it finishes its burst and the readers run after it or on the other core.
+Unset, or any other value, leaves the policy alone (``ros2 run`` as usual).
 """
 from __future__ import annotations
 
@@ -23,7 +31,7 @@ from flap_ros.core.exit_codes import EXIT_USAGE
 from flap_ros.core.topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
-__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
+__all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "apply_scheduling", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
            "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier",
            "wait_for_graph", "Diagnostics", "wait_all_acked", "wait_matched"]
 
@@ -78,6 +86,19 @@ def prepare_dds() -> bool:
     return True
 
 
+def apply_scheduling() -> str | None:
+    """``FLAP_ROS_SCHED=batch``: this process (and the threads it starts from now on) under ``SCHED_BATCH``
+    (module docstring). Returns the policy applied, None when nothing was changed (unset, another value, or a
+    platform without it)."""
+    if os.environ.get("FLAP_ROS_SCHED", "") != "batch" or not hasattr(os, "SCHED_BATCH"):
+        return None
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except OSError:  # pragma: no cover - a sandbox refusing it: run under the default policy
+        return None
+    return "batch"
+
+
 def _debug_signal() -> None:
     """``kill -USR1 <pid>`` dumps every thread's Python stack to stderr (a node that seems stuck)."""
     import faulthandler
@@ -107,16 +128,20 @@ def make_executor(kind: str | None = None):
 
 
 def spin(executor, stop=lambda: False, poll_s: float = 0.25) -> None:
-    """Spin until shutdown (or ``stop()``), one ``spin_once`` at a time.
+    """Spin until shutdown (or ``stop()``), ``poll_s`` of wall time at a time.
 
     ``EventsExecutor.spin()`` of rclpy 7.1 from PyPI did not deliver subscription callbacks here
-    (and busy-waited, ignoring SIGTERM), while ``spin_once`` does: every flap_ros node spins this way.
-    ``poll_s`` only bounds how long a shutdown or ``stop()`` waits to be noticed.
+    (and busy-waited, ignoring SIGTERM), while ``spin_once`` and ``spin_until_future_complete`` do. Each turn is
+    ``spin_until_future_complete`` on a future nothing completes, with ``poll_s`` as its timeout: the
+    EventsExecutor then runs every callback of that time from its own loop, instead of returning to Python after
+    each one as ``spin_once`` does (half the executor's CPU per message in a burst of raw messages:
+    ``docs/speed.md``, the pipeline). ``poll_s`` bounds how long a shutdown or ``stop()`` waits to be noticed.
     """
     import rclpy
+    from rclpy.task import Future
 
     while rclpy.ok() and not stop():
-        executor.spin_once(timeout_sec=poll_s)
+        executor.spin_until_future_complete(Future(), timeout_sec=poll_s)    # a fresh one: no callbacks pile up
 
 
 def scenario_path(name_or_path: str):
@@ -171,6 +196,7 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
     from rclpy.executors import ExternalShutdownException
 
     prepare_dds()
+    apply_scheduling()
     rclpy.init(args=args)
     node = None
     code = 0

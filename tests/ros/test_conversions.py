@@ -77,6 +77,66 @@ def test_haltere_and_vision_round_trip_with_rep145_conventions():
         assert np.array_equal(a, b)
 
 
+def test_reading_templates_and_raw_readers_match_rclpy():
+    """The haltere's pre-serialised readings are the bytes rclpy makes of the filled messages, and the
+    controller's CDR readers get back what the message objects carry."""
+    sig, ps, vs = (0.1, 0.2, 0.3), (1e-3, 2e-3, 3e-3), (4e-3,) * 3
+    it, vt = cv.imu_template(sig), cv.vision_template(ps, vs)
+    for _ in range(50):
+        w = WireReading(int(RNG.integers(0, 10**13)), RNG.normal(size=3), RNG.normal(size=4), RNG.normal(size=3),
+                        RNG.normal(size=3))
+        imu, vis = cv.encode_imu(it, w), cv.encode_vision(vt, w)
+        assert imu == bytes(serialize_message(cv.fill_imu(cv.new_imu_msg(), w, sig)))
+        assert vis == bytes(serialize_message(cv.fill_vision(cv.new_vision_msg(ps, vs), w)))
+        assert cv.cdr_stamp_ns(imu) == cv.cdr_stamp_ns(vis) == w.t_ns
+        ref = cv.wire_from_msgs(deserialize_message(imu, Imu), deserialize_message(vis, Odometry))
+        got = cv.wire_from_cdr(imu, vis)
+        assert got.t_ns == ref.t_ns and all(np.array_equal(a, b) for a, b in zip(got[1:], ref[1:]))
+    m = cv.fill_imu(cv.new_imu_msg(), w, sig)
+    m.header.frame_id = "a_longer_frame"                  # another string length moves every field
+    got, o = cv.imu_from_cdr(serialize_message(m)), m.orientation
+    assert got[0] == w.t_ns and np.array_equal(got[1], cv._a3(m.angular_velocity))
+    assert np.array_equal(got[2], [o.w, o.x, o.y, o.z])
+
+
+def test_templates_hold_exactly_one_message():
+    """A template is exactly a message's bytes, nothing after it: rclpy's serialize_message can return a buffer
+    longer than the message (a JointState with an empty sequence: 8 bytes more than its publisher sends), which
+    rosbags refuses in a bag ("CDR message size mismatch"). rosbags reads each template back."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    for tmpl, name in ((cv.state_template(), "nav_msgs/msg/Odometry"),
+                       (cv.wing_joints_template(), "sensor_msgs/msg/JointState"),
+                       (cv.wrench_template(), "geometry_msgs/msg/WrenchStamped"),
+                       (cv.imu_template((0.1, 0.2, 0.3)), "sensor_msgs/msg/Imu"),
+                       (cv.vision_template((1e-3,) * 3, (2e-3,) * 3), "nav_msgs/msg/Odometry")):
+        ts.deserialize_cdr(tmpl.encode(123, RNG.normal(size=tmpl.n)), name)
+
+
+@pytest.mark.parametrize("frame", ["body", "", "abcd", "abcde"])
+def test_wrench_and_joint_readers_read_what_deserialization_reads(frame):
+    for names in ([], ["a"], ["ab", "abcde", "x"], list(cv.WING_JOINT_NAMES)):
+        for n in (0, 1, 6):
+            w = cv.fill_wrench(WrenchStamped(), int(RNG.integers(0, 10**13)), RNG.normal(size=6), frame)
+            got, ref = cv.wrench_from_cdr(serialize_message(w)), cv.wrench_from_msg(w)
+            assert got[:2] == ref[:2] and np.array_equal(got[2], ref[2]) and np.array_equal(got[3], ref[3])
+            j = JointState(name=names, position=RNG.normal(size=n).tolist(), effort=[1.0])
+            j.header.frame_id = frame
+            j.header.stamp.sec = 7
+            t, p = cv.joint_positions_from_cdr(serialize_message(j))
+            assert t == 7_000_000_000 and np.array_equal(p, np.array(j.position, float))
+
+
+def test_encode_many_is_encode_per_message():
+    for tmpl in (cv.state_template(), cv.wing_joints_template(), cv.wrench_template(), cv.imu_template()):
+        for m in (1, 4, 11):
+            t = RNG.integers(0, 10**13, size=m)
+            v = RNG.normal(size=(m, tmpl.n)) * 10.0 ** RNG.integers(-300, 300, size=(m, tmpl.n))
+            v[0, 0] = -0.0
+            assert tmpl.encode_many(t, v) == [tmpl.encode(a, b) for a, b in zip(t.tolist(), v.tolist())]
+
+
 def test_diagnostics_round_trip():
     arr = cv.diagnostic_array(5, "physics", "lockstep", "warn", "timeout", {"stroke": 3, "missing": "wing_command"})
     (d,) = cv.diagnostic_from_msg(arr)
