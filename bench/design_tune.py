@@ -7,9 +7,12 @@ times the compiled dynamics alone stroke by stroke in this process before and af
 the figures carry over to a machine with another load:
 
 - ``tune_wall_s``: wall time of the tuning (the worker pool started inside, as in the command);
-- ``evaluation_s``: one evaluation (the shipped gains) flown in this process, and ``strokes_per_evaluation``
-  (the strokes of the tree: the hover run and the six kicks after the fork; the periodic-hover solve adds
-  about 50 strokes of physics);
+- ``evaluation_s``: one evaluation (the shipped gains) flown in this process (its periodic hover solved
+  before, as the warm-up leaves it), and ``strokes_per_evaluation`` (the strokes of physics it flies, counted:
+  on the shipped loop, periodic from its start, the six kick runs of 2 + 150 strokes against their own first
+  stroke; before, the hover run of 210 strokes and the six kicks after a shared 55); ``solve_strokes`` and
+  ``solve_s``: the strokes and time of the periodic-hover solve every new candidate adds (the shipped gains'
+  solved anew);
 - ``core_stroke_s``: one stroke of the compiled dynamics alone (hover commands);
 - ``first_generation_s`` (the start, the first generation and the worker pool's start: spawned processes that
   import and load the compiled kernels) and ``steady_s_per_evaluation`` (wall per evaluation over the later
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -65,20 +69,40 @@ def main(argv=None) -> int:
     from flap_ros.control import flown_tuning as ft
     from flap_ros.control.design_pd import design_pd, modal_structure
     from flap_ros.core.batch import shutdown
-    from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES
     from flap_ros.core.controller import default_gains_path
     from flap_ros.core.params import load_insect
     from flap_ros.flight.cycle import CycleAverager
 
     import resource
 
+    from flap_ros.core import periodic_hover as ph
+    from flap_ros.core.laws import gains_from_data
+    from flap_ros.core.physics_stepper import PhysicsStepper
+
+    load0 = os.getloadavg()
     core0, cpu0 = core_stroke_s(), core_stroke_s(clock=time.process_time)
     with open(default_gains_path()) as fh:
         start = yaml.safe_load(fh)
     ft.flown_restoring(start)                                     # warm: kernels, caches
-    t, c = time.perf_counter(), time.process_time()
-    ft.flown_restoring(start)
-    evaluation_s, evaluation_cpu_s = time.perf_counter() - t, time.process_time() - c
+    flown = [0]
+    stroke = PhysicsStepper.integrate_stroke
+
+    def counted(self, command):                                   # the strokes of physics, counted
+        flown[0] += 1
+        return stroke(self, command)
+
+    PhysicsStepper.integrate_stroke = counted
+    try:
+        t, c = time.perf_counter(), time.process_time()
+        ft.flown_restoring(start)
+        evaluation_s, evaluation_cpu_s = time.perf_counter() - t, time.process_time() - c
+        strokes, flown[0] = flown[0], 0
+        ph._CACHE.clear()                                         # the solve of a new candidate
+        t = time.perf_counter()
+        ph.periodic_hover(load_insect(None), gains_from_data(start))
+        solve_s, solve_strokes = time.perf_counter() - t, flown[0]
+    finally:
+        PhysicsStepper.integrate_stroke = stroke
     ru0 = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     rep = design_pd(CycleAverager.from_insect(load_insect(None), n_samples=256), sampled_report=False)["report"]
     W, P = modal_structure(rep)
@@ -92,8 +116,6 @@ def main(argv=None) -> int:
     tune_cpu_s = sum((b.ru_utime + b.ru_stime) - (a.ru_utime + a.ru_stime) for a, b in zip(ru0, ru1))
     core = min(core0, core_stroke_s())
     core_cpu = min(cpu0, core_stroke_s(clock=time.process_time))
-    n_run = 60 + 150                                # hover_strokes + after_strokes of tune_flown's defaults
-    strokes = n_run + len(ft.SMALL_KICKS) * (n_run - max(0, 60 - DEFAULT_LOOKAHEAD_STROKES - 1))
     # the first generation also starts the worker pool (spawned processes import and load the kernels):
     # the steady rate is that of the later generations
     later = [(n1 - n0, t1 - t0) for (n0, t0), (n1, t1) in zip(marks, marks[1:])]
@@ -101,13 +123,15 @@ def main(argv=None) -> int:
     first = marks[0][1] if marks else tune_wall_s
     est = first + per_eval * max(0, 600 - (marks[0][0] if marks else 0))
     out = {"evaluations": res.evaluations, "workers": args.workers, "tune_wall_s": tune_wall_s,
-           "evaluation_s": evaluation_s, "strokes_per_evaluation": strokes, "core_stroke_s": core,
+           "evaluation_s": evaluation_s, "strokes_per_evaluation": strokes, "solve_strokes": solve_strokes,
+           "solve_s": solve_s, "solve_in_core_strokes": solve_s / core, "core_stroke_s": core,
            "evaluation_in_core_strokes": evaluation_s / core, "evaluation_cpu_s": evaluation_cpu_s,
            "core_stroke_cpu_s": core_cpu, "evaluation_in_core_strokes_cpu": evaluation_cpu_s / core_cpu,
            "tune_cpu_s": tune_cpu_s, "tune_cpu_in_core_strokes_per_evaluation": tune_cpu_s / core_cpu / res.evaluations,
            "first_generation_s": first, "steady_s_per_evaluation": per_eval, "generations": len(marks),
            "tune_600_estimate_s": est, "tune_600_in_core_strokes": est / core,
-           "objective": res.objective, "start_objective": res.start_objective}
+           "objective": res.objective, "start_objective": res.start_objective,
+           "load_average_1min": [load0[0], os.getloadavg()[0]]}
     sys.stdout.write(json.dumps(out, indent=2) + "\n")
     return 0
 

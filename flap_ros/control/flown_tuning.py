@@ -131,60 +131,172 @@ def _pose(r):
     return pose_arrays(r.t_ns / 1e9, r.x[:, SL.p], r.x[:, SL.q]), r.period_s, r.divergence is not None
 
 
-def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None = 60,
+#: strokes of hover before the kick on a loop that is periodic from its start (:func:`periodic_loop`)
+PERIODIC_HOVER_STROKES = 2
+#: strokes of hover before the kick otherwise (the start-up of a start off the loop's orbit decays first)
+HOVER_STROKES = 60
+#: the baselines a kick's restoring times can be measured against (:func:`flown_restoring`)
+BASELINES = ("auto", "orbit", "flown")
+
+
+def periodic_loop(hover, gains, period_s: float) -> bool:
+    """Whether the unperturbed loop of ``hover`` (a Scenario) with ``gains`` (a gains object) repeats its first
+    stroke: it starts on the periodic hover (:mod:`flap_ros.core.periodic_hover`) and every state of the loop is
+    then on that orbit too. That holds when the orbit's model is the loop's: the thesis PD (a static law; the
+    predictive law carries an estimator), readings delayed by whole strokes (the orbit's reading of stroke ``n`` is
+    the state of a stroke boundary, and before the start the sensor holds the first sample, the orbit's boundary
+    state), no noise or bias, and the ``increment`` attitude estimate (the trapezoidal ones drift at the hover).
+    Such a hover differs from its first stroke repeated only by the nanosecond rounding of the stamps (the delayed
+    readings land up to a nanosecond off the samples; tests/control/test_flown_tuning.py measures it)."""
+    from flap_ros.core.controller import ControllerGains
+    from flap_ros.core.periodic_hover import resolve_start
+
+    if not isinstance(gains, ControllerGains) or resolve_start(hover) != "periodic":
+        return False
+    s, T = hover.sensor, float(period_s)
+    whole = all(abs(d / T - round(d / T)) <= 1e-9 for d in (s.rate_delay(T), s.position_delay(T)))
+    quiet = not any(np.any(np.asarray(v, float) != 0) for v in (
+        s.rate_noise_sigma_rad_s, s.rate_bias_rad_s, s.rate_bias_walk_rad_s_per_sqrt_s, s.position_noise_sigma_m,
+        s.velocity_noise_sigma_m_s))
+    return whole and quiet and s.attitude_integration == "increment"
+
+
+def orbit_baseline(run, strokes: int, step_s: float, steps_per_stroke: int):
+    """The unperturbed hover of a run that starts on a periodic loop (:func:`periodic_loop`), from the run's own
+    first stroke (which precedes its perturbation): that stroke's samples repeated for ``strokes`` strokes, as a
+    :class:`~flap_ros.bags.metrics.PoseSeries` stamped as the hover run's samples are (the physics' step times
+    ``n T + i h``, ``h = step_s``, rounded to the nanosecond; each stroke's last sample on its boundary stamp)."""
+    from flap_ros.bags.metrics import pose_arrays
+    from flap_ros.core.dynamics import SL
+    from flap_ros.core.lockstep import s_to_ns, stroke_stamp_ns, stroke_start_s
+
+    T = run.period_s
+    m = int(np.searchsorted(run.t_ns, stroke_stamp_ns(1, T), side="right"))   # stroke 0, both boundaries
+    if m < 2 or int(run.t_ns[m - 1]) != stroke_stamp_ns(1, T):
+        raise ValueError("orbit_baseline: the run has no complete first stroke")
+    every = int(steps_per_stroke) // (m - 1)
+    idx = np.arange(every, int(steps_per_stroke), every)              # the samples before each stroke's end
+    h = float(step_s)
+    t_ns = [0]
+    for n in range(int(strokes)):
+        t_n = stroke_start_s(n, T) if n else 0.0
+        t_ns += [s_to_ns(t_n + i * h) for i in idx.tolist()] + [stroke_stamp_ns(n + 1, T)]
+    x = np.concatenate([run.x[:1], np.tile(run.x[1:m], (int(strokes), 1))])
+    return pose_arrays(np.array(t_ns, dtype=np.int64) / 1e9, x[:, SL.p], x[:, SL.q])
+
+
+def _protocol(gains_list, hover_strokes, insect, sensor, baseline):
+    """``(hover scenario, hover_strokes, orbit baseline per gains)`` of :func:`flown_restoring_many`'s arguments."""
+    from flap_ros.core.batch import _insect
+    from flap_ros.core.laws import gains_from_data
+    from flap_ros.core.scenario import load_scenario
+
+    if baseline not in BASELINES:
+        raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
+    hover = _with_sensor(load_scenario("hover"), sensor)
+    T = _insect(insect).period_s
+    periodic = [periodic_loop(hover, gains_from_data(dict(g), source="tuning gains"), T) for g in gains_list]
+    if baseline == "orbit" and not all(periodic):
+        raise ValueError("baseline 'orbit' needs a loop that is periodic from its start (flown_tuning.periodic_loop:"
+                         " the thesis PD, readings delayed by whole strokes, no noise, the increment estimate)")
+    if hover_strokes == "auto":
+        hover_strokes = PERIODIC_HOVER_STROKES if baseline != "flown" and all(periodic) else HOVER_STROKES
+    orbit = [baseline != "flown" and p and hover_strokes is not None for p in periodic]
+    if any(orbit) and int(hover_strokes) < 1:
+        raise ValueError("the orbit baseline is the runs' first stroke: the kicks need hover_strokes >= 1")
+    return hover, hover_strokes, orbit
+
+
+def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None | str = "auto",
                     after_strokes: int | None = 150, insect=None, executor=None,
-                    sensor: Mapping | None = None, workers: int | None = 1) -> dict | None:
+                    sensor: Mapping | None = None, workers: int | None = 1, baseline: str = "auto",
+                    periodic_solver: str = "linearised") -> dict | None:
     """Restoring times (strokes) of the flown loop with ``gains`` (a gains mapping):
     ``{kick: {dof: t}}`` (0 for a DoF the kick does not move, None if not restored in the run), each
     kick scenario against the unperturbed hover of the same gains and length; None if any run
-    diverges. ``hover_strokes=None`` flies the scenarios as shipped. The runs are one batch
+    diverges. ``hover_strokes``: strokes of hover before each kick; ``'auto'``: :data:`PERIODIC_HOVER_STROKES`
+    on a loop that is periodic from its start (:func:`periodic_loop`), :data:`HOVER_STROKES` otherwise;
+    None flies the scenarios as shipped. ``baseline``: the unperturbed hover the kicks are measured against,
+    ``'flown'`` (the hover run flown), ``'orbit'`` (the kick runs' own first stroke repeated,
+    :func:`orbit_baseline`; only on a periodic loop, and it needs ``hover_strokes >= 1``) or ``'auto'`` (the orbit
+    on a periodic loop). The runs are one batch
     (:func:`flap_ros.core.batch.run_batch`): ``executor`` (a ``concurrent.futures`` executor) or
     ``workers`` processes fly them in parallel (default: one after the other, in this process).
     ``sensor``: :class:`~flap_ros.core.sensor.SensorConfig` fields replaced in every run, the hover's
-    too (e.g. ``{"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}``; None: the scenarios')."""
+    too (e.g. ``{"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}``; None: the scenarios').
+    ``periodic_solver``: how the runs' periodic start is solved (:func:`flap_ros.core.periodic_hover.periodic_hover`:
+    ``'linearised'``, a few strokes per gains; ``'chord'``, the nodes' and ``run_closed_loop``'s default, 54
+    strokes; the two starts agree to the solve's tolerance, 1e-13, not bit for bit)."""
     return flown_restoring_many([gains], kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
-                                insect=insect, executor=executor, sensor=sensor, workers=workers)[0]
+                                insect=insect, executor=executor, sensor=sensor, workers=workers,
+                                baseline=baseline, periodic_solver=periodic_solver)[0]
 
 
 def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = SMALL_KICKS, *,
-                         hover_strokes: int | None = 60, after_strokes: int | None = 150, insect=None,
-                         executor=None, sensor: Mapping | None = None, workers: int | None = 1) -> list:
+                         hover_strokes: int | None | str = "auto", after_strokes: int | None = 150, insect=None,
+                         executor=None, sensor: Mapping | None = None, workers: int | None = 1,
+                         baseline: str = "auto", periodic_solver: str = "linearised") -> list:
     """:func:`flown_restoring` of every gains mapping of ``gains_list``, all runs flown as one batch."""
     from flap_ros.bags.metrics import dof_metrics
     from flap_ros.core.batch import BatchMember, BatchTree, run_batch
     from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES
-    from flap_ros.core.scenario import load_scenario
 
+    hover, hover_strokes, orbit = _protocol(gains_list, hover_strokes, insect, sensor, baseline)
     scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
     n = max(s.strokes for s in scen.values())
-    hover = _with_sensor(load_scenario("hover"), sensor)
-    members = []
-    for gains in gains_list:
-        trunk = BatchMember(hover, strokes=n, gains=dict(gains), insect=insect)
+    opts = {"periodic_solver": periodic_solver}
+    members, spans = [], []         # spans: per gains, (its members, flown hover or not)
+    for gains, use_orbit in zip(gains_list, orbit):
+        trunk = BatchMember(hover, strokes=n, gains=dict(gains), insect=insect, options=opts)
+        i0 = len(members)
         if hover_strokes is not None:
             # the kick runs are the hover run until their kick reaches the physics: flown once
             # (flap_ros.core.batch.BatchTree; each branch is still exactly its own run_closed_loop)
             fork = max(0, int(hover_strokes) - DEFAULT_LOOKAHEAD_STROKES - 1)
-            members.append(BatchTree(trunk, tuple((s, None) for s in scen.values()), fork))
+            if use_orbit and fork == 0:     # nothing shared: each kick run on its own (balanced over the workers)
+                members += [BatchMember(s, gains=dict(gains), insect=insect, options=opts) for s in scen.values()]
+            elif use_orbit:                 # the trunk only up to the fork (its result is not used)
+                members.append(BatchTree(dataclasses.replace(trunk, strokes=fork),
+                                         tuple((s, None) for s in scen.values()), fork))
+            else:
+                members.append(BatchTree(trunk, tuple((s, None) for s in scen.values()), fork))
         else:
             members.append(trunk)
-            members += [BatchMember(s, gains=dict(gains), insect=insect) for s in scen.values()]
-    flat = []
-    for r in run_batch(members, workers=workers, executor=executor):
-        flat.extend(r if isinstance(r, list) else [r])
-    runs = [_pose(r) for r in flat]
-    per = 1 + len(scen)
-    tables = []
-    for i in range(len(gains_list)):
-        (base, T, div_b), flights = runs[i * per], runs[i * per + 1:(i + 1) * per]
-        if div_b or any(f[2] for f in flights):
+            members += [BatchMember(s, gains=dict(gains), insect=insect, options=opts) for s in scen.values()]
+        spans.append((slice(i0, len(members)), not use_orbit))
+    chunk = None
+    if all(orbit) and all(isinstance(m, BatchMember) for m in members) and workers and int(workers) > 1:
+        # kick runs of one length: one contiguous part per worker balances them (a candidate's periodic hover
+        # is solved once per worker that flies one of its runs)
+        chunk = math.ceil(len(members) / int(workers))
+    results = run_batch(members, workers=workers, executor=executor, chunk_size=chunk)
+    tables, steps = [], None
+    for sl, flown in spans:
+        flat = []
+        for r in results[sl]:
+            flat.extend(r if isinstance(r, list) else [r])
+        if not flown and len(flat) > len(scen):
+            flat = flat[1:]                 # the trunk of the fork
+        base_run, flights = (flat[0], flat[1:]) if flown else (None, flat)
+        if (base_run is not None and base_run.divergence is not None) or any(f.divergence is not None for f in flights):
             tables.append(None)
             continue
+        if base_run is not None:
+            base = _pose(base_run)[0]
+        else:
+            if steps is None:
+                from flap_ros.core.batch import _insect
+                from flap_ros.core.insect_model import params_from_insect
+
+                p = params_from_insect(_insect(insect))
+                steps = (p.step_s, p.steps_per_stroke)
+            base = orbit_baseline(flights[0], n, *steps)
         out = {}
-        for name, (pose, _, _) in zip(scen, flights):
+        for name, f in zip(scen, flights):
+            pose, T, _ = _pose(f)
             t_kick = scen[name].events[0].at_stroke * T
             met = dof_metrics(pose, t_perturbation_s=t_kick, stroke_period_s=T, baseline=base)
-            out[name] = {k: q["t_restore_strokes"] for k, q in met.items()}
+            out[name] = {q: v["t_restore_strokes"] for q, v in met.items()}
         tables.append(out)
     return tables
 
@@ -215,11 +327,12 @@ class FlownTuning:
 
 def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int = 400, seed: int = 1,
                sigma0: float = 0.15, workers: int = 1, kicks: Sequence[str] = SMALL_KICKS,
-               hover_strokes: int | None = 60, after_strokes: int | None = 150, popsize: int | None = None,
-               insect=None, sensor: Mapping | None = None, progress=None) -> FlownTuning:
+               hover_strokes: int | None | str = "auto", after_strokes: int | None = 150, popsize: int | None = None,
+               insect=None, sensor: Mapping | None = None, progress=None, baseline: str = "auto") -> FlownTuning:
     """CMA-ES over the modal and indirect gains on the flown loop (module docstring).
 
-    ``start``: a six-DoF gains mapping in the modal structure of ``(W, P)``; ``evaluations``: the
+    ``start``: a six-DoF gains mapping in the modal structure of ``(W, P)``; ``hover_strokes``, ``after_strokes``,
+    ``baseline``: the protocol of :func:`flown_restoring`; ``evaluations``: the
     CMA-ES budget (one evaluation flies every kick and the hover); ``workers``: processes flying
     them in parallel; ``popsize``: CMA-ES population (default cma's, 11 for twelve numbers);
     ``insect``: the insect YAML path the runs load (None: the shipped one; an ``InsectParams`` only
@@ -255,6 +368,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
         raise ValueError(f"start indirect gains need k_x, k_y != 0 and tau_x, tau_y > 0, got {ind0}")
     sx, sy = math.copysign(1.0, ind0[0]), math.copysign(1.0, ind0[2])
     horizon = int(after_strokes) if after_strokes is not None else 150
+    _, hover_strokes, _ = _protocol([start], hover_strokes, insect, sensor, baseline)      # 'auto' resolved
 
     def unpack(z):
         ind = (sx * math.exp(z[8]), math.exp(z[9]), sy * math.exp(z[10]), math.exp(z[11]))
@@ -275,7 +389,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
         if new:
             gl = [gains_given if gains_given is not None else modal_gains(start, W, P, *unpack(z)) for z in new]
             tables = flown_restoring_many(gl, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
-                                          insect=insect, sensor=sensor, workers=int(workers))
+                                          insect=insect, sensor=sensor, workers=int(workers), baseline=baseline)
             for z, table in zip(new, tables):
                 score = 1000.0 if table is None else restoring_score([table], horizon, objective=objective)
                 cache[key_of(z)] = (score, table)
@@ -309,7 +423,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
                 "popsize": None if popsize is None else int(popsize), "kicks": list(kicks),
                 "hover_strokes": None if hover_strokes is None else int(hover_strokes),
                 "after_strokes": None if after_strokes is None else int(after_strokes),
-                "sensor": None if not sensor else dict(sensor)}
+                "sensor": None if not sensor else dict(sensor), "baseline": baseline}
     if sensor and sensor.get("rate_delay_strokes") is not None:
         gains["direct"]["rate_delay_strokes"] = float(sensor["rate_delay_strokes"])
     return FlownTuning(gains=gains, k=k, tau=tau, indirect=tuple(ind),

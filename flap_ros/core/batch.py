@@ -130,6 +130,7 @@ def fly_tree(tree: BatchTree) -> list:
                                       "max_position_deviation_m", "max_attitude_deviation_rad", "reference")
               if k in opts}
     start = opts.pop("start", None)
+    solver = opts.pop("periodic_solver", "chord")
     if opts:
         raise ValueError(f"BatchTree: unknown run options {sorted(opts)}")
 
@@ -162,7 +163,7 @@ def fly_tree(tree: BatchTree) -> list:
         return ClosedLoopResult(np.array(run.t_ns, dtype=np.int64), np.array(run.x), c, cu, run.divergence,
                                 run.period_s, tuple(ctrl.pd.notes))
 
-    initial, pose = loop_start(start, insect, g, run_kw.get("samples_per_stroke", 10), sc0.controller.enabled)
+    initial, pose = loop_start(start, insect, g, run_kw.get("samples_per_stroke", 10), sc0.controller.enabled, solver)
     run = LoopRun(sc0, insect, initial=initial, **run_kw)
     ctrl = LoopController(g, insect, sc0.controller.enabled, reference_pose=pose)
     ctrl.declare_sensor(run.sensor.declaration())

@@ -430,15 +430,16 @@ class LoopRun:
         return True
 
 
-def loop_start(start: str, insect, gains, samples_per_stroke: int, enabled: bool):
+def loop_start(start: str, insect, gains, samples_per_stroke: int, enabled: bool, periodic_solver: str = "chord"):
     """``(initial, reference_pose)`` of a run's start: for ``periodic`` the periodic hover's state and command at
-    t = 0 and the pose the controller holds (:func:`flap_ros.core.periodic_hover.periodic_hover`); for ``rest``
-    ``(None, None)`` (the physics' start at rest, the controller's first reading as its reference)."""
+    t = 0 and the pose the controller holds (:func:`flap_ros.core.periodic_hover.periodic_hover`, solved by
+    ``periodic_solver``); for ``rest`` ``(None, None)`` (the physics' start at rest, the controller's first reading
+    as its reference)."""
     if start != "periodic":
         return None, None
     from flap_ros.core.periodic_hover import periodic_hover
 
-    ph = periodic_hover(insect, gains, samples_per_stroke=samples_per_stroke, enabled=enabled)
+    ph = periodic_hover(insect, gains, samples_per_stroke=samples_per_stroke, enabled=enabled, solver=periodic_solver)
     return (ph.x0, ph.command), (ph.reference_p_W_m, ph.reference_q_WB)
 
 
@@ -446,7 +447,8 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
                     samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                     lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, gains=None,
                     max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
-                    reference: bool = False, start: str | None = None) -> ClosedLoopResult:
+                    reference: bool = False, start: str | None = None,
+                    periodic_solver: str = "chord") -> ClosedLoopResult:
     """Run a scenario through the nodes' cores in one process (module docstring).
 
     Parameters
@@ -468,6 +470,9 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         Default the scenario's ``insect``, else the shipped one.
     start : {'periodic', 'rest'}, optional
         Default the scenario's ``start`` (:mod:`flap_ros.core.periodic_hover`).
+    periodic_solver : {'chord', 'linearised'}
+        How the periodic start is solved (:func:`flap_ros.core.periodic_hover.periodic_hover` ``solver``; the
+        nodes' is ``'chord'``; ``'linearised'`` costs a few strokes per new gains, the tuning's candidates).
     """
     from flap_ros.core.params import load_insect
     from flap_ros.core.scenario import load_scenario
@@ -485,7 +490,7 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     n_strokes = int(strokes if strokes is not None else scenario.strokes)
     if gains is None:
         gains = load_gains(scenario.gains_path())
-    initial, pose = loop_start(start, insect, gains, samples_per_stroke, scenario.controller.enabled)
+    initial, pose = loop_start(start, insect, gains, samples_per_stroke, scenario.controller.enabled, periodic_solver)
     run = LoopRun(scenario, insect, samples_per_stroke=samples_per_stroke,
                   wind_samples_per_stroke=wind_samples_per_stroke, lookahead_strokes=lookahead_strokes,
                   max_position_deviation_m=max_position_deviation_m,

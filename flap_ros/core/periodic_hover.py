@@ -101,6 +101,10 @@ def _reading(x: np.ndarray, q0: np.ndarray, delay_s: float) -> SensorReading:
 
 _CACHE: dict = {}
 _CACHE_SIZE = 64
+_PHYSICS_JACOBIANS: dict = {}          # the linearised solver's physics part, per insect (periodic_hover)
+
+#: how :func:`periodic_hover` solves (its ``solver``)
+SOLVERS = ("chord", "linearised")
 
 
 def _canonical(obj):
@@ -134,7 +138,7 @@ def _cache_key(*inputs) -> str | None:
 
 
 def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool = True, tol: float = 1e-13,
-                   max_iterations: int = 16, step: float = 1e-6) -> PeriodicHover:
+                   max_iterations: int = 16, step: float = 1e-6, solver: str = "chord") -> PeriodicHover:
     """Solve the periodic hover (module docstring).
 
     Parameters
@@ -147,6 +151,14 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
         False: the uncontrolled insect, which has no periodic hover (ValueError).
     tol : float
         Newton stops when the largest |F| (nondimensional) is below it.
+    solver : {'chord', 'linearised'}
+        ``'chord'``: the Jacobian of ``F`` by central differences (24 strokes), kept over a few iterations
+        (the starts of the runs and the nodes). ``'linearised'``: the Jacobian from the chain rule,
+        ``dF/dz = G_z + G_u du*/dz - 1``, with the physics' part ``G_z, G_u`` (one stroke from the nominal pose
+        at rest, by forward differences: 18 strokes, kept per process for the insect, the samples per stroke and
+        the command there) and the law's ``du*/dz`` by differences of ``steady_command`` (no physics), then
+        Broyden's updates: a few strokes per gains (the tuning's candidates). Both stop at ``tol``; the two
+        orbits agree to it, not bit for bit. If the linearised one does not get there, the chord method solves.
 
     Raises
     ------
@@ -160,8 +172,10 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     if not enabled:
         raise ValueError("an uncontrolled insect has no periodic hover (nothing holds its position and attitude): "
                          "start it at rest")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     key = _cache_key(insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations),
-                     float(step))
+                     float(step), *(() if solver == "chord" else (solver,)))
     hit = _CACHE.get(key) if key is not None else None
     if hit is not None:
         return hit
@@ -206,6 +220,42 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     r = residual(z)
     it = 0
     J = None
+    if solver == "linearised":
+        u0 = command(z)
+        gkey = _cache_key(insect, int(samples_per_stroke), u0, float(step))
+        G = _PHYSICS_JACOBIANS.get(gkey) if gkey is not None else None
+        if G is None:
+            def phi(z_, u_):
+                x_ = state(z_, u_)
+                stepper.x, stepper.x0, stepper.stroke, stepper.u_prev = x_.copy(), x_.copy(), 0, u_.copy()
+                return reduced(stepper.integrate_stroke(u_).x[-1])
+
+            f0 = phi(z, u0)
+            G = np.zeros((12, 12 + N_COMMAND))
+            for j in range(12 + N_COMMAND):
+                e = np.zeros(12 + N_COMMAND)
+                e[j] = step
+                G[:, j] = (phi(z + e[:12], u0 + e[12:]) - f0) / step
+            if gkey is not None:
+                if len(_PHYSICS_JACOBIANS) >= _CACHE_SIZE:
+                    _PHYSICS_JACOBIANS.pop(next(iter(_PHYSICS_JACOBIANS)))
+                _PHYSICS_JACOBIANS[gkey] = G
+        C = np.zeros((N_COMMAND, 12))
+        for j in range(12):
+            e = np.zeros(12)
+            e[j] = step
+            C[:, j] = (command(z + e) - u0) / step
+        B = G[:, :12] + G[:, 12:] @ C - np.eye(12)
+        zl, rl, itl = z.copy(), r.copy(), 0
+        while float(np.max(np.abs(rl))) > 0.1 * tol and itl < max_iterations:    # (a margin: cheap strokes)
+            dz = np.linalg.lstsq(B, -rl, rcond=1e-10)[0]
+            zl = zl + dz
+            r_new = residual(zl)
+            B = B + np.outer(r_new - rl - B @ dz, dz) / float(dz @ dz)       # Broyden's (good) update
+            rl = r_new
+            itl += 1
+        if float(np.max(np.abs(rl))) <= tol:
+            z, r, it = zl, rl, itl                  # converged: the chord loop below does nothing
     while float(np.max(np.abs(r))) > tol and it < max_iterations:
         if J is None or it % 4 == 3:       # the chord method: the Jacobian kept while it converges
             J = np.zeros((12, 12))

@@ -22,15 +22,63 @@ SHIPPED = yaml.safe_load((REPO / "config" / "controller_gains.yaml").read_text()
 
 
 def test_shifted_kicks_measure_what_the_shipped_scenarios_measure():
-    """The tuning kicks after 60 strokes of hover instead of the shipped 20: against the hover of the same
-    gains, every restoring time agrees within 0.2 stroke."""
+    """The tuning kicks after 2 strokes of the periodic hover (against its orbit) instead of the shipped 20 (against
+    the hover flown): every restoring time agrees within 0.2 stroke, and so does the flown protocol's (60 strokes)."""
     names = ("kick_wx", "kick_wy")
     fast = ft.flown_restoring(SHIPPED, names)
     ref = ft.flown_restoring(SHIPPED, names, hover_strokes=None)             # as shipped: kicks at 20
+    flown = ft.flown_restoring(SHIPPED, names, baseline="flown")             # kicks at 60, the hover flown
     for kick in names:
         for dof, t in ref[kick].items():
             assert fast[kick][dof] == pytest.approx(t, abs=0.2), (kick, dof, fast[kick][dof], t)
+            assert flown[kick][dof] == pytest.approx(t, abs=0.2), (kick, dof, flown[kick][dof], t)
     assert fast["kick_wy"]["y"] == 0.0 and fast["kick_wx"]["roll"] > 5.0      # not moved / moved
+
+
+def test_the_periodic_hover_is_its_first_stroke_repeated():
+    """On a loop that is periodic from its start (the shipped gains and sensor) the hover flown for 210 strokes is
+    its first stroke repeated (orbit_baseline: the same stamps, the poses equal to the nanosecond rounding of the
+    delayed readings' stamps, which the orbit does not have), and the restoring times against it are those against
+    the flown hover; loops whose start is not on their orbit are told apart and refused the orbit baseline."""
+    import dataclasses
+
+    from flap_ros.bags.metrics import subtract_baseline
+    from flap_ros.core.closed_loop import run_closed_loop
+    from flap_ros.core.insect_model import params_from_insect
+    from flap_ros.core.laws import load_gains
+    from flap_ros.core.params import load_insect
+    from flap_ros.core.scenario import load_scenario
+    from flap_ros.core.sensor import SensorConfig
+
+    insect = load_insect(None)
+    T, gains, hover = insect.period_s, from_mapping(ControllerGains, SHIPPED, source="shipped"), load_scenario("hover")
+    assert ft.periodic_loop(hover, gains, T)
+    for sensor in (SensorConfig(rate_delay_strokes=0.5, position_delay_strokes=0.5),
+                   SensorConfig(rate_noise_sigma_rad_s=(0.01, 0.0, 0.0)), SensorConfig(rate_bias_rad_s=(0.0, 0.01, 0.0)),
+                   SensorConfig(attitude_integration="quaternion")):
+        assert not ft.periodic_loop(dataclasses.replace(hover, sensor=sensor), gains, T), sensor
+    assert ft.periodic_loop(dataclasses.replace(hover, sensor=SensorConfig(rate_delay_strokes=2.0)), gains, T)
+    assert not ft.periodic_loop(hover, load_gains(REPO / "config" / "controller_gains_predictive.yaml"), T)
+
+    r = run_closed_loop("hover", strokes=210, gains=gains)
+    p = params_from_insect(insect)
+    orbit = ft.orbit_baseline(r, 210, p.step_s, p.steps_per_stroke)
+    flown = ft._pose(r)[0]
+    assert np.array_equal(orbit.t_s, flown.t_s)
+    dev = {k: float(np.abs(v).max()) for k, v in subtract_baseline(flown, orbit).values.items()}
+    assert max(dev.values()) < 1e-7 and dev["x"] < 1e-8, dev
+    assert max(dev.values()) > 0                                  # the stamps' rounding: not the same numbers
+
+    names = ("kick_wx", "kick_vz")
+    on_orbit = ft.flown_restoring(SHIPPED, names, hover_strokes=60, baseline="orbit")
+    on_flown = ft.flown_restoring(SHIPPED, names, hover_strokes=60, baseline="flown")
+    for kick in names:
+        for dof, t in on_flown[kick].items():
+            assert on_orbit[kick][dof] == pytest.approx(t, abs=2e-3), (kick, dof, on_orbit[kick][dof], t)
+    with pytest.raises(ValueError, match="baseline 'orbit' needs a loop that is periodic"):
+        ft.flown_restoring(SHIPPED, names, baseline="orbit", sensor={"rate_delay_strokes": 0.5})
+    with pytest.raises(ValueError, match="baseline must be one of"):
+        ft.flown_restoring(SHIPPED, names, baseline="hover")
 
 
 def test_sensor_overrides_fly_what_a_scenario_file_with_that_sensor_flies(tmp_path):
@@ -54,7 +102,8 @@ def test_sensor_overrides_fly_what_a_scenario_file_with_that_sensor_flies(tmp_pa
     pose = {name: pose_arrays(r.t_ns / 1e9, r.x[:, 0:3], r.x[:, 3:7]) for name, r in runs.items()}
     T = runs["hover"].period_s
     ref = dof_metrics(pose["kick_wz"], t_perturbation_s=30 * T, stroke_period_s=T, baseline=pose["hover"])
-    got = ft.flown_restoring(SHIPPED, ("kick_wz",), hover_strokes=30, after_strokes=60, sensor=sensor)
+    got = ft.flown_restoring(SHIPPED, ("kick_wz",), hover_strokes=30, after_strokes=60, sensor=sensor,
+                             periodic_solver="chord")                 # run_closed_loop's start, bit for bit
     assert got["kick_wz"] == {dof: q["t_restore_strokes"] for dof, q in ref.items()}
     one = ft.flown_restoring(SHIPPED, ("kick_wz",), hover_strokes=30, after_strokes=60)
     assert abs(one["kick_wz"]["yaw"] - got["kick_wz"]["yaw"]) > 0.5         # the delay matters

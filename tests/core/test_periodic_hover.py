@@ -50,6 +50,43 @@ def test_the_periodic_hover_returns_to_itself_after_a_stroke(insect, law):
     np.testing.assert_allclose(r.commands, np.tile(ph.command, (3, 1)), atol=1e-6)
 
 
+@pytest.mark.parametrize("law", list(LAWS))
+def test_the_linearised_solve_finds_the_same_orbit_in_a_few_strokes(insect, law, monkeypatch):
+    """periodic_hover(solver='linearised') (the tuning's: the physics' Jacobian kept per insect, the law's by
+    differences, Broyden's updates): the chord method's orbit to its tolerance, in a few strokes once the
+    physics' part is known (gains it has not seen: the shipped ones scaled), and a run starts on it."""
+    import dataclasses
+
+    import flap_ros.core.periodic_hover as ph_mod
+
+    g = load_gains(LAWS[law])
+    flown = [0]
+    stroke = PhysicsStepper.integrate_stroke
+
+    def counted(self, command):
+        flown[0] += 1
+        return stroke(self, command)
+
+    monkeypatch.setattr(PhysicsStepper, "integrate_stroke", counted)
+    monkeypatch.setattr(ph_mod, "_CACHE", {})
+    chord = periodic_hover(insect, g)
+    assert flown[0] > 40
+    lin = periodic_hover(insect, g, solver="linearised")
+    assert lin.residual <= 1e-13 and np.abs(lin.x0 - chord.x0).max() < 1e-10
+    assert np.abs(lin.command - chord.command).max() < 1e-10
+    if law == "thesis_pd":                       # other gains: the physics' part reused
+        d = g.direct
+        g2 = dataclasses.replace(g, direct=dataclasses.replace(d, K_position=tuple(tuple(1.2 * v for v in row) for row in d.K_position)))
+        flown[0] = 0
+        other = periodic_hover(insect, g2, solver="linearised")
+        assert flown[0] <= 12 and other.residual <= 1e-13, (flown[0], other.residual)
+        assert np.abs(other.x0 - periodic_hover(insect, g2).x0).max() < 1e-10
+    r = run_closed_loop("hover", strokes=3, gains=g, periodic_solver="linearised")
+    assert np.array_equal(r.x[0], lin.x0)
+    with pytest.raises(ValueError, match="solver must be one of"):
+        periodic_hover(insect, g, solver="newton")
+
+
 def test_the_pd_hover_sits_off_its_reference_and_the_predictive_hover_on_it(insect):
     """The thesis PD holds its hover by a steady-state error (x a few mm behind the reference, from the rest
     start's settling: the same orbit), the predictive law at its own hover with zero deviation."""
