@@ -12,7 +12,7 @@ the figures carry over to a machine with another load:
   on the shipped loop, periodic from its start, the six kick runs of 2 + 150 strokes against their own first
   stroke; before, the hover run of 210 strokes and the six kicks after a shared 55); ``solve_strokes`` and
   ``solve_s``: the strokes and time of the periodic-hover solve every new candidate adds (the shipped gains'
-  solved anew);
+  solved anew by the tuning's linearised solve, its physics' Jacobian known, as in a worker after its first);
 - ``core_stroke_s``: one stroke of the compiled dynamics alone (hover commands);
 - ``first_generation_s`` (the start, the first generation and the worker pool's start: spawned processes that
   import and load the compiled kernels) and ``steady_s_per_evaluation`` (wall per evaluation over the later
@@ -97,9 +97,9 @@ def main(argv=None) -> int:
         ft.flown_restoring(start)
         evaluation_s, evaluation_cpu_s = time.perf_counter() - t, time.process_time() - c
         strokes, flown[0] = flown[0], 0
-        ph._CACHE.clear()                                         # the solve of a new candidate
+        ph._CACHE.clear()                   # the solve of a new candidate (the physics' Jacobian kept, as in a worker)
         t = time.perf_counter()
-        ph.periodic_hover(load_insect(None), gains_from_data(start))
+        ph.periodic_hover(load_insect(None), gains_from_data(start), solver="linearised")
         solve_s, solve_strokes = time.perf_counter() - t, flown[0]
     finally:
         PhysicsStepper.integrate_stroke = stroke

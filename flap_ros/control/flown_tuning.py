@@ -27,10 +27,18 @@ bit-identical to the ROS runs) flies each kick scenario and the unperturbed hove
 gains, and :func:`flap_ros.bags.metrics.dof_metrics` gives the restoring time of the
 difference (5 % band, one-stroke moving mean). A run that diverges scores 1000.
 
-The tuning runs kick after ``hover_strokes`` (default 60) strokes of hover (the shipped scenarios kick
-at stroke 20 of a run started on the periodic hover); against the hover run of the same gains the
-restoring times agree with the shipped scenarios' within 0.2 stroke
-(tests/control/test_flown_tuning.py).
+The shipped scenarios kick at stroke 20 of a run started on the periodic hover and are measured against
+the hover run flown. The tuning flies less for the same restoring times (within 0.2 stroke,
+tests/control/test_flown_tuning.py). On a loop that is periodic from its start (:func:`periodic_loop`: the
+thesis PD, readings delayed by whole strokes, no noise; the shipped loop) the unperturbed hover is its first
+stroke repeated, so the baseline is that stroke of the kick runs themselves (:func:`orbit_baseline`) and
+the kicks come after ``hover_strokes`` = 2 strokes (kicks at strokes 2 to 20 agree with the shipped ones within
+0.05 stroke; one at stroke 1 put roll's restoring time after ``kick_wx`` 0.25 stroke off, so not earlier than
+2: docs/speed.md). On any other loop the start is
+not on the loop's orbit: the kicks come after 60 strokes, against the hover run of the same gains and
+length (the kick runs share its first strokes, :class:`flap_ros.core.batch.BatchTree`). Every run starts
+on its periodic hover solved by the linearised method (:func:`flap_ros.core.periodic_hover.periodic_hover`,
+a few strokes per candidate instead of 54; the start agrees with the nodes' to 1e-13, not bit for bit).
 The result is then flown through the five node processes (``bench/ros_targets.py``).
 
 Pure numpy (and cma); no ROS import.
@@ -201,8 +209,8 @@ def _protocol(gains_list, hover_strokes, insect, sensor, baseline):
                          " the thesis PD, readings delayed by whole strokes, no noise, the increment estimate)")
     if hover_strokes == "auto":
         hover_strokes = PERIODIC_HOVER_STROKES if baseline != "flown" and all(periodic) else HOVER_STROKES
-    orbit = [baseline != "flown" and p and hover_strokes is not None for p in periodic]
-    if any(orbit) and int(hover_strokes) < 1:
+    orbit = [baseline == "orbit" or (baseline == "auto" and p and hover_strokes is not None) for p in periodic]
+    if any(orbit) and hover_strokes is not None and int(hover_strokes) < 1:
         raise ValueError("the orbit baseline is the runs' first stroke: the kicks need hover_strokes >= 1")
     return hover, hover_strokes, orbit
 
@@ -261,7 +269,8 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             else:
                 members.append(BatchTree(trunk, tuple((s, None) for s in scen.values()), fork))
         else:
-            members.append(trunk)
+            if not use_orbit:
+                members.append(trunk)
             members += [BatchMember(s, gains=dict(gains), insect=insect, options=opts) for s in scen.values()]
         spans.append((slice(i0, len(members)), not use_orbit))
     chunk = None
