@@ -18,7 +18,10 @@ command), and the residual is one stroke of the nodes' physics
     F(z) = reduced(Phi(x(z), u*(z), u_prev = u*(z))) - z = 0
 
 solved by Newton's method with a central-difference Jacobian, kept over a few iterations (the
-chord method; the residual falls by orders of magnitude per iteration; least-squares steps). An
+chord method; the residual falls by orders of magnitude per iteration; least-squares steps; 54 strokes).
+``solver='linearised'`` (the tuning's, which solves one orbit per candidate gains) builds the Jacobian
+from the chain rule instead, the physics' part kept per insect and the law's by differences of its
+command, with Broyden's updates: 17 strokes once per process, then 6-8 per gains. An
 uncontrolled insect has no such orbit (the cycle-averaged trim does not balance the free-flight
 stroke exactly, and nothing corrects it): its runs start at rest. The controller holds the nominal pose (origin, nominal hover attitude), which
 the PD's orbit misses by its steady-state error (positions and attitude offsets are part of ``z``):
@@ -155,7 +158,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
         ``'chord'``: the Jacobian of ``F`` by central differences (24 strokes), kept over a few iterations
         (the starts of the runs and the nodes). ``'linearised'``: the Jacobian from the chain rule,
         ``dF/dz = G_z + G_u du*/dz - 1``, with the physics' part ``G_z, G_u`` (one stroke from the nominal pose
-        at rest, by forward differences: 18 strokes, kept per process for the insect, the samples per stroke and
+        at rest, by forward differences: 17 strokes, kept per process for the insect, the samples per stroke and
         the command there) and the law's ``du*/dz`` by differences of ``steady_command`` (no physics), then
         Broyden's updates: a few strokes per gains (the tuning's candidates). Both stop at ``tol``; the two
         orbits agree to it, not bit for bit. If the linearised one does not get there, the chord method solves.
@@ -230,7 +233,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
                 stepper.x, stepper.x0, stepper.stroke, stepper.u_prev = x_.copy(), x_.copy(), 0, u_.copy()
                 return reduced(stepper.integrate_stroke(u_).x[-1])
 
-            f0 = phi(z, u0)
+            f0 = r + z                     # phi(z, u0): the residual's stroke
             G = np.zeros((12, 12 + N_COMMAND))
             for j in range(12 + N_COMMAND):
                 e = np.zeros(12 + N_COMMAND)
