@@ -23,9 +23,10 @@ The objective of :func:`flap_ros.control.sampled_loop.evaluate_gains` (:func:`~f
 sampled_loop.restoring_score`: the worst restoring time of z, roll, pitch and yaw over the small
 kicks against 10 strokes, x and y against 100), with the restoring times measured where the bags
 measure them: :func:`flap_ros.core.closed_loop.run_closed_loop` (the nodes' cores in one process,
-bit-identical to the ROS runs) flies each kick scenario and the unperturbed hover with the same
-gains, and :func:`flap_ros.bags.metrics.dof_metrics` gives the restoring time of the
-difference (5 % band, one-stroke moving mean). A run that diverges scores 1000.
+bit-identical to the ROS runs from the same start) flies each kick scenario with the gains, the
+unperturbed hover of the same gains is the baseline (flown, or its first stroke repeated: below), and
+:func:`flap_ros.bags.metrics.dof_metrics` gives the restoring time of the difference (5 % band,
+one-stroke moving mean). A run that diverges scores 1000.
 
 The shipped scenarios kick at stroke 20 of a run started on the periodic hover and are measured against
 the hover run flown. The tuning flies less for the same restoring times (within 0.2 stroke,
