@@ -663,8 +663,6 @@ def _tune_header(cmd: str, kicks, report: dict) -> list[str]:
 
 
 def _tune_predictive(args) -> int:
-    from pathlib import Path
-
     import yaml
 
     from flap_ros.cli.output import fail
@@ -685,13 +683,13 @@ def _tune_predictive(args) -> int:
     bar = Progress("design tune", "eval", as_json=args.json)
     start_path = args.gains or str(default_gains_path().with_name("controller_gains_predictive.yaml"))
     try:
-        if not isinstance(load_gains(start_path), PredictiveGains):   # strict: a file the controller takes
+        loaded = load_gains(start_path)
+        if not isinstance(loaded, PredictiveGains):   # strict: a file the controller takes
             return fail(f"{start_path}: --law predictive tunes predictive gains (law: predictive)")
         with open(start_path) as fh:
             start = yaml.safe_load(fh)
-        insect_file = (start.get("model") or {}).get("insect")
-        if insect_file:                         # the batch's workers resolve nothing relative to the file
-            start["model"]["insect"] = str((Path(start_path).parent / insect_file).resolve())
+        if loaded.model.insect:                 # as loaded (absolute): the batch's workers resolve nothing relative
+            start["model"]["insect"] = loaded.model.insect
         res = pt.tune_predictive_flown(start, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                                        workers=args.workers, insect=args.config,
                                        kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize,

@@ -445,9 +445,9 @@ class PredictiveController:
         return reduced_deviation(reading.p_WB_W_m, reading.q_WB, reading.v_WB_W_m_s, reading.w_WB_B_rad_s,
                                  self.p_ref_W_m, self.gains.hover)
 
-    def _correction(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray, reading=None) -> np.ndarray:
+    def _correction(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray, reading) -> np.ndarray:
         """``c_n``: the predicted change of the deviation state over the stroke since the reading."""
-        if self.internal_model is not None and reading is not None:
+        if self.internal_model is not None:
             u1, u2 = self.u_h + du1, self.u_h + du2
             nxt = self.internal_model.predict(reading.p_WB_W_m, reading.q_WB, reading.v_WB_W_m_s,
                                               reading.w_WB_B_rad_s, u2, u1)
@@ -458,7 +458,7 @@ class PredictiveController:
                 self.notes.append("the physics forward model left its bounds; the linear map predicted instead")
         return self.A_minus_I @ s + self.B0 @ du1 + self.B1 @ du2
 
-    def _predict(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray, reading=None) -> tuple[np.ndarray, float]:
+    def _predict(self, s: np.ndarray, du1: np.ndarray, du2: np.ndarray, reading) -> tuple[np.ndarray, float]:
         c = self._correction(s, du1, du2, reading)
         size = float(np.max(np.abs(c / self.scale)))
         beta = 1.0 if size <= self.max_correction else self.max_correction / size

@@ -17,7 +17,7 @@ from flap_ros.core.laws import gains_from_data, load_gains, make_controller
 from flap_ros.core.params import load_insect
 from flap_ros.core.periodic_hover import periodic_hover
 from flap_ros.core.physics_stepper import PhysicsStepper
-from flap_ros.core.predictive import PredictiveController
+from flap_ros.core.predictive import PredictiveController, reduced_deviation
 from flap_ros.core.sensor import SensorReading
 
 REPO = Path(__file__).resolve().parents[2]
@@ -86,11 +86,11 @@ def test_another_insect_is_mismatch_the_model_is_the_gains_insect(insect, tmp_pa
 
 
 def test_the_model_insect_key_is_resolved_against_the_gains_file_and_checked(tmp_path):
-    shutil_src = REPO / "config"
+    cfg = REPO / "config"
     data = _physics_data(insect="bumblebee.yaml")
-    path = shutil_src / "controller_gains_predictive.yaml"
-    g = gains_from_data(data, source=str(path), base_dir=shutil_src)
-    assert Path(g.model.insect) == (shutil_src / "bumblebee.yaml").resolve()
+    path = cfg / "controller_gains_predictive.yaml"
+    g = gains_from_data(data, source=str(path), base_dir=cfg)
+    assert Path(g.model.insect) == (cfg / "bumblebee.yaml").resolve()
     out = tmp_path / "gains.yaml"
     out.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match=r"model\.insect.*not found"):
@@ -135,8 +135,6 @@ def test_the_physics_correction_is_bounded_like_the_linear_one(insect):
         ctrl.fallback = None
         rd = _reading(s, ctrl, T)
         nxt = ctrl.internal_model.predict(rd.p_WB_W_m, rd.q_WB, rd.v_WB_W_m_s, rd.w_WB_B_rad_s, ctrl.u_h, ctrl.u_h)
-        from flap_ros.core.predictive import reduced_deviation
-
         c = reduced_deviation(*nxt, ctrl.p_ref_W_m, g.hover) - ctrl.deviation(rd)
         c_size = np.max(np.abs(c / scale))
         out = ctrl.update(rd, 0)
