@@ -3,20 +3,21 @@
 # `flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml`
 # Forward model: the insect's physics one stroke ahead (designed on its linearisation); feedback of
 # the predicted present state. On that linear loop, six small kicks: worst restoring time of
-# z/roll/pitch/yaw 13.3 strokes, x/y 61.8 strokes (flown: docs/validation.md).
+# z/roll/pitch/yaw 9.1 strokes, x/y 57.2 strokes (flown: docs/validation.md).
 law: predictive
 units: thesis_nondimensional
 source: 'flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction
   1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml: feedback of the present state predicted
   by the insect''s physics run one stroke ahead (its linearisation, the identified stroke map, for the design) from
   the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500 evaluations x 2 runs per block, objective
-  ''all'', small-kick commands within 1 of the ranges of section 5.3.3) on the linear loop: worst restoring time
-  z/roll/pitch/yaw 13.3 strokes, x/y 61.8 strokes; correction bounded at 3 x the small-kick state scale; the efference-copy
-  recursion''s spectral radius kept <= 0.95: 0.949; beyond 2 small-kick state scales of deviation the command blends
-  into the thesis PD''s (the start gains), entirely at 4'
+  ''all'', longitudinal commands amplitude, mean_positional, mean_feathering, small-kick commands within 1 of the
+  ranges of section 5.3.3) on the linear loop: worst restoring time z/roll/pitch/yaw 9.1 strokes, x/y 57.2 strokes;
+  correction bounded at 3 x the small-kick state scale; the efference-copy recursion''s spectral radius kept <=
+  0.95: 0.949; beyond 2 small-kick state scales of deviation the command blends into the thesis PD''s (the start
+  gains), entirely at 4'
 provenance: {command: flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts
     2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml, plant: identified
-    stroke map of the nodes' physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T01:06:42+00:00'}
+    stroke map of the nodes' physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T03:19:14+00:00'}
 hover:
   frequency_hz: 139.0
   phi_amplitude_rad: 2.3555534760503134
@@ -83,23 +84,24 @@ model:
 feedback:
   structure: static
   G:
-  - [-0.06132890855535918, 1.9526672663707364e-18, 2.7642179709138928, -1.1071324185288996e-17, 0.2636093363721507,
-    3.830329436910343e-17, -23.051308543975086, 4.767096282481855e-16, 104.84931687619454, -2.778989540801857e-17,
-    -36.1719977214347, 4.459410379240914e-17]
-  - [-0.19003687719160262, -1.208143603091313e-16, -0.5477570910481214, 6.849989100840236e-16, -2.954111177862442,
-    -4.780144552821561e-15, -68.21503034648494, -2.949471719114359e-14, -35.32692620325377, 4.005241144669008e-14,
-    -59.156666023224275, -3.547130580928643e-13]
+  - [-0.03093071095769981, 1.9526672663707364e-18, 1.6167656983107157, -1.1071324185288996e-17, -0.19559179762738943,
+    3.830329436910343e-17, -9.887973898482871, 4.767096282481855e-16, 99.68157571850638, -2.778989540801857e-17,
+    -11.689191579331489, 4.459410379240914e-17]
+  - [-0.07095208188123917, -1.208143603091313e-16, 0.5560047233380668, 6.849989100840236e-16, -1.6230505233793813,
+    -4.780144552821561e-15, -25.09280308351564, -2.949471719114359e-14, 14.588802766048005, 4.005241144669008e-14,
+    -103.17759248302546, -3.547130580928643e-13]
   - [1.100299258521677e-16, 0.11948758028546841, 4.0995946228780896e-15, -1.1723198025457369, 9.298095157661714e-16,
     2.668113258110544, 2.684060259866043e-14, 44.29111425325323, 4.929866933680683e-13, -29.026075805070583, 8.281306028922473e-14,
     129.41802769164582]
   - [-1.169958416528065e-16, 0.10486639156265681, 1.498211223621918e-15, -0.5326774445730448, -9.886750902659862e-16,
     -1.125495375442285, -2.853986192554465e-14, 31.936128767579557, 1.9631843957512678e-13, -0.9926935832601789,
     -5.237976967138086e-14, -76.82646189677253]
-  - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  - [-0.21394882545713187, 0.0, -0.1893027508331587, 0.0, -0.0965242317670172, 0.0, -50.623700580027545, 0.0, -8.841967708275666,
+    0.0, 20.552458038204218, 0.0]
 prediction:
-  state_scale: [0.2435413019484931, 0.21515009056811518, 0.08396768662144245, 0.19142709928944227, 0.0972885786451286,
-    0.05084969265917225, 0.0031626477780031456, 0.002985074626865671, 0.0030296683810110106, 0.005430054925215879,
-    0.002677324907046321, 0.0020398009950248755]
+  state_scale: [0.10440751445121564, 0.21515009056811518, 0.09019883375979326, 0.19142709928944227, 0.059614464429860944,
+    0.05084969265917225, 0.0029850746268656725, 0.002985074626865671, 0.002985074626865674, 0.005430054925215879,
+    0.0029400036740286984, 0.0020398009950248755]
   max_correction: 3.0
 fallback:
   blend_from: 2.0
@@ -138,4 +140,4 @@ fallback:
     limits: {amplitude_min_ratio: 0.1, amplitude_max_ratio: 1.2, mean_positional_max_deg: 20.0, mean_feathering_max_deg: null,
       desired_attitude_max_deg: 15.0, feathering_rl_max_deg: null}
     law: thesis_pd
-limits: {}
+limits: {mean_feathering_max_deg: 20.0}

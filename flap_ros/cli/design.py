@@ -88,6 +88,11 @@ def register(subparsers) -> None:
                         "feedback is designed on its linearisation, the identified map)")
     d.add_argument("--max-correction", type=float, default=None,
                    help="--law predictive: the prediction's correction bound, in small-kick state scales (default 3)")
+    d.add_argument("--longitudinal-commands", nargs="+", default=None, metavar="NAME",
+                   choices=("amplitude", "mean_positional", "mean_feathering"),
+                   help="--law predictive: the commands the feedback of x, z and pitch uses (default all three: amplitude "
+                        "mean_positional mean_feathering; the thesis' six-DoF law has the first two, x then only through "
+                        "pitch; control/predictive_design.py)")
     _add_delays(d, float, 1.0, "sensor delay of the direct loop (strokes)",
                 "delay of the position channel (strokes); the indirect loop is designed for 2 + this")
     d.add_argument("--criterion", choices=("restoring", "closed_loop"), default="restoring",
@@ -125,8 +130,8 @@ def register(subparsers) -> None:
                     "the unperturbed hover with the same gains (control/flown_tuning.py). The linear plants of "
                     "`design pd --loop sampled` miss the nonlinear couplings that set the worst flown times.")
     t.add_argument("--law", choices=("thesis_pd", "predictive"), default="thesis_pd",
-                   help="thesis_pd (default): the twelve modal and indirect numbers of the PD; predictive: twelve "
-                        "scale factors of the predicted-state feedback G, one per command row and DoF "
+                   help="thesis_pd (default): the twelve modal and indirect numbers of the PD; predictive: scale "
+                        "factors of the predicted-state feedback G, one per command row and DoF it feeds back "
                         "(control/predictive_tuning.py)")
     t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones of the law)")
     t.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
@@ -466,8 +471,8 @@ def _pd_predictive(args) -> int:
 
     from flap_ros.cli.output import emit, fail
     from flap_ros.control.design_pd import format_strokes
-    from flap_ros.control.predictive_design import (DEFAULT_COMMAND_FRACTION, DEFAULT_MAX_CORRECTION,
-                                                    design_predictive)
+    from flap_ros.control.predictive_design import (DEFAULT_COMMAND_FRACTION, DEFAULT_LONGITUDINAL_COMMANDS,
+                                                    DEFAULT_MAX_CORRECTION, design_predictive, feedback_blocks)
     from flap_ros.core.config import ConfigError
     from flap_ros.core.controller import load_controller_gains
     from flap_ros.core.params import load_insect
@@ -484,6 +489,11 @@ def _pd_predictive(args) -> int:
     if (args.rate_delay_strokes, args.position_delay_strokes) != (1.0, 1.0):
         return fail("--law predictive predicts over the one-stroke sensor delay: --rate-delay-strokes and "
                     "--position-delay-strokes must be 1")
+    lc = DEFAULT_LONGITUDINAL_COMMANDS if args.longitudinal_commands is None else tuple(args.longitudinal_commands)
+    try:
+        feedback_blocks(lc)
+    except ValueError as exc:
+        return fail(f"--longitudinal-commands: {exc}")
     cmd = "flap-ros design pd " + " ".join(shlex.quote(a) for a in sys.argv[3:] if a != "--json") \
         if len(sys.argv) > 2 and sys.argv[1] == "design" else \
         (f"flap-ros design pd --law predictive --evaluations {args.evaluations} --restarts {args.restarts} "
@@ -500,7 +510,8 @@ def _pd_predictive(args) -> int:
         res = design_predictive(insect, start, evaluations=args.evaluations, restarts=args.restarts, seed=args.seed,
                                 objective=args.objective, max_correction=mc, command_fraction=cf, command=cmd,
                                 forward_model=fm, model_insect=_relative_to_out(args.config, args.out),
-                                max_recursion_radius=None if math.isinf(rho_max) else rho_max)
+                                max_recursion_radius=None if math.isinf(rho_max) else rho_max,
+                                longitudinal_commands=lc)
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
     if args.out:
@@ -714,7 +725,7 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
     from flap_ros.core.commands import COMMAND_NAMES
 
     out = {"law": "predictive", **_flown_tuning_report(res, start_path),
-           "scale": {f"{COMMAND_NAMES[row]}.{dof}": float(math.exp(z)) for (row, dof), z in zip(pt.GROUPS, res.log_scale)},
+           "scale": {f"{COMMAND_NAMES[row]}.{dof}": float(math.exp(z)) for (row, dof), z in zip(pt.active_groups(start), res.log_scale)},
            "recursion_spectral_radius": res.recursion_radius,
            "start_recursion_spectral_radius": res.start_recursion_radius}
     gains = dict(res.gains)

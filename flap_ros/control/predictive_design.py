@@ -8,7 +8,12 @@ r"""Design of the predictive law (:mod:`flap_ros.core.predictive`): the forward 
    command become the law's ``hover``);
 2. the feedback ``G`` of the predicted present state: CMA-ES over every entry of the longitudinal and
    lateral blocks (:func:`search_feedback`, the search of
-   :func:`flap_ros.control.sampled_loop.static_feedback_bound` with ``feedback="predicted"``),
+   :func:`flap_ros.control.sampled_loop.static_feedback_bound` with ``feedback="predicted"``; the
+   longitudinal block's commands are ``longitudinal_commands``, by default the amplitude, the mean
+   positional angle and the mean feathering angle: the thesis' six-DoF law (eq. 5.29) steers x only
+   through pitch with the first two, and section 5.3.2 names the direct one, the mean feathering angle of
+   its longitudinal law (eq. 5.15, Cai et al. 2021), as the way to a faster x; the lateral block's are the
+   amplitude and feathering differences),
    minimising the worst restoring time of z, roll, pitch and yaw over the six small kicks (x and y
    within 100 strokes) on that linear loop, started from the PD's own feedback, with the small kicks'
    commands kept within a fraction of the wing-command ranges of section 5.3.3
@@ -39,7 +44,8 @@ from flap_ros.core.dynamics import SL
 from flap_ros.core.predictive import FORWARD_MODELS, MAX_RECURSION_RADIUS, efference_recursion_radius
 from flap_ros.core.frames import quat_to_R
 
-__all__ = ["DEFAULT_MAX_CORRECTION", "DEFAULT_COMMAND_FRACTION", "command_budget", "search_feedback",
+__all__ = ["DEFAULT_MAX_CORRECTION", "DEFAULT_COMMAND_FRACTION", "LONGITUDINAL_COMMANDS", "DEFAULT_LONGITUDINAL_COMMANDS",
+           "MEAN_FEATHERING_RANGE_DEG", "feedback_blocks", "command_budget", "search_feedback",
            "design_predictive", "gains_mapping", "state_scale"]
 
 #: prediction correction used in full up to this many times the small-kick state scale
@@ -48,6 +54,13 @@ DEFAULT_MAX_CORRECTION = 3.0
 DEFAULT_COMMAND_FRACTION = 0.5
 #: reading deviations (in small-kick state scales) between which the command goes over to the thesis PD
 DEFAULT_BLEND = (2.0, 4.0)
+#: the commands the longitudinal block (x, z, pitch) may use (:data:`flap_ros.core.commands.COMMAND_NAMES`)
+LONGITUDINAL_COMMANDS = ("amplitude", "mean_positional", "mean_feathering")
+#: the default: all three (module docstring, step 2)
+DEFAULT_LONGITUDINAL_COMMANDS = LONGITUDINAL_COMMANDS
+#: the range of the mean feathering angle the design keeps (deg; :func:`command_budget`); written into the
+#: gains file's ``limits.mean_feathering_max_deg`` when the law uses that command, so the flown limit is the design's
+MEAN_FEATHERING_RANGE_DEG = 20.0
 
 
 def command_budget(insect, fraction: float = DEFAULT_COMMAND_FRACTION) -> np.ndarray:
@@ -56,26 +69,37 @@ def command_budget(insect, fraction: float = DEFAULT_COMMAND_FRACTION) -> np.nda
     wing within 0.2 Phi_h, so 0.4 Phi_h; mean feathering difference and mean feathering: no limit in the
     thesis, 20 deg taken as the range where the linear model holds)."""
     phi = float(insect.hover().phi_amplitude)
-    lim = np.array([0.2 * phi, np.radians(20.0), 0.4 * phi, np.radians(20.0), np.radians(20.0)])
+    lim = np.array([0.2 * phi, np.radians(20.0), 0.4 * phi, np.radians(20.0), np.radians(MEAN_FEATHERING_RANGE_DEG)])
     return fraction * lim
 
 
-def _blocks():
+def feedback_blocks(longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> tuple:
+    """The blocks of ``G`` the search fills: ``((rows, state columns, kicks), ...)``, longitudinal then lateral
+    (:data:`flap_ros.control.sampled_loop.BLOCK_STATES`), the longitudinal rows those of ``longitudinal_commands``
+    (a non-empty subset of :data:`LONGITUDINAL_COMMANDS`)."""
     from flap_ros.control.sampled_loop import BLOCK_STATES
+    from flap_ros.core.commands import COMMAND_NAMES
 
-    return BLOCK_STATES
+    names = tuple(longitudinal_commands)
+    if not names or len(set(names)) != len(names) or any(n not in LONGITUDINAL_COMMANDS for n in names):
+        raise ValueError(f"longitudinal_commands must be distinct names among {LONGITUDINAL_COMMANDS}, got {list(names)!r}")
+    rows = tuple(sorted(COMMAND_NAMES.index(n) for n in names))
+    (_, cols, kicks), lateral = BLOCK_STATES
+    return ((rows, cols, kicks), lateral)
 
 
 def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int = 2, seed: int = 1,
                     objective: str = "all", strokes: int = 150,
-                    max_recursion_radius: float | None = MAX_RECURSION_RADIUS) -> dict:
+                    max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
+                    longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> dict:
     """CMA-ES over every entry of the longitudinal and lateral blocks of the predicted-state feedback ``G``
     (5 x 12), each block with its three kicks, as :func:`flap_ros.control.sampled_loop.static_feedback_bound`
     does, with the small kicks' commands kept within ``budget`` (rad per input; a peak above it adds
     ``5 (peak / budget - 1)`` per input to the objective, so the search stays inside the limits of section
     5.3.3, which the unconstrained search leaves far behind), and the efference-copy recursion's spectral radius
     (:func:`flap_ros.core.predictive.efference_recursion_radius`) at or below ``max_recursion_radius`` (a candidate
-    beyond it scores ``2000 + excess``, above any other; None: unbounded). Returns ``{"G", "restoring_strokes",
+    beyond it scores ``2000 + excess``, above any other; None: unbounded). The blocks are those of
+    :func:`feedback_blocks` (``longitudinal_commands``); entries outside them keep ``G0``'s. Returns ``{"G", "restoring_strokes",
     "worst_fast_strokes", "worst_slow_strokes", "peak_command_rad", "spectral_radius", "recursion_spectral_radius",
     "objective"}``."""
     import cma
@@ -107,7 +131,8 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
         return restoring_score([table], strokes, objective=objective) + 5.0 * pen
 
     total = 0.0
-    for rows, cols, names in _blocks():
+    blocks = feedback_blocks(longitudinal_commands)
+    for rows, cols, names in blocks:
         G_b = G[np.ix_(rows, cols)].copy()
         sc = np.maximum(np.abs(G_b).max(axis=0), 1e-12)
 
@@ -139,7 +164,8 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
             "objective": float(total),
             "settings": {"evaluations": int(evaluations), "restarts": int(restarts), "seed": int(seed),
                          "objective": objective, "strokes": int(strokes),
-                         "max_recursion_radius": None if max_recursion_radius is None else float(max_recursion_radius)}}
+                         "max_recursion_radius": None if max_recursion_radius is None else float(max_recursion_radius),
+                         "longitudinal_commands": list(longitudinal_commands)}}
 
 
 def state_scale(model, G, strokes: int = 150) -> np.ndarray:
@@ -212,7 +238,8 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
                       command_fraction: float = DEFAULT_COMMAND_FRACTION, blend=DEFAULT_BLEND,
                       command: str = "flap-ros design pd --law predictive", model=None,
                       forward_model: str = "identified_stroke_map", model_insect: str | None = None,
-                      max_recursion_radius: float | None = MAX_RECURSION_RADIUS) -> dict:
+                      max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
+                      longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> dict:
     """Design the predictive law (module docstring).
 
     Parameters
@@ -234,6 +261,9 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
     forward_model, model_insect
         The file's ``model.kind`` and ``model.insect`` (:func:`gains_mapping`); the feedback is designed on the
         identified map either way (the physics model's linearisation at the hover).
+    longitudinal_commands : sequence of str
+        The commands the longitudinal block uses (:func:`feedback_blocks`; module docstring, step 2). With
+        ``mean_feathering`` the file limits it to :data:`MEAN_FEATHERING_RANGE_DEG` (the design's range).
 
     Returns
     -------
@@ -253,12 +283,14 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
         raise ValueError(f"max_correction must be > 0, got {max_correction!r}")
     if not 0 < command_fraction <= 1:
         raise ValueError(f"command_fraction must be in (0, 1], got {command_fraction!r}")
+    feedback_blocks(longitudinal_commands)                  # checks the names before any work
     if model is None:
         model = sl.identified_stroke_map(insect, gains=g)
     Kp, Kd = g.matrices()
     Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
     res = search_feedback(model, Gp + Ga, command_budget(insect, command_fraction), evaluations=evaluations,
-                          restarts=restarts, seed=seed, objective=objective, max_recursion_radius=max_recursion_radius)
+                          restarts=restarts, seed=seed, objective=objective, max_recursion_radius=max_recursion_radius,
+                          longitudinal_commands=longitudinal_commands)
     G = np.asarray(res["G"], float)
     scale = state_scale(model, G)
     fmt = lambda v: "-" if v is None else f"{v:.1f}"          # noqa: E731
@@ -266,7 +298,8 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
                  "design)" if forward_model == "physics_one_stroke" else "the identified stroke map")
     source = (f"{command}: feedback of the present state predicted by {predictor} from the "
               f"stroke-old reading and the efference copy; CMA-ES (seed {seed}, {evaluations} evaluations x "
-              f"{restarts} runs per block, objective {objective!r}, small-kick commands within "
+              f"{restarts} runs per block, objective {objective!r}, longitudinal commands "
+              f"{', '.join(longitudinal_commands)}, small-kick commands within "
               f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
               f"z/roll/pitch/yaw {fmt(res['worst_fast_strokes'])} strokes, x/y {fmt(res['worst_slow_strokes'])} "
               f"strokes; correction bounded at {max_correction:g} x the small-kick state scale; the efference-copy "
@@ -276,8 +309,9 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
     if blend is not None:
         source += (f"; beyond {blend[0]:g} small-kick state scales of deviation the command blends into the thesis "
                    f"PD's (the start gains), entirely at {blend[1]:g}")
+    limits = {"mean_feathering_max_deg": MEAN_FEATHERING_RANGE_DEG} if "mean_feathering" in longitudinal_commands else {}
     gains = gains_mapping(model, G, insect, scale=scale, max_correction=max_correction, command=command,
-                          source=source, fallback_gains=g if blend is not None else None,
+                          source=source, fallback_gains=g if blend is not None else None, limits=limits,
                           blend=blend if blend is not None else DEFAULT_BLEND, forward_model=forward_model,
                           model_insect=model_insect)
     return {"gains": gains, "search": res}

@@ -13,9 +13,11 @@ What it searches
 ----------------
 One scale factor per command row of a block and per DoF the block feeds back (the position/attitude
 entry and its velocity/rate entry scaled together, so each DoF's proportional-to-derivative ratio
-stays the design's): the longitudinal rows (amplitude, mean positional angle) on x, z, pitch, and the
-lateral rows (amplitude difference, feathering difference) on y, roll, yaw; twelve factors
-(:data:`GROUPS`), searched as their logarithms by seeded CMA-ES (``cma``) from 0 (the start ``G``).
+stays the design's): the longitudinal rows (amplitude, mean positional angle, mean feathering angle) on
+x, z, pitch, and the lateral rows (amplitude difference, feathering difference) on y, roll, yaw
+(:data:`GROUPS`); of those, the groups the start ``G`` feeds back at all (:func:`active_groups`: twelve
+for a design without the mean feathering angle, fifteen with it), searched as their logarithms by
+seeded CMA-ES (``cma``) from 0 (the start ``G``).
 The forward model, the prediction bound and the blend into the PD are kept as they are.
 
 What it minimises
@@ -53,15 +55,16 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["GROUPS", "DOF_STATES", "MAX_RECURSION_RADIUS", "INFEASIBLE", "recursion_radius", "scaled_gains", "tune_predictive_flown", "PredictiveTuning"]
+__all__ = ["GROUPS", "active_groups", "DOF_STATES", "MAX_RECURSION_RADIUS", "INFEASIBLE", "recursion_radius", "scaled_gains", "tune_predictive_flown", "PredictiveTuning"]
 
 #: the two deviation states (position or attitude, velocity or rate) of each DoF, indices of
 #: :data:`flap_ros.control.sampled_loop.STATES`
 DOF_STATES = {"x": (0, 6), "y": (1, 7), "z": (2, 8), "roll": (3, 9), "pitch": (4, 10), "yaw": (5, 11)}
 
-#: the scaled groups of ``G``: (command row, DoF); rows 0, 1 amplitude and mean positional angle on the
-#: longitudinal DoFs, rows 2, 3 amplitude difference and feathering difference on the lateral ones
-GROUPS = tuple((row, dof) for rows, dofs in (((0, 1), ("x", "z", "pitch")), ((2, 3), ("y", "roll", "yaw")))
+#: the groups of ``G`` a factor may scale: (command row, DoF); rows 0, 1, 4 amplitude, mean positional and mean
+#: feathering angle on the longitudinal DoFs, rows 2, 3 amplitude difference and feathering difference on the
+#: lateral ones
+GROUPS = tuple((row, dof) for rows, dofs in (((0, 1, 4), ("x", "z", "pitch")), ((2, 3), ("y", "roll", "yaw")))
                for row in rows for dof in dofs)
 
 
@@ -78,22 +81,30 @@ def recursion_radius(gains: Mapping) -> float:
     return efference_recursion_radius(gains["feedback"]["G"], gains["model"]["B0"], gains["model"]["B1"])
 
 
+def active_groups(start: Mapping) -> tuple:
+    """The groups of :data:`GROUPS` (in that order) whose entries of the predictive gains mapping ``start``'s ``G``
+    are not all zero: the ones a factor changes."""
+    if start.get("law") != "predictive":
+        raise ValueError(f"the tuning needs predictive gains (law: predictive), got law {start.get('law')!r}")
+    G = np.array(start["feedback"]["G"], float)
+    return tuple((row, dof) for row, dof in GROUPS if np.any(G[row, list(DOF_STATES[dof])] != 0.0))
+
+
 def scaled_gains(start: Mapping, log_scale) -> dict:
-    """A copy of the predictive gains mapping ``start`` with each group of ``G`` (:data:`GROUPS`) multiplied
-    by ``exp(log_scale[i])`` (12,); everything else unchanged.
+    """A copy of the predictive gains mapping ``start`` with each of its active groups of ``G``
+    (:func:`active_groups`) multiplied by ``exp(log_scale[i])``; everything else unchanged.
 
     Raises
     ------
     ValueError
-        ``start`` is not a predictive gains mapping, or ``log_scale`` is not 12 finite numbers.
+        ``start`` is not a predictive gains mapping, or ``log_scale`` is not one finite number per active group.
     """
-    if start.get("law") != "predictive":
-        raise ValueError(f"the tuning needs predictive gains (law: predictive), got law {start.get('law')!r}")
+    groups = active_groups(start)
     z = np.asarray(log_scale, float).reshape(-1)
-    if z.shape != (len(GROUPS),) or not np.all(np.isfinite(z)):
-        raise ValueError(f"log_scale must be {len(GROUPS)} finite numbers, got {log_scale!r}")
+    if z.shape != (len(groups),) or not np.all(np.isfinite(z)):
+        raise ValueError(f"log_scale must be {len(groups)} finite numbers (one per active group of G), got {log_scale!r}")
     G = np.array(start["feedback"]["G"], float)
-    for (row, dof), s in zip(GROUPS, z):
+    for (row, dof), s in zip(groups, z):
         G[row, list(DOF_STATES[dof])] *= math.exp(float(s))
     g = copy.deepcopy(dict(start))
     g["feedback"] = dict(g["feedback"], G=G.tolist())
@@ -105,7 +116,7 @@ class PredictiveTuning:
     """Result of :func:`tune_predictive_flown`.
 
     gains : dict -- the tuned gains mapping (``source`` and ``provenance`` those of the start).
-    log_scale : (12,) -- the factors' logarithms, in the order of :data:`GROUPS`.
+    log_scale : the factors' logarithms, in the order of :func:`active_groups` of the start.
     restoring, start_restoring : dict -- flown restoring times of the result and of the start.
     objective, start_objective : float; evaluations : int; settings : dict
     recursion_radius, start_recursion_radius : float -- the efference-copy recursion's spectral radius
@@ -131,13 +142,13 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
                           dofs: Sequence[str] | None = None,
                           max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
                           progress=None) -> PredictiveTuning:
-    """CMA-ES over the twelve group factors of ``G`` on the flown loop (module docstring).
+    """CMA-ES over the active group factors of ``G`` (:func:`active_groups`) on the flown loop (module docstring).
 
     ``start``: a predictive gains mapping; the other arguments as
     :func:`flap_ros.control.flown_tuning.tune_flown` (``kicks`` default the six small kicks). Seeded: the
     same arguments give the same gains. The best of the search and the start is returned (the start as
     given when it wins). ``dofs``: search only the factors of these DoFs (e.g. ``("x", "z", "pitch")``, the
-    longitudinal block), the others kept at 1 (default: all twelve). ``max_recursion_radius``: the bound of
+    longitudinal block), the others kept at 1 (default: all of them). ``max_recursion_radius``: the bound of
     the efference-copy recursion's spectral radius (module docstring; None: unconstrained). ``progress``:
     called as ``progress(done, total, best)`` after each CMA-ES generation.
     """
@@ -160,12 +171,12 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
         raise ValueError(f"dofs must be distinct names among {tuple(DOF_STATES)}, got {list(dofs)!r}")
     if max_recursion_radius is not None and not (math.isfinite(max_recursion_radius) and max_recursion_radius > 0):
         raise ValueError(f"max_recursion_radius must be a positive finite number or None, got {max_recursion_radius!r}")
-    free = [i for i, (_, dof) in enumerate(GROUPS) if dof in dofs]
-    z0 = np.zeros(len(GROUPS))
-    scaled_gains(start, z0)                                   # checks the start
+    groups = active_groups(start)                            # (checks the start)
+    free = [i for i, (_, dof) in enumerate(groups) if dof in dofs]
+    z0 = np.zeros(len(groups))
 
     def full(y):
-        z = np.zeros(len(GROUPS))
+        z = np.zeros(len(groups))
         z[free] = y
         return z
     horizon = int(after_strokes) if after_strokes is not None else 150

@@ -277,6 +277,27 @@ def test_design_pd_law_predictive_writes_a_gains_file_the_controller_takes(capsy
     assert g.hover.frequency_hz == insect.hover().frequency_hz
     assert isinstance(make_controller(g, insect), PredictiveController)
     assert f.read_text().startswith("# Controller gains of the predictive law")
+    # the mean feathering angle is a longitudinal command by default, limited to the range the design keeps
+    assert r["search"]["settings"]["longitudinal_commands"] == ["amplitude", "mean_positional", "mean_feathering"]
+    assert g.limits.mean_feathering_max_deg == 20.0 and "mean_feathering" in g.source
+
+
+def test_design_pd_longitudinal_commands_choose_the_rows_the_search_fills(capsys, tmp_path):
+    """`--longitudinal-commands amplitude mean_positional` is the thesis' six-DoF set: the mean feathering row of G
+    stays zero and the file sets no limit on it; a repeated name is refused before any work."""
+    from flap_ros.control.predictive_design import feedback_blocks
+
+    assert feedback_blocks()[0][0] == (0, 1, 4) and feedback_blocks(("mean_positional", "amplitude"))[0][0] == (0, 1)
+    assert feedback_blocks()[1] == ((2, 3), (1, 3, 5, 7, 9, 11), ("kick_vy", "kick_wx", "kick_wz"))
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--longitudinal-commands", "amplitude",
+                                   "amplitude"])
+    assert code == 2 and "--longitudinal-commands" in err and "distinct" in err
+    f = tmp_path / "four.yaml"
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--evaluations", "2", "--restarts", "1",
+                                   "--longitudinal-commands", "amplitude", "mean_positional", "--out", str(f), "--json"])
+    assert code == 0, err
+    data = yaml.safe_load(f.read_text())
+    assert np.all(np.array(data["feedback"]["G"])[4] == 0.0) and "mean_feathering_max_deg" not in data["limits"]
 
 
 def test_design_pd_forward_model_physics_names_the_model_and_its_insect(capsys, tmp_path):

@@ -199,6 +199,6 @@ def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
     f.last_command, f.prev_command = u_star.copy(), u_star.copy()
     np.testing.assert_allclose(f.update(rd, 0).command_unlimited, u_star, atol=1e-12)
     assert g.recursion_spectral_radius() < 1.0
-    for n in range(400):
+    for n in range(1000):           # (the physics' recursion about this reading contracts by about 0.97 a stroke)
         out = c.update(rd, n)
     np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)

@@ -26,26 +26,42 @@ PD = yaml.safe_load((REPO / "config" / "controller_gains.yaml").read_text())
 
 def test_each_factor_scales_exactly_its_row_and_dof():
     G0 = np.array(START["feedback"]["G"], float)
-    assert np.array_equal(np.array(pt.scaled_gains(START, np.zeros(12))["feedback"]["G"]), G0)
-    assert len(pt.GROUPS) == 12 and len(set(pt.GROUPS)) == 12
-    for i, (row, dof) in enumerate(pt.GROUPS):
-        z = np.zeros(12)
+    groups = pt.active_groups(START)
+    n = len(groups)
+    assert np.array_equal(np.array(pt.scaled_gains(START, np.zeros(n))["feedback"]["G"]), G0)
+    assert len(set(groups)) == n and set(groups) <= set(pt.GROUPS) and len(pt.GROUPS) == 15
+    for i, (row, dof) in enumerate(groups):
+        z = np.zeros(n)
         z[i] = np.log(2.0)
         G = np.array(pt.scaled_gains(START, z)["feedback"]["G"], float)
         cols = list(pt.DOF_STATES[dof])
         expect = G0.copy()
         expect[row, cols] *= 2.0
         assert np.allclose(G, expect, rtol=1e-15, atol=0)
-    g = pt.scaled_gains(START, np.full(12, 0.1))
+    g = pt.scaled_gains(START, np.full(n, 0.1))
     assert {k: v for k, v in g.items() if k != "feedback"} == {k: v for k, v in START.items() if k != "feedback"}
-    assert g["feedback"]["G"][4] == START["feedback"]["G"][4]           # mean feathering row: not fed back
     assert isinstance(gains_from_data(g), PredictiveGains)               # still a file the controller takes
 
 
+def test_the_groups_are_those_the_start_feeds_back():
+    """A group whose entries of G are all zero has no factor (a design without the mean feathering angle: the
+    twelve of the thesis' four commands); the shipped design feeds the mean feathering angle back on x, z and
+    pitch (control/predictive_design.py), fifteen."""
+    assert pt.active_groups(START) == pt.GROUPS
+    four = dict(START, feedback=dict(START["feedback"], G=[list(r) for r in START["feedback"]["G"]]))
+    four["feedback"]["G"][4] = [0.0] * 12
+    groups = pt.active_groups(four)
+    assert len(groups) == 12 and all(row != 4 for row, _ in groups)
+    G = np.array(pt.scaled_gains(four, np.full(12, 0.3))["feedback"]["G"], float)
+    assert np.all(G[4] == 0.0)
+    with pytest.raises(ValueError, match="must be 12 finite numbers"):
+        pt.scaled_gains(four, np.zeros(15))
+
+
 @pytest.mark.parametrize("start,z,msg", [
-    (PD, np.zeros(12), "needs predictive gains"),
-    (START, np.zeros(11), "must be 12 finite numbers"),
-    (START, np.r_[np.zeros(11), np.nan], "must be 12 finite numbers"),
+    (PD, np.zeros(15), "needs predictive gains"),
+    (START, np.zeros(14), "must be 15 finite numbers"),
+    (START, np.r_[np.zeros(14), np.nan], "must be 15 finite numbers"),
 ], ids=["thesis_pd", "length", "nan"])
 def test_bad_scales_are_rejected(start, z, msg):
     with pytest.raises(ValueError, match=msg):
@@ -77,7 +93,7 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew():
     assert again == a.restoring                                                 # what its gains fly
     assert a.start_restoring == flown_restoring(START, ("kick_wx",), hover_strokes=30, after_strokes=60)
     c = pt.tune_predictive_flown(START, **dict(kw, evaluations=2, popsize=2, dofs=("roll",)))
-    moved = {pt.GROUPS[i][1] for i in np.flatnonzero(c.log_scale)}
+    moved = {pt.active_groups(START)[i][1] for i in np.flatnonzero(c.log_scale)}
     assert moved <= {"roll"} and c.settings["dofs"] == ["roll"]                # only the DoFs searched
 
 
@@ -87,7 +103,7 @@ def test_recursion_radius_is_the_growth_rate_of_the_recursion_it_names():
     where the companion matrix's roots are known (``du_n = a du_{n-1} + b du_{n-2}``)."""
     from flap_ros.core.predictive import efference_recursion_radius
 
-    for z in (np.zeros(12), np.r_[np.log([2.3, 3.6, 1.0, 3.2, 0.4, 1.7]), np.zeros(6)]):
+    for z in (np.zeros(15), np.r_[np.log([2.3, 3.6, 1.0, 3.2, 0.4, 1.7]), np.zeros(9)]):
         g = pt.scaled_gains(START, z)
         rho = pt.recursion_radius(g)
         G, B0, B1 = (np.array(a, float) for a in (g["feedback"]["G"], g["model"]["B0"], g["model"]["B1"]))
@@ -126,7 +142,7 @@ def test_a_bounded_search_never_leaves_the_bound():
     a = pt.tune_predictive_flown(START, max_recursion_radius=r0 + 1e-6, **kw)
     assert a.recursion_radius <= r0 + 1e-6 and a.start_recursion_radius == pytest.approx(r0)
     assert a.objective < pt.INFEASIBLE and a.settings["max_recursion_radius"] == pytest.approx(r0 + 1e-6)
-    z = np.zeros(12)
+    z = np.zeros(len(pt.active_groups(START)))
     z[[1, 4]] = np.log(8.0)                                   # amplitude and mean positional angle on z, x8
     assert pt.recursion_radius(pt.scaled_gains(START, z)) > 1.0
 
@@ -144,7 +160,8 @@ def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     assert r["recursion_spectral_radius"] <= pt.MAX_RECURSION_RADIUS
     assert list(r["restoring_strokes"]) == ["kick_wx"] and r["objective"] <= r["start_objective"]
     assert set(r["scale"]) == {"amplitude.x", "amplitude.z", "amplitude.pitch", "mean_positional.x",
-                               "mean_positional.z", "mean_positional.pitch", "amplitude_rl.y", "amplitude_rl.roll",
+                               "mean_positional.z", "mean_positional.pitch", "mean_feathering.x", "mean_feathering.z",
+                               "mean_feathering.pitch", "amplitude_rl.y", "amplitude_rl.roll",
                                "amplitude_rl.yaw", "mean_feathering_rl.y", "mean_feathering_rl.roll",
                                "mean_feathering_rl.yaw"}
     text = out.read_text()
