@@ -2,7 +2,8 @@
 
 What ``flap-ros inject`` does from another terminal while a run is going: the request is stamped with the
 run's current sim time (the latest ``/clock``; ``at_s`` to choose), published reliably once the injector's
-subscription is matched, and the verdict is the injector's ``perturbation`` status on ``/flap/diagnostics``
+subscription is matched (the injector's among every reader on the graph, so that its acknowledgement is the
+injector's too), and the verdict is the injector's ``perturbation`` status on ``/flap/diagnostics``
 for that topic and stamp: accepted (and from when it applies) or rejected with the reason
 (``msg_docs/diagnostics.md``). No injector listening within the timeout is an error too.
 The localhost-only DDS profile is applied before rclpy is initialised.
@@ -59,7 +60,17 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
         cls = {"wind": Vector3Stamped, "kick": TwistStamped, "wrench": WrenchStamped}[kind]
         pub = node.create_publisher(cls, TOPICS[key], QOS[key])
         end = time.monotonic() + timeout_s
-        while pub.get_subscription_count() < 1 or (at_s is None and clock_ns[0] is None):
+
+        def injector_matched() -> bool:
+            # the gust injector's reader among the subscriptions on the graph, and every one of them matched by this
+            # writer: a reliable writer then counts the injector among the readers that acknowledge the request
+            # (another reader, e.g. the recorder's, matched first while the injector's is not yet: the request
+            # would be acknowledged by the recorder alone and never reach the injector)
+            infos = node.get_subscriptions_info_by_topic(topic)
+            return (any(i.node_name == "gust_injector" for i in infos)
+                    and pub.get_subscription_count() >= max(1, len(infos)))
+
+        while not injector_matched() or (at_s is None and clock_ns[0] is None):
             if time.monotonic() > end:
                 raise InjectError(f"no run is listening on {topic} (no gust injector subscribed within "
                                   f"{timeout_s:g} s: is a run going, on this ROS_DOMAIN_ID and namespace?)")
