@@ -99,7 +99,8 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
     5.3.3, which the unconstrained search leaves far behind), and the efference-copy recursion's spectral radius
     (:func:`flap_ros.core.predictive.efference_recursion_radius`) at or below ``max_recursion_radius`` (a candidate
     beyond it scores ``2000 + excess``, above any other; None: unbounded). The blocks are those of
-    :func:`feedback_blocks` (``longitudinal_commands``); entries outside them keep ``G0``'s. Returns ``{"G", "restoring_strokes",
+    :func:`feedback_blocks` (``longitudinal_commands``): a longitudinal command left out feeds nothing of x, z
+    and pitch back (its entries there are set to 0); other entries outside the blocks keep ``G0``'s. Returns ``{"G", "restoring_strokes",
     "worst_fast_strokes", "worst_slow_strokes", "peak_command_rad", "spectral_radius", "recursion_spectral_radius",
     "objective"}``."""
     import cma
@@ -132,6 +133,11 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
 
     total = 0.0
     blocks = feedback_blocks(longitudinal_commands)
+    from flap_ros.core.commands import COMMAND_NAMES
+
+    (rows_long, cols_long, _), _ = blocks
+    left_out = [COMMAND_NAMES.index(n) for n in LONGITUDINAL_COMMANDS if COMMAND_NAMES.index(n) not in rows_long]
+    G[np.ix_(left_out, cols_long)] = 0.0
     for rows, cols, names in blocks:
         G_b = G[np.ix_(rows, cols)].copy()
         sc = np.maximum(np.abs(G_b).max(axis=0), 1e-12)

@@ -298,6 +298,15 @@ def test_design_pd_longitudinal_commands_choose_the_rows_the_search_fills(capsys
     assert code == 0, err
     data = yaml.safe_load(f.read_text())
     assert np.all(np.array(data["feedback"]["G"])[4] == 0.0) and "mean_feathering_max_deg" not in data["limits"]
+    # a command left out feeds nothing of x, z and pitch back, though the start PD's feedback used it
+    f = tmp_path / "no_positional.yaml"
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--evaluations", "2", "--restarts", "1",
+                                   "--longitudinal-commands", "amplitude", "mean_feathering", "--out", str(f), "--json"])
+    assert code == 0, err
+    data = yaml.safe_load(f.read_text())
+    G = np.array(data["feedback"]["G"])
+    assert np.all(G[1, [0, 2, 4, 6, 8, 10]] == 0.0) and np.any(G[0, [0, 2, 4, 6, 8, 10]] != 0.0)
+    assert data["limits"]["mean_feathering_max_deg"] == 20.0
 
 
 def test_design_pd_forward_model_physics_names_the_model_and_its_insect(capsys, tmp_path):
