@@ -40,6 +40,7 @@ import datetime as _dt
 
 import numpy as np
 
+from flap_ros.core.commands import COMMAND_NAMES
 from flap_ros.core.dynamics import SL
 from flap_ros.core.predictive import FORWARD_MODELS, MAX_RECURSION_RADIUS, efference_recursion_radius
 from flap_ros.core.frames import quat_to_R
@@ -78,7 +79,6 @@ def feedback_blocks(longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> tupl
     (:data:`flap_ros.control.sampled_loop.BLOCK_STATES`), the longitudinal rows those of ``longitudinal_commands``
     (a non-empty subset of :data:`LONGITUDINAL_COMMANDS`)."""
     from flap_ros.control.sampled_loop import BLOCK_STATES
-    from flap_ros.core.commands import COMMAND_NAMES
 
     names = tuple(longitudinal_commands)
     if not names or len(set(names)) != len(names) or any(n not in LONGITUDINAL_COMMANDS for n in names):
@@ -133,8 +133,6 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
 
     total = 0.0
     blocks = feedback_blocks(longitudinal_commands)
-    from flap_ros.core.commands import COMMAND_NAMES
-
     (rows_long, cols_long, _), _ = blocks
     left_out = [COMMAND_NAMES.index(n) for n in LONGITUDINAL_COMMANDS if COMMAND_NAMES.index(n) not in rows_long]
     G[np.ix_(left_out, cols_long)] = 0.0

@@ -106,6 +106,16 @@ _CACHE: dict = {}
 _CACHE_SIZE = 64
 _PHYSICS_JACOBIANS: dict = {}          # the linearised solver's physics part, per insect (periodic_hover)
 
+
+def _remember(cache: dict, key, value) -> None:
+    """Keep ``value`` under ``key`` in one of this module's caches, the oldest entry dropped beyond
+    :data:`_CACHE_SIZE` (a ``None`` key, an input that cannot be keyed, is not kept)."""
+    if key is None:
+        return
+    if len(cache) >= _CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+
 #: how :func:`periodic_hover` solves (its ``solver``)
 SOLVERS = ("chord", "linearised")
 
@@ -239,10 +249,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
                 e = np.zeros(12 + N_COMMAND)
                 e[j] = step
                 G[:, j] = (phi(z + e[:12], u0 + e[12:]) - f0) / step
-            if gkey is not None:
-                if len(_PHYSICS_JACOBIANS) >= _CACHE_SIZE:
-                    _PHYSICS_JACOBIANS.pop(next(iter(_PHYSICS_JACOBIANS)))
-                _PHYSICS_JACOBIANS[gkey] = G
+            _remember(_PHYSICS_JACOBIANS, gkey, G)
         C = np.zeros((N_COMMAND, 12))
         for j in range(12):
             e = np.zeros(12)
@@ -275,8 +282,5 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
                          f"run at rest (start: rest) or check the gains")
     _, x, u = one_stroke(z)
     out = PeriodicHover(x0=x, command=u, reference_p_W_m=p0, reference_q_WB=q0, residual=res, iterations=it)
-    if key is not None:
-        if len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = out
+    _remember(_CACHE, key, out)
     return out
