@@ -10,7 +10,8 @@ the figures carry over to a machine with another load:
 - ``evaluation_s``: one evaluation (the shipped gains) flown in this process (its periodic hover solved
   before, as the warm-up leaves it), and ``strokes_per_evaluation`` (the strokes of physics it flies, counted:
   on the shipped loop, periodic from its start, the six kick runs of 2 + 150 strokes against their own first
-  stroke; before, the hover run of 210 strokes and the six kicks after a shared 55); ``solve_strokes`` and
+  stroke, each stopped once settled, :mod:`flap_ros.core.settle`, unless ``--full-runs``; the other protocol's count
+  is ``strokes_per_evaluation_full`` or ``_settled``); ``solve_strokes`` and
   ``solve_s``: the strokes and time of the periodic-hover solve every new candidate adds (the shipped gains'
   solved anew by the tuning's linearised solve, its physics' Jacobian known, as in a worker after its first);
 - ``core_stroke_s``: one stroke of the compiled dynamics alone (hover commands);
@@ -26,7 +27,7 @@ the figures carry over to a machine with another load:
   ``bench/dynamics.py`` real-time factor) and 600 / 2 workers, it gives the 600-evaluation wall time of an idle
   2-core machine.
 
-Usage: ``python bench/design_tune.py [--evaluations 45] [--workers 2]``
+Usage: ``python bench/design_tune.py [--evaluations 45] [--workers 2] [--full-runs]``
 """
 from __future__ import annotations
 
@@ -62,7 +63,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--evaluations", type=int, default=45)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--full-runs", action="store_true",
+                    help="fly every kick run in full (design tune --full-runs), not stopped once settled")
     args = ap.parse_args(argv)
+    settle = not args.full_runs
 
     import yaml
 
@@ -93,8 +97,10 @@ def main(argv=None) -> int:
 
     PhysicsStepper.integrate_stroke = counted
     try:
+        ft.flown_restoring(start, settle=not settle)
+        strokes_other, flown[0] = flown[0], 0
         t, c = time.perf_counter(), time.process_time()
-        ft.flown_restoring(start)
+        ft.flown_restoring(start, settle=settle)
         evaluation_s, evaluation_cpu_s = time.perf_counter() - t, time.process_time() - c
         strokes, flown[0] = flown[0], 0
         ph._CACHE.clear()                   # the solve of a new candidate (the physics' Jacobian kept, as in a worker)
@@ -108,7 +114,7 @@ def main(argv=None) -> int:
     W, P = modal_structure(rep)
     marks = []                                              # (evaluations so far, wall s) after each generation
     t = time.perf_counter()
-    res = ft.tune_flown(start, W, P, evaluations=args.evaluations, workers=args.workers,
+    res = ft.tune_flown(start, W, P, evaluations=args.evaluations, workers=args.workers, settle=settle,
                         progress=lambda n, total, best: marks.append((n, time.perf_counter() - t)))
     tune_wall_s = time.perf_counter() - t
     shutdown()                                              # the workers' CPU time counts once they exited
@@ -124,6 +130,7 @@ def main(argv=None) -> int:
     est = first + per_eval * max(0, 600 - (marks[0][0] if marks else 0))
     out = {"evaluations": res.evaluations, "workers": args.workers, "tune_wall_s": tune_wall_s,
            "evaluation_s": evaluation_s, "strokes_per_evaluation": strokes, "solve_strokes": solve_strokes,
+           "settle": settle, "strokes_per_evaluation_full" if settle else "strokes_per_evaluation_settled": strokes_other,
            "solve_s": solve_s, "solve_in_core_strokes": solve_s / core, "core_stroke_s": core,
            "evaluation_in_core_strokes": evaluation_s / core, "evaluation_cpu_s": evaluation_cpu_s,
            "core_stroke_cpu_s": core_cpu, "evaluation_in_core_strokes_cpu": evaluation_cpu_s / core_cpu,

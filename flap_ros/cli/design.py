@@ -156,6 +156,10 @@ def register(subparsers) -> None:
                 "direct.rate_delay_strokes (default: the scenarios' sensor, one stroke)",
                 "vision (position) delay in strokes in every run (default: the scenarios', one stroke)")
     t.add_argument("--workers", type=int, default=2, help="processes flying the runs (default 2)")
+    t.add_argument("--full-runs", action="store_true",
+                   help="thesis_pd: fly every kick run its full length (default: a run on the periodic loop stops once "
+                        "it has settled, core/settle.py, with the same restoring times; the predictive law's runs, "
+                        "measured against a flown hover, are always flown in full)")
     t.add_argument("--out", metavar="FILE", help="gains file to write (default: none)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_tune)
@@ -806,7 +810,7 @@ def _tune(args) -> int:
         W, P = modal_structure(rep)
         res = ft.tune_flown(start, W, P, objective=args.objective, evaluations=args.evaluations, seed=args.seed,
                             workers=args.workers, insect=args.config, kicks=tuple(args.kicks or ft.SMALL_KICKS),
-                            sensor=sensor or None, popsize=args.popsize,
+                            sensor=sensor or None, popsize=args.popsize, settle=not args.full_runs,
                             progress=lambda n, total, best: bar.update(n, total, best=f"{best:.4g}"))
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
@@ -820,6 +824,7 @@ def _tune(args) -> int:
            + f" --objective {args.objective} --evaluations {args.evaluations} --seed {args.seed}"
            + (f" --popsize {args.popsize}" if args.popsize is not None else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else "")
+           + (" --full-runs" if args.full_runs else "")
            + (f" --rate-delay-strokes {args.rate_delay_strokes:g}" if args.rate_delay_strokes is not None else "")
            + (f" --position-delay-strokes {args.position_delay_strokes:g}"
               if args.position_delay_strokes is not None else ""))

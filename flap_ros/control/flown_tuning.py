@@ -39,7 +39,10 @@ the kicks come after ``hover_strokes`` = 2 strokes (kicks at strokes 2 to 20 agr
 not on the loop's orbit: the kicks come after 60 strokes, against the hover run of the same gains and
 length (the kick runs share its first strokes, :class:`flap_ros.core.batch.BatchTree`). Every run starts
 on its periodic hover solved by the linearised method (:func:`flap_ros.core.periodic_hover.periodic_hover`,
-a few strokes per candidate instead of 54; the start agrees with the nodes' to 1e-13, not bit for bit).
+a few strokes per candidate instead of 54; the start agrees with the nodes' to 1e-13, not bit for bit). A kick run
+measured against the orbit stops once it has settled (:class:`flap_ros.core.settle.OrbitSettled`: every DoF within
+1 % of its peak and not growing over 20 strokes), which gives the full run's restoring times with about half its
+strokes (tests/core/test_settle.py); ``settle=False`` (``design tune --full-runs``) flies every run in full.
 The result is then flown through the five node processes (``bench/ros_targets.py``).
 
 Pure numpy (and cma); no ROS import.
@@ -219,7 +222,7 @@ def _protocol(gains_list, hover_strokes, insect, sensor, baseline):
 def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover_strokes: int | None | str = "auto",
                     after_strokes: int | None = 150, insect=None, executor=None,
                     sensor: Mapping | None = None, workers: int | None = 1, baseline: str = "auto",
-                    periodic_solver: str = "linearised") -> dict | None:
+                    periodic_solver: str = "linearised", settle: bool = False) -> dict | None:
     """Restoring times (strokes) of the flown loop with ``gains`` (a gains mapping):
     ``{kick: {dof: t}}`` (0 for a DoF the kick does not move, None if not restored in the run), each
     kick scenario against the unperturbed hover of the same gains and length; None if any run
@@ -235,20 +238,23 @@ def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover
     too (e.g. ``{"rate_delay_strokes": 0.5, "position_delay_strokes": 0.5}``; None: the scenarios').
     ``periodic_solver``: how the runs' periodic start is solved (:func:`flap_ros.core.periodic_hover.periodic_hover`:
     ``'linearised'``, a few strokes per gains; ``'chord'``, the nodes' and ``run_closed_loop``'s default, 54
-    strokes; the two starts agree to the solve's tolerance, 1e-13, not bit for bit)."""
+    strokes; the two starts agree to the solve's tolerance, 1e-13, not bit for bit). ``settle``: stop each kick run
+    measured against the orbit once it has settled (:class:`flap_ros.core.settle.OrbitSettled`; the restoring times
+    are those of the full runs, tests/core/test_settle.py); runs against a flown hover are flown in full."""
     return flown_restoring_many([gains], kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
                                 insect=insect, executor=executor, sensor=sensor, workers=workers,
-                                baseline=baseline, periodic_solver=periodic_solver)[0]
+                                baseline=baseline, periodic_solver=periodic_solver, settle=settle)[0]
 
 
 def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = SMALL_KICKS, *,
                          hover_strokes: int | None | str = "auto", after_strokes: int | None = 150, insect=None,
                          executor=None, sensor: Mapping | None = None, workers: int | None = 1,
-                         baseline: str = "auto", periodic_solver: str = "linearised") -> list:
+                         baseline: str = "auto", periodic_solver: str = "linearised", settle: bool = False) -> list:
     """:func:`flown_restoring` of every gains mapping of ``gains_list``, all runs flown as one batch."""
     from flap_ros.bags.metrics import dof_metrics
     from flap_ros.core.batch import BatchMember, BatchTree, run_batch
     from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES
+    from flap_ros.core.settle import OrbitSettled
 
     hover, hover_strokes, orbit = _protocol(gains_list, hover_strokes, insect, sensor, baseline)
     scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
@@ -263,7 +269,9 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             # (flap_ros.core.batch.BatchTree; each branch is still exactly its own run_closed_loop)
             fork = max(0, int(hover_strokes) - DEFAULT_LOOKAHEAD_STROKES - 1)
             if use_orbit and fork == 0:     # nothing shared: each kick run on its own (balanced over the workers)
-                members += [BatchMember(s, gains=dict(gains), insect=insect, options=opts) for s in scen.values()]
+                kick_opts = dict(opts, settle=OrbitSettled(int(hover_strokes))) if settle else opts
+                members += [BatchMember(s, gains=dict(gains), insect=insect, options=kick_opts)
+                            for s in scen.values()]
             elif use_orbit:                 # the trunk only up to the fork (its result is not used)
                 members.append(BatchTree(dataclasses.replace(trunk, strokes=fork),
                                          tuple((s, None) for s in scen.values()), fork))
@@ -276,9 +284,14 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
         spans.append((slice(i0, len(members)), not use_orbit))
     chunk = None
     if all(orbit) and all(isinstance(m, BatchMember) for m in members) and workers and int(workers) > 1:
-        # kick runs of one length: one contiguous part per worker balances them (a candidate's periodic hover
-        # is solved once per worker that flies one of its runs)
-        chunk = math.ceil(len(members) / int(workers))
+        if settle:
+            # runs that stop when settled differ in length: a task per candidate (its periodic hover solved
+            # once) handed to whichever worker is free balances them
+            chunk = len(scen)
+        else:
+            # kick runs of one length: one contiguous part per worker balances them (a candidate's periodic
+            # hover is solved once per worker that flies one of its runs)
+            chunk = math.ceil(len(members) / int(workers))
     results = run_batch(members, workers=workers, executor=executor, chunk_size=chunk)
     tables, steps = [], None
     for sl, flown in spans:
@@ -338,7 +351,8 @@ class FlownTuning:
 def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int = 400, seed: int = 1,
                sigma0: float = 0.15, workers: int = 1, kicks: Sequence[str] = SMALL_KICKS,
                hover_strokes: int | None | str = "auto", after_strokes: int | None = 150, popsize: int | None = None,
-               insect=None, sensor: Mapping | None = None, progress=None, baseline: str = "auto") -> FlownTuning:
+               insect=None, sensor: Mapping | None = None, progress=None, baseline: str = "auto",
+               settle: bool = True) -> FlownTuning:
     """CMA-ES over the modal and indirect gains on the flown loop (module docstring).
 
     ``start``: a six-DoF gains mapping in the modal structure of ``(W, P)``; ``hover_strokes``, ``after_strokes``,
@@ -350,7 +364,9 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
     in every run (:func:`flown_restoring`), e.g. other haltere and vision delays, whose
     ``rate_delay_strokes`` the result's ``direct.rate_delay_strokes`` then records (the delay the gains are
     designed for); ``progress(done, budget, best)``, if given, is called after each CMA-ES generation with the
-    evaluations so far and the best score. Seeded: the same arguments give the same gains. The best of the search and the
+    evaluations so far and the best score. ``settle``: each kick run measured against the orbit stops once it has
+    settled (:func:`flown_restoring`; the same restoring times, about half the strokes); False flies every run in
+    full. Seeded: the same arguments give the same gains. The best of the search and the
     start is returned; the start is flown and returned as given (its round trip through ``(k, tau)``
     is exact only to rounding, which would move its flown restoring times in the last digits).
     """
@@ -399,7 +415,8 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
         if new:
             gl = [gains_given if gains_given is not None else modal_gains(start, W, P, *unpack(z)) for z in new]
             tables = flown_restoring_many(gl, kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
-                                          insect=insect, sensor=sensor, workers=int(workers), baseline=baseline)
+                                          insect=insect, sensor=sensor, workers=int(workers), baseline=baseline,
+                                          settle=settle)
             for z, table in zip(new, tables):
                 score = 1000.0 if table is None else restoring_score([table], horizon, objective=objective)
                 cache[key_of(z)] = (score, table)
@@ -433,7 +450,7 @@ def tune_flown(start: Mapping, W, P, *, objective: str = "all", evaluations: int
                 "popsize": None if popsize is None else int(popsize), "kicks": list(kicks),
                 "hover_strokes": None if hover_strokes is None else int(hover_strokes),
                 "after_strokes": None if after_strokes is None else int(after_strokes),
-                "sensor": None if not sensor else dict(sensor), "baseline": baseline}
+                "sensor": None if not sensor else dict(sensor), "baseline": baseline, "settle": bool(settle)}
     if sensor and sensor.get("rate_delay_strokes") is not None:
         gains["direct"]["rate_delay_strokes"] = float(sensor["rate_delay_strokes"])
     return FlownTuning(gains=gains, k=k, tau=tau, indirect=tuple(ind),

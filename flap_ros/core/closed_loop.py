@@ -448,7 +448,7 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
                     lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, gains=None,
                     max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
                     reference: bool = False, start: str | None = None,
-                    periodic_solver: str = "chord") -> ClosedLoopResult:
+                    periodic_solver: str = "chord", settle=None) -> ClosedLoopResult:
     """Run a scenario through the nodes' cores in one process (module docstring).
 
     Parameters
@@ -473,6 +473,10 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     periodic_solver : {'chord', 'linearised'}
         How the periodic start is solved (:func:`flap_ros.core.periodic_hover.periodic_hover` ``solver``; the
         nodes' is ``'chord'``; ``'linearised'`` costs a few strokes per new gains, the tuning's candidates).
+    settle : OrbitSettled, optional
+        Stop the run once it has settled after its perturbation (:class:`flap_ros.core.settle.OrbitSettled`:
+        only for a run that starts on its periodic loop; the restoring times are those of the full run).
+        The result then has fewer strokes than asked for.
     """
     from flap_ros.core.params import load_insect
     from flap_ros.core.scenario import load_scenario
@@ -487,6 +491,9 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     from flap_ros.core.periodic_hover import resolve_start
 
     start = resolve_start(scenario, start)
+    if settle is not None and start != "periodic":
+        raise ValueError("run_closed_loop: settle= tests the deviation from the run's first stroke, the periodic "
+                         f"hover's orbit; it needs a periodic start, not {start!r}")
     n_strokes = int(strokes if strokes is not None else scenario.strokes)
     if gains is None:
         gains = load_gains(scenario.gains_path())
@@ -504,6 +511,8 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         cmds.append(out.command)
         cmds_u.append(out.command_unlimited)
         if not run.fly(out.command):
+            break
+        if settle is not None and settle.due(n + 1) and settle.settled(run.t_ns, run.x, n + 1, samples_per_stroke):
             break
     return ClosedLoopResult(np.array(run.t_ns, dtype=np.int64), np.array(run.x),
                             np.array(cmds).reshape(-1, N_COMMAND), np.array(cmds_u).reshape(-1, N_COMMAND),

@@ -13,6 +13,8 @@ Pure Python + PyYAML + numpy; no ROS import.
 """
 from __future__ import annotations
 
+import copy
+
 import collections.abc
 import dataclasses
 import math
@@ -88,17 +90,30 @@ _Loader.add_implicit_resolver(
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML file; a syntax error is reported as :class:`ConfigError` naming the file.
 
-    Numbers follow YAML 1.2 (``1e-3`` is a float, not a string).
+    Numbers follow YAML 1.2 (``1e-3`` is a float, not a string). The file is read every time; a text read
+    before is not parsed again (a copy of its document is returned: the runs of a batch load the same few
+    files per run).
     """
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(str(path), "", f"cannot read file ({exc.strerror})") from exc
+    if text in _PARSED:
+        return copy.deepcopy(_PARSED[text])
     try:
-        return yaml.load(text, Loader=_Loader)
+        doc = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         raise ConfigError(str(path), "", f"invalid YAML: {exc}") from exc
+    if len(_PARSED) >= _PARSED_MAX:
+        _PARSED.pop(next(iter(_PARSED)))
+    _PARSED[text] = doc
+    return copy.deepcopy(doc)
+
+
+#: documents parsed by :func:`load_yaml`, by their text (oldest dropped first)
+_PARSED: dict = {}
+_PARSED_MAX = 32
 
 
 def load_config(cls: type, path: str | Path, section: str | None = None):

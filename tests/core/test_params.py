@@ -321,6 +321,23 @@ def test_yaml_1_2_exponent_floats_are_numbers(tmp_path):
     assert load_yaml(p) == {"a": 0.001, "b": 25000.0, "c": 7, "d": -300.0, "e": "word"}
 
 
+def test_yaml_documents_parsed_before_are_fresh_copies_and_edits_are_seen(tmp_path):
+    """load_yaml keeps the documents it parsed (the runs of a batch load the same files): a caller that changes its
+    document does not change the next load's, and an edited file is read as edited."""
+    from flap_ros.core.config import ConfigError, load_yaml
+
+    p = tmp_path / "d.yaml"
+    p.write_text("a: {b: [1, 2]}\n")
+    first = load_yaml(p)
+    first["a"]["b"].append(3)
+    assert load_yaml(p) == {"a": {"b": [1, 2]}}
+    p.write_text("a: {b: [5]}\n")
+    assert load_yaml(p) == {"a": {"b": [5]}}
+    p.write_text("a: [\n")
+    with pytest.raises(ConfigError, match="invalid YAML"):
+        load_yaml(p)
+
+
 def test_one_wingbeat_frequency(tmp_path, shipped_data):
     """The morphology's f and the hover kinematics' f are one quantity: a file that gives two is refused,
     naming both keys; the period every loop uses is 1/f."""

@@ -1,0 +1,124 @@
+r"""When a kicked run on a periodic loop has settled, so that flying it on changes no restoring time.
+
+What it is for
+--------------
+The gain tuning (:mod:`flap_ros.control.flown_tuning`) flies each small kick for 150 strokes so that the
+slowest DoF (x and y, 40-60 strokes) is seen back inside its band. Most of those strokes are spent after
+every DoF is long back: the restoring time of section 4.5.3 is the last time the deviation leaves 5 % of
+its peak, and once a stable loop's deviation is far inside that band and decaying it does not leave it
+again. :class:`OrbitSettled` says when a run has got there, so :func:`flap_ros.core.closed_loop.
+run_closed_loop` can stop it (``settle=``) and the restoring times of the shorter run are those of the
+full one (``tests/core/test_settle.py`` compares them on the shipped gains and on randomly scaled ones).
+
+The test
+--------
+Only for runs that start on their periodic loop (the orbit of :mod:`flap_ros.core.periodic_hover`, on a
+loop that repeats its first stroke: :func:`flap_ros.control.flown_tuning.periodic_loop`): the unperturbed
+hover is then the run's own first stroke repeated, so the deviation of sample ``i`` of stroke ``n`` is
+``s[n, i] - s[0, i]`` for the position (m) and the ZYX Euler angles (rad, the difference wrapped to
+(-pi, pi]) of :func:`flap_ros.core.frames.quat_to_euler_rpy`, the quantities the bags' metrics analyse.
+With ``d_k`` the deviation of DoF ``k`` after the perturbation and ``P_k = max |d_k|`` its peak so far,
+the run has settled after stroke ``n`` when, over the last ``window_strokes`` strokes, for every DoF
+
+- ``max |d_k| <= fraction * P_k`` (``fraction`` well inside the 5 % band), or ``max |d_k| <= resolution``
+  and ``P_k <= resolution`` (a DoF the kick does not move; the metrics' resolution), and
+- the newer half of the window peaks no higher than the older half (not growing).
+
+The test is a sufficient condition in practice, not a proof: a deviation at ``fraction`` of its peak and
+not growing would have to grow ``0.05 / fraction`` times to leave the band again, which a loop whose
+deviation has decayed monotonically over the window does not do. A loop that does not settle is flown
+to its full length, so slow or unstable candidates are judged as before.
+
+Pure numpy; no ROS import.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["OrbitSettled"]
+
+#: samples closer than this are a kick's pre/post pair (stamped 1 ns apart)
+_PAIR_NS = 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class OrbitSettled:
+    """A run on a periodic loop has settled after its perturbation (module docstring).
+
+    Attributes
+    ----------
+    perturbation_stroke : int
+        The stroke the perturbation comes in; deviations from its start on count.
+    min_strokes : int
+        Strokes after ``perturbation_stroke`` before the first test.
+    window_strokes : int
+        Strokes the deviation must stay settled (even, >= 2).
+    every_strokes : int
+        Strokes between tests.
+    fraction : float
+        Of each DoF's peak deviation (the restoring band is 0.05).
+    resolution : float
+        A peak at or below this is no deviation (m or rad; the metrics' ``DOF_RESOLUTION``).
+    """
+
+    perturbation_stroke: int
+    min_strokes: int = 30
+    window_strokes: int = 20
+    every_strokes: int = 5
+    fraction: float = 0.01
+    resolution: float = 1e-9
+
+    def __post_init__(self):
+        for name in ("perturbation_stroke", "min_strokes", "window_strokes", "every_strokes"):
+            v = getattr(self, name)
+            if int(v) != v or v < 0:
+                raise ValueError(f"OrbitSettled.{name} must be an integer >= 0, got {v!r}")
+        if self.window_strokes < 2 or self.window_strokes % 2:
+            raise ValueError(f"OrbitSettled.window_strokes must be even and >= 2, got {self.window_strokes!r}")
+        if self.every_strokes < 1:
+            raise ValueError(f"OrbitSettled.every_strokes must be >= 1, got {self.every_strokes!r}")
+        if self.perturbation_stroke < 1:
+            raise ValueError("OrbitSettled needs the run's first stroke unperturbed (the orbit): "
+                             f"perturbation_stroke >= 1, got {self.perturbation_stroke!r}")
+        if not 0.0 < self.fraction < 0.05:
+            raise ValueError(f"OrbitSettled.fraction must be inside the 5 % band (0 < fraction < 0.05), "
+                             f"got {self.fraction!r}")
+        if not (math.isfinite(self.resolution) and self.resolution >= 0.0):
+            raise ValueError(f"OrbitSettled.resolution must be finite and >= 0, got {self.resolution!r}")
+
+    def due(self, strokes_flown: int) -> bool:
+        """Whether to test after ``strokes_flown`` strokes."""
+        after = int(strokes_flown) - int(self.perturbation_stroke)
+        return after >= max(self.min_strokes, self.window_strokes) and \
+            (after - self.min_strokes) % self.every_strokes == 0
+
+    def settled(self, t_ns, x, strokes_flown: int, samples_per_stroke: int) -> bool:
+        """The test on the samples ``(t_ns, x)`` of a run: the initial state, then each stroke's samples, its
+        boundary last (position 0:3, attitude 3:7 wxyz); a velocity kick's pre-kick sample, 1 ns before the
+        kicked one, is left out (the pose is continuous through a kick)."""
+        from flap_ros.core.frames import quat_to_euler_rpy
+
+        S, n = int(samples_per_stroke), int(strokes_flown)
+        t = np.asarray(t_ns, np.int64)
+        X = np.asarray(x, float)
+        if t.shape[0] != X.shape[0]:
+            raise ValueError(f"OrbitSettled: {t.shape[0]} stamps for {X.shape[0]} states")
+        keep = np.ones(t.shape[0], bool)
+        keep[:-1] = np.diff(t) > _PAIR_NS
+        X = X[keep]
+        if X.shape[0] != 1 + n * S:
+            raise ValueError(f"OrbitSettled: {X.shape[0]} states for {n} strokes of {S} samples")
+        pose = np.concatenate([X[1:, 0:3], quat_to_euler_rpy(X[1:, 3:7])], axis=1).reshape(n, S, 6)
+        d = pose[self.perturbation_stroke:] - pose[0]
+        d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
+        a = np.abs(d).max(axis=1)                     # (strokes after the perturbation, 6): per-stroke peaks
+        peak = a.max(axis=0)
+        w = int(self.window_strokes)
+        old, new = a[-w:-w // 2].max(axis=0), a[-w // 2:].max(axis=0)
+        last = np.maximum(old, new)
+        quiet = (peak <= self.resolution) & (last <= self.resolution)
+        small = (last <= self.fraction * peak) & (new <= old)
+        return bool(np.all(quiet | small))

@@ -1,0 +1,127 @@
+"""A kicked run on the periodic loop stopped once it has settled (core/settle.py, the tuning's runs): the test
+fires where an analytic decay says it must, never on a growing deviation, and the stopped runs give exactly the
+restoring times of the full runs, on the shipped gains and on gains scaled at random as CMA-ES scales them."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from flap_ros.core.frames import euler_rpy_to_quat
+from flap_ros.core.settle import OrbitSettled
+
+REPO = Path(__file__).resolve().parents[2]
+S = 10
+
+
+def _run(dev_of_stroke, strokes, hover_pitch=-0.5, dof=0):
+    """States ``(t_ns, x)`` of a synthetic run: a periodic flapping ripple plus ``dev_of_stroke(n)`` on DoF ``dof``
+    (0-2 position, 3-5 roll/pitch/yaw) from stroke 2 on, the kick's 1 ns pre/post pair at stroke 2."""
+    t_ns, x = [0], []
+    phase = np.arange(1, S + 1) / S
+
+    def state(n, ph):
+        pose = np.array([1e-5 * math.sin(2 * math.pi * ph), 0.0, 2e-5 * math.cos(2 * math.pi * ph),
+                         0.0, hover_pitch + 1e-3 * math.sin(2 * math.pi * ph), 0.3])
+        if n >= 2:
+            pose[dof] += dev_of_stroke(n + ph)
+        s = np.zeros(7)
+        s[:3] = pose[:3]
+        s[3:] = euler_rpy_to_quat(*pose[3:])
+        return s
+
+    x.append(state(0, 0.0))
+    for n in range(strokes):
+        for i, ph in enumerate(phase):
+            if n == 2 and i == 0:                          # the pre-kick sample, 1 ns before the kicked one
+                t_ns.append(2 * 7_000_000 - 1)
+                x.append(state(1, 1.0))
+            t_ns.append(int(round((n + ph) * 7_000_000)) + (1 if n == 2 and i == 0 else 0))
+            x.append(state(n, ph))
+    return np.array(t_ns[:len(x)]), np.array(x)
+
+
+def _first_settled(rule, t_ns, x, strokes):
+    for m in range(1, strokes + 1):
+        if rule.due(m):
+            k = int(np.searchsorted(t_ns, m * 7_000_000, side="right"))
+            if rule.settled(t_ns[:k], x[:k], m, S):
+                return m
+    return None
+
+
+@pytest.mark.parametrize("dof", [0, 2, 3, 4, 5])
+def test_an_exponential_decay_settles_where_the_window_first_falls_below_the_fraction(dof):
+    """d(t) = A r^(t - 2) on one DoF: the per-stroke peak of stroke n is A r^(n - 2) (the stroke's start), so the
+    window of 20 strokes ending at m is below 1 % of A once r^(m - 22) <= 0.01, i.e. m >= 22 + ln 0.01 / ln r; the
+    rule tests every 5 strokes from stroke 2 + 30 on, so it fires at the first such test stroke."""
+    A, r = (3e-4 if dof < 3 else 0.03), 0.9
+    rule = OrbitSettled(perturbation_stroke=2)
+    t_ns, x = _run(lambda t: A * r ** (t - 2.0), 152, dof=dof)
+    need = 22 + math.log(0.01) / math.log(r)                 # 65.7
+    expect = next(m for m in range(32, 153, 5) if m >= need)
+    assert _first_settled(rule, t_ns, x, 152) == expect
+
+
+def test_a_growing_or_oscillating_deviation_never_settles():
+    rule = OrbitSettled(perturbation_stroke=2)
+    t_ns, x = _run(lambda t: 1e-6 * 1.01 ** t, 152)           # slowly growing
+    assert _first_settled(rule, t_ns, x, 152) is None
+    t_ns, x = _run(lambda t: 1e-4 * (1.0 if t < 40 else 0.02) * math.sin(2 * math.pi * t / 7.3), 152)
+    assert _first_settled(rule, t_ns, x, 152) is None        # 2 % of its peak for ever: inside the band, not settled
+    t_ns, x = _run(lambda t: 0.0, 60)                        # nothing moves: settled at the first test
+    assert _first_settled(rule, t_ns, x, 60) == 32
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"perturbation_stroke": 0}, "first stroke unperturbed"), ({"perturbation_stroke": 2, "fraction": 0.05}, "5 %"),
+    ({"perturbation_stroke": 2, "window_strokes": 7}, "even"), ({"perturbation_stroke": 2, "every_strokes": 0}, ">= 1"),
+    ({"perturbation_stroke": 2.5}, "integer"), ({"perturbation_stroke": 2, "resolution": math.nan}, "resolution"),
+])
+def test_bad_settings_are_rejected(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        OrbitSettled(**kw)
+
+
+def test_a_run_that_does_not_start_on_its_orbit_is_refused():
+    from flap_ros.core.closed_loop import run_closed_loop
+
+    with pytest.raises(ValueError, match="periodic start"):
+        run_closed_loop("kick_wx", strokes=3, start="rest", settle=OrbitSettled(perturbation_stroke=2))
+    rule = OrbitSettled(perturbation_stroke=2)
+    with pytest.raises(ValueError, match="states for"):
+        rule.settled(np.arange(12), np.zeros((12, 7)), 2, S)
+
+
+def test_stopped_runs_give_the_restoring_times_of_the_full_runs():
+    """The tuning's protocol (kicks after 2 strokes of the periodic hover, 150 after) with and without the stop, on
+    the shipped gains and two candidates scaled at random in the tuning's coordinates (log k, log tau, log of the
+    indirect gains; sigma 0.15, CMA-ES's start): every restoring time the same to the last bit, and the stopped runs
+    shorter."""
+    from flap_ros.control import flown_tuning as ft
+    from flap_ros.control.design_pd import design_pd, modal_structure
+    from flap_ros.core.batch import BatchMember, run_batch
+    from flap_ros.core.params import load_insect
+    from flap_ros.flight.cycle import CycleAverager
+
+    start = yaml.safe_load((REPO / "config" / "controller_gains.yaml").read_text())
+    W, P = modal_structure(design_pd(CycleAverager.from_insect(load_insect(None), n_samples=256),
+                                     sampled_report=False)["report"])
+    k0, tau0 = ft.modal_parameters(start["direct"]["K_position"], start["direct"]["K_rate"], W, P)
+    ind0 = np.array([start["indirect"][a][b] for a in "xy" for b in ("k", "tau")], float)
+    rng = np.random.default_rng(7)
+    gl = [start]
+    for _ in range(2):
+        z = rng.normal(0.0, 0.15, 12)
+        gl.append(ft.modal_gains(start, W, P, k0 * np.exp(z[:4]), tau0 * np.exp(z[4:8]), ind0 * np.exp(z[8:])))
+    kicks = ("kick_wx", "kick_vz")
+    full = ft.flown_restoring_many(gl, kicks)
+    stopped = ft.flown_restoring_many(gl, kicks, settle=True)
+    assert all(t is not None for t in full)
+    assert stopped == full
+    r = run_batch([BatchMember(ft._shifted("kick_vz", 2, 150), gains=dict(start),
+                               options={"periodic_solver": "linearised", "settle": OrbitSettled(2)})])[0]
+    assert r.divergence is None and len(r.commands) < 120
