@@ -239,8 +239,10 @@ def flown_restoring(gains: Mapping, kicks: Sequence[str] = SMALL_KICKS, *, hover
     ``periodic_solver``: how the runs' periodic start is solved (:func:`flap_ros.core.periodic_hover.periodic_hover`:
     ``'linearised'``, a few strokes per gains; ``'chord'``, the nodes' and ``run_closed_loop``'s default, 54
     strokes; the two starts agree to the solve's tolerance, 1e-13, not bit for bit). ``settle``: stop each kick run
-    measured against the orbit once it has settled (:class:`flap_ros.core.settle.OrbitSettled`; the restoring times
-    are those of the full runs, tests/core/test_settle.py); runs against a flown hover are flown in full."""
+    that is flown on its own against the orbit (a periodic loop, kicked after ``hover_strokes`` >= 1 strokes with
+    no hover prefix shared: the tuning's protocol) once it has settled (:class:`flap_ros.core.settle.OrbitSettled`;
+    the restoring times are those of the full runs, tests/core/test_settle.py); every other run is flown in
+    full."""
     return flown_restoring_many([gains], kicks, hover_strokes=hover_strokes, after_strokes=after_strokes,
                                 insect=insect, executor=executor, sensor=sensor, workers=workers,
                                 baseline=baseline, periodic_solver=periodic_solver, settle=settle)[0]
@@ -259,6 +261,11 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
     hover, hover_strokes, orbit = _protocol(gains_list, hover_strokes, insect, sensor, baseline)
     scen = {name: _shifted(name, hover_strokes, after_strokes, sensor) for name in kicks}
     n = max(s.strokes for s in scen.values())
+    rule = None
+    if settle and hover_strokes is not None and int(hover_strokes) >= 1:
+        from flap_ros.bags.metrics import DOF_RESOLUTION, DOFS
+
+        rule = OrbitSettled(int(hover_strokes), n, tuple(DOF_RESOLUTION[d] for d in DOFS))
     opts = {"periodic_solver": periodic_solver}
     members, spans = [], []         # spans: per gains, (its members, flown hover or not)
     for gains, use_orbit in zip(gains_list, orbit):
@@ -269,7 +276,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             # (flap_ros.core.batch.BatchTree; each branch is still exactly its own run_closed_loop)
             fork = max(0, int(hover_strokes) - DEFAULT_LOOKAHEAD_STROKES - 1)
             if use_orbit and fork == 0:     # nothing shared: each kick run on its own (balanced over the workers)
-                kick_opts = dict(opts, settle=OrbitSettled(int(hover_strokes))) if settle else opts
+                kick_opts = dict(opts, settle=rule) if settle else opts
                 members += [BatchMember(s, gains=dict(gains), insect=insect, options=kick_opts)
                             for s in scen.values()]
             elif use_orbit:                 # the trunk only up to the fork (its result is not used)
@@ -284,10 +291,10 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
         spans.append((slice(i0, len(members)), not use_orbit))
     chunk = None
     if all(orbit) and all(isinstance(m, BatchMember) for m in members) and workers and int(workers) > 1:
-        if settle:
+        if rule is not None:
             # runs that stop when settled differ in length: a task per candidate (its periodic hover solved
-            # once) handed to whichever worker is free balances them
-            chunk = len(scen)
+            # once) handed to whichever worker is free balances them (one candidate: split over the workers)
+            chunk = min(len(scen), math.ceil(len(members) / int(workers)))
         else:
             # kick runs of one length: one contiguous part per worker balances them (a candidate's periodic
             # hover is solved once per worker that flies one of its runs)

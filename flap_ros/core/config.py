@@ -105,15 +105,17 @@ def load_yaml(path: str | Path) -> Any:
         doc = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         raise ConfigError(str(path), "", f"invalid YAML: {exc}") from exc
-    if len(_PARSED) >= _PARSED_MAX:
-        _PARSED.pop(next(iter(_PARSED)))
-    _PARSED[text] = doc
+    if len(text) <= _PARSED_MAX_CHARS:
+        while len(_PARSED) >= _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED), None), None)        # oldest first (another thread may pop too)
+        _PARSED[text] = doc
     return copy.deepcopy(doc)
 
 
 #: documents parsed by :func:`load_yaml`, by their text (oldest dropped first)
 _PARSED: dict = {}
 _PARSED_MAX = 32
+_PARSED_MAX_CHARS = 1 << 20
 
 
 def load_config(cls: type, path: str | Path, section: str | None = None):

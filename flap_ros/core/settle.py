@@ -17,12 +17,14 @@ loop that repeats its first stroke: :func:`flap_ros.control.flown_tuning.periodi
 hover is then the run's own first stroke repeated, so the deviation of sample ``i`` of stroke ``n`` is
 ``s[n, i] - s[0, i]`` for the position (m) and the ZYX Euler angles (rad, the difference wrapped to
 (-pi, pi]) of :func:`flap_ros.core.frames.quat_to_euler_rpy`, the quantities the bags' metrics analyse.
-With ``d_k`` the deviation of DoF ``k`` after the perturbation and ``P_k = max |d_k|`` its peak so far,
-the run has settled after stroke ``n`` when, over the last ``window_strokes`` strokes, for every DoF
+With ``d_k`` the deviation of DoF ``k`` after the perturbation and ``P_k`` the largest magnitude of its
+per-stroke mean so far (never above the peak of the one-stroke moving mean the metrics take), the run has
+settled after stroke ``n`` when, over the last ``window_strokes`` strokes, every DoF either
 
-- ``max |d_k| <= fraction * P_k`` (``fraction`` well inside the 5 % band), or ``max |d_k| <= resolution``
-  and ``P_k <= resolution`` (a DoF the kick does not move; the metrics' resolution), and
-- the newer half of the window peaks no higher than the older half (not growing).
+- stays within ``fraction * P_k`` (``fraction`` well inside the 5 % band; raw samples) and its newer half
+  of the window peaks no higher than the older half (not growing), or
+- has never left the metrics' resolution and would not leave it before the run's end at the growth the
+  window shows (a DoF the kick does not move; a mode growing from round-off is not "not moved").
 
 The test is a sufficient condition in practice, not a proof: a deviation at ``fraction`` of its peak and
 not growing would have to grow ``0.05 / fraction`` times to leave the band again, which a loop whose
@@ -52,6 +54,12 @@ class OrbitSettled:
     ----------
     perturbation_stroke : int
         The stroke the perturbation comes in; deviations from its start on count.
+    run_strokes : int
+        The run's full length: a DoF still below the resolution must stay there, at the growth it shows, until
+        the end.
+    resolution : tuple of 6 floats
+        Per DoF (x, y, z, roll, pitch, yaw; m or rad), a peak at or below it is no deviation (the metrics'
+        ``DOF_RESOLUTION``, which the caller passes).
     min_strokes : int
         Strokes after ``perturbation_stroke`` before the first test.
     window_strokes : int
@@ -60,21 +68,20 @@ class OrbitSettled:
         Strokes between tests.
     fraction : float
         Of each DoF's peak deviation (the restoring band is 0.05).
-    resolution : float
-        A peak at or below this is no deviation (m or rad; the metrics' ``DOF_RESOLUTION``).
     """
 
     perturbation_stroke: int
+    run_strokes: int
+    resolution: tuple
     min_strokes: int = 30
     window_strokes: int = 20
     every_strokes: int = 5
     fraction: float = 0.01
-    resolution: float = 1e-9
 
     def __post_init__(self):
-        for name in ("perturbation_stroke", "min_strokes", "window_strokes", "every_strokes"):
+        for name in ("perturbation_stroke", "run_strokes", "min_strokes", "window_strokes", "every_strokes"):
             v = getattr(self, name)
-            if int(v) != v or v < 0:
+            if isinstance(v, bool) or int(v) != v or v < 0:
                 raise ValueError(f"OrbitSettled.{name} must be an integer >= 0, got {v!r}")
         if self.window_strokes < 2 or self.window_strokes % 2:
             raise ValueError(f"OrbitSettled.window_strokes must be even and >= 2, got {self.window_strokes!r}")
@@ -86,8 +93,10 @@ class OrbitSettled:
         if not 0.0 < self.fraction < 0.05:
             raise ValueError(f"OrbitSettled.fraction must be inside the 5 % band (0 < fraction < 0.05), "
                              f"got {self.fraction!r}")
-        if not (math.isfinite(self.resolution) and self.resolution >= 0.0):
-            raise ValueError(f"OrbitSettled.resolution must be finite and >= 0, got {self.resolution!r}")
+        res = np.asarray(self.resolution, float)
+        if res.shape != (6,) or not np.all(np.isfinite(res)) or np.any(res < 0.0):
+            raise ValueError("OrbitSettled.resolution must be 6 finite numbers >= 0 (x, y, z, roll, pitch, yaw), "
+                             f"got {self.resolution!r}")
 
     def due(self, strokes_flown: int) -> bool:
         """Whether to test after ``strokes_flown`` strokes."""
@@ -97,8 +106,9 @@ class OrbitSettled:
 
     def settled(self, t_ns, x, strokes_flown: int, samples_per_stroke: int) -> bool:
         """The test on the samples ``(t_ns, x)`` of a run: the initial state, then each stroke's samples, its
-        boundary last (position 0:3, attitude 3:7 wxyz); a velocity kick's pre-kick sample, 1 ns before the
-        kicked one, is left out (the pose is continuous through a kick)."""
+        boundary last (the body state's layout, :data:`flap_ros.core.dynamics.SL`); a velocity kick's pre-kick
+        sample, 1 ns before the kicked one, is left out (the pose is continuous through a kick)."""
+        from flap_ros.core.dynamics import SL
         from flap_ros.core.frames import quat_to_euler_rpy
 
         S, n = int(samples_per_stroke), int(strokes_flown)
@@ -111,14 +121,21 @@ class OrbitSettled:
         X = X[keep]
         if X.shape[0] != 1 + n * S:
             raise ValueError(f"OrbitSettled: {X.shape[0]} states for {n} strokes of {S} samples")
-        pose = np.concatenate([X[1:, 0:3], quat_to_euler_rpy(X[1:, 3:7])], axis=1).reshape(n, S, 6)
+        pose = np.concatenate([X[1:, SL.p], quat_to_euler_rpy(X[1:, SL.q])], axis=1).reshape(n, S, 6)
         d = pose[self.perturbation_stroke:] - pose[0]
         d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
         a = np.abs(d).max(axis=1)                     # (strokes after the perturbation, 6): per-stroke peaks
-        peak = a.max(axis=0)
+        # the peak of each stroke's mean: never above the metrics' peak of the one-stroke moving mean
+        peak_mean = np.abs(d.mean(axis=1)).max(axis=0)
         w = int(self.window_strokes)
         old, new = a[-w:-w // 2].max(axis=0), a[-w // 2:].max(axis=0)
         last = np.maximum(old, new)
-        quiet = (peak <= self.resolution) & (last <= self.resolution)
-        small = (last <= self.fraction * peak) & (new <= old)
+        res = np.asarray(self.resolution, float)
+        # below the resolution, and still below it at the end of the run at the growth the window shows
+        halves_left = max(0, int(self.run_strokes) - n) / (w // 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            growth = np.where(new <= old, 1.0, np.where(old > 0.0, new / old, np.inf))
+            at_end = np.where(last > 0.0, last * growth ** halves_left, 0.0)
+        quiet = (a.max(axis=0) <= res) & (at_end <= res)
+        small = (last <= self.fraction * peak_mean) & (new <= old)
         return bool(np.all(quiet | small))

@@ -330,6 +330,9 @@ def test_yaml_documents_parsed_before_are_fresh_copies_and_edits_are_seen(tmp_pa
     p.write_text("a: {b: [1, 2]}\n")
     first = load_yaml(p)
     first["a"]["b"].append(3)
+    second = load_yaml(p)                                  # from the parsed documents
+    assert second == {"a": {"b": [1, 2]}}
+    second["a"]["b"].append(4)
     assert load_yaml(p) == {"a": {"b": [1, 2]}}
     p.write_text("a: {b: [5]}\n")
     assert load_yaml(p) == {"a": {"b": [5]}}

@@ -35,16 +35,21 @@ def _run(dev_of_stroke, strokes, hover_pitch=-0.5, dof=0):
 
     x.append(state(0, 0.0))
     for n in range(strokes):
-        for i, ph in enumerate(phase):
-            if n == 2 and i == 0:                          # the pre-kick sample, 1 ns before the kicked one
-                t_ns.append(2 * 7_000_000 - 1)
-                x.append(state(1, 1.0))
-            t_ns.append(int(round((n + ph) * 7_000_000)) + (1 if n == 2 and i == 0 else 0))
+        for ph in phase:
+            t_ns.append(int(round((n + ph) * 7_000_000)))
             x.append(state(n, ph))
-    return np.array(t_ns[:len(x)]), np.array(x)
+            if n == 1 and ph == 1.0:                       # the kick at 2 T: its post-kick sample 1 ns later
+                t_ns.append(2 * 7_000_000 + 1)
+                x.append(state(2, 0.0))
+    return np.array(t_ns), np.array(x)
+
+
+def _rule(**kw) -> OrbitSettled:
+    return OrbitSettled(2, 152, (1e-9,) * 6, **kw)
 
 
 def _first_settled(rule, t_ns, x, strokes):
+    assert np.all(np.diff(t_ns) > 0)
     for m in range(1, strokes + 1):
         if rule.due(m):
             k = int(np.searchsorted(t_ns, m * 7_000_000, side="right"))
@@ -55,19 +60,28 @@ def _first_settled(rule, t_ns, x, strokes):
 
 @pytest.mark.parametrize("dof", [0, 2, 3, 4, 5])
 def test_an_exponential_decay_settles_where_the_window_first_falls_below_the_fraction(dof):
-    """d(t) = A r^(t - 2) on one DoF: the per-stroke peak of stroke n is A r^(n - 2) (the stroke's start), so the
-    window of 20 strokes ending at m is below 1 % of A once r^(m - 22) <= 0.01, i.e. m >= 22 + ln 0.01 / ln r; the
-    rule tests every 5 strokes from stroke 2 + 30 on, so it fires at the first such test stroke."""
+    """d(t) = A r^(t - 2) on one DoF: the per-stroke peak of stroke n is A r^(n - 1.9) (its first sample), the
+    largest per-stroke mean that of stroke 2, P = A mean(r^0.1 ... r^1.0); the window of 20 strokes ending at m is
+    within 1 % of P once A r^(m - 21.9) <= 0.01 P; the rule tests every 5 strokes from stroke 2 + 30 on, so it
+    fires at the first such test stroke."""
     A, r = (3e-4 if dof < 3 else 0.03), 0.9
-    rule = OrbitSettled(perturbation_stroke=2)
+    rule = _rule()
     t_ns, x = _run(lambda t: A * r ** (t - 2.0), 152, dof=dof)
-    need = 22 + math.log(0.01) / math.log(r)                 # 65.7
+    P = A * np.mean(r ** (np.arange(1, S + 1) / S))
+    need = 21.9 + math.log(0.01 * P / A) / math.log(r)       # 66.3
     expect = next(m for m in range(32, 153, 5) if m >= need)
+    assert expect == 67
     assert _first_settled(rule, t_ns, x, 152) == expect
 
 
 def test_a_growing_or_oscillating_deviation_never_settles():
-    rule = OrbitSettled(perturbation_stroke=2)
+    """Nor does a DoF still below the resolution but growing so that it would leave it before the run's end (a
+    mode growing from round-off: the full run would see it)."""
+    rule = _rule()
+    t_ns, x = _run(lambda t: 1e-14 * 1.15 ** t, 152)          # below 1e-9 until stroke 82, 1.6e-5 at the end
+    assert _first_settled(rule, t_ns, x, 152) is None
+    t_ns, x = _run(lambda t: 1e-14 * 1.01 ** t, 152)          # grows, but stays below the resolution: settled
+    assert _first_settled(rule, t_ns, x, 152) == 32
     t_ns, x = _run(lambda t: 1e-6 * 1.01 ** t, 152)           # slowly growing
     assert _first_settled(rule, t_ns, x, 152) is None
     t_ns, x = _run(lambda t: 1e-4 * (1.0 if t < 40 else 0.02) * math.sin(2 * math.pi * t / 7.3), 152)
@@ -77,21 +91,23 @@ def test_a_growing_or_oscillating_deviation_never_settles():
 
 
 @pytest.mark.parametrize("kw, msg", [
-    ({"perturbation_stroke": 0}, "first stroke unperturbed"), ({"perturbation_stroke": 2, "fraction": 0.05}, "5 %"),
-    ({"perturbation_stroke": 2, "window_strokes": 7}, "even"), ({"perturbation_stroke": 2, "every_strokes": 0}, ">= 1"),
-    ({"perturbation_stroke": 2.5}, "integer"), ({"perturbation_stroke": 2, "resolution": math.nan}, "resolution"),
+    ({"perturbation_stroke": 0}, "first stroke unperturbed"), ({"fraction": 0.05}, "5 %"),
+    ({"window_strokes": 7}, "even"), ({"every_strokes": 0}, ">= 1"), ({"perturbation_stroke": 2.5}, "integer"),
+    ({"run_strokes": -1}, "integer"), ({"resolution": (1e-9,) * 5}, "6 finite"),
+    ({"resolution": (math.nan,) * 6}, "6 finite"),
 ])
 def test_bad_settings_are_rejected(kw, msg):
+    args = {"perturbation_stroke": 2, "run_strokes": 152, "resolution": (1e-9,) * 6, **kw}
     with pytest.raises(ValueError, match=msg):
-        OrbitSettled(**kw)
+        OrbitSettled(**args)
 
 
 def test_a_run_that_does_not_start_on_its_orbit_is_refused():
     from flap_ros.core.closed_loop import run_closed_loop
 
     with pytest.raises(ValueError, match="periodic start"):
-        run_closed_loop("kick_wx", strokes=3, start="rest", settle=OrbitSettled(perturbation_stroke=2))
-    rule = OrbitSettled(perturbation_stroke=2)
+        run_closed_loop("kick_wx", strokes=3, start="rest", settle=_rule())
+    rule = _rule()
     with pytest.raises(ValueError, match="states for"):
         rule.settled(np.arange(12), np.zeros((12, 7)), 2, S)
 
@@ -123,5 +139,5 @@ def test_stopped_runs_give_the_restoring_times_of_the_full_runs():
     assert all(t is not None for t in full)
     assert stopped == full
     r = run_batch([BatchMember(ft._shifted("kick_vz", 2, 150), gains=dict(start),
-                               options={"periodic_solver": "linearised", "settle": OrbitSettled(2)})])[0]
+                               options={"periodic_solver": "linearised", "settle": _rule()})])[0]
     assert r.divergence is None and len(r.commands) < 120
