@@ -201,6 +201,14 @@ def test_cli_writes_tuned_gains_the_controller_accepts(tmp_path):
     from flap_ros.core.controller import load_controller_gains
 
     assert load_controller_gains(out).layout == "six_dof"
+    # every kick run flown in full: the same restoring times as the runs stopped once settled (core/settle.py)
+    p = subprocess.run(exe + ["--kicks", "kick_wy", "--evaluations", "1", "--full-runs", "--json"],
+                       capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert p.returncode == 0, p.stderr
+    full = json.loads(p.stdout)
+    assert r["settings"]["settle"] is True and full["settings"]["settle"] is False
+    assert full["restoring_strokes"] == r["restoring_strokes"] and full["objective"] == r["objective"]
+    assert "--full-runs" in full["gains"]["source"]
     p = subprocess.run(exe + ["--delay-strokes", "nan"], capture_output=True, text=True, timeout=120, cwd=REPO)
     assert p.returncode == 2 and "--rate-delay-strokes must be finite" in p.stderr
     p = subprocess.run(exe + ["--vision-delay-strokes", "-1", "--evaluations", "1"], capture_output=True, text=True,
