@@ -253,7 +253,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
                          executor=None, sensor: Mapping | None = None, workers: int | None = 1,
                          baseline: str = "auto", periodic_solver: str = "linearised", settle: bool = False) -> list:
     """:func:`flown_restoring` of every gains mapping of ``gains_list``, all runs flown as one batch."""
-    from flap_ros.bags.metrics import dof_metrics
+    from flap_ros.bags.metrics import DOF_RESOLUTION, DOFS, dof_metrics
     from flap_ros.core.batch import BatchMember, BatchTree, run_batch
     from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES
     from flap_ros.core.settle import OrbitSettled
@@ -263,8 +263,6 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
     n = max(s.strokes for s in scen.values())
     rule = None
     if settle and hover_strokes is not None and int(hover_strokes) >= 1:
-        from flap_ros.bags.metrics import DOF_RESOLUTION, DOFS
-
         rule = OrbitSettled(int(hover_strokes), n, tuple(DOF_RESOLUTION[d] for d in DOFS))
     opts = {"periodic_solver": periodic_solver}
     members, spans = [], []         # spans: per gains, (its members, flown hover or not)
@@ -276,7 +274,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             # (flap_ros.core.batch.BatchTree; each branch is still exactly its own run_closed_loop)
             fork = max(0, int(hover_strokes) - DEFAULT_LOOKAHEAD_STROKES - 1)
             if use_orbit and fork == 0:     # nothing shared: each kick run on its own (balanced over the workers)
-                kick_opts = dict(opts, settle=rule) if settle else opts
+                kick_opts = dict(opts, settle=rule) if rule is not None else opts
                 members += [BatchMember(s, gains=dict(gains), insect=insect, options=kick_opts)
                             for s in scen.values()]
             elif use_orbit:                 # the trunk only up to the fork (its result is not used)

@@ -13,9 +13,8 @@ Pure Python + PyYAML + numpy; no ROS import.
 """
 from __future__ import annotations
 
-import copy
-
 import collections.abc
+import copy
 import dataclasses
 import math
 import re
