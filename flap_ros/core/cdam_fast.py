@@ -29,11 +29,23 @@ def coefficient_vector(co: cdam.WingCoefficients) -> np.ndarray:
 
 
 @njit(cache=True, fastmath=False)
-def _R_SW(s, phi, theta, eta, out):
+def wing_trig(s, phi, theta, eta):
+    """The six sines and cosines a wing's frame and angular velocity need at one sample:
+    ``(cos a, sin a, cos b, sin b, cos eta, sin eta)`` with ``a = -s phi``, ``b = s theta`` (frames.R_SW).
+
+    Computed once per wing and sample and shared by :func:`_R_SW_trig`, :func:`_omega_rel_trig` and the
+    integrator's joint matrix (``sin(-x) = -sin(x)`` and ``cos(-x) = cos(x)`` hold to the bit in libm).
+    """
     a = -s * phi
     b = s * theta
-    e = -eta
-    ca, sa, cb, sb, ce, se = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(e), math.sin(e)
+    return math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(eta), math.sin(eta)
+
+
+@njit(cache=True, fastmath=False)
+def _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, out):
+    """frames.R_SW (stroke-plane from wing frame) from :func:`wing_trig`'s values."""
+    ce = ceta             # cos(-eta)
+    se = -seta            # sin(-eta)
     out[0, 0] = ca * ce - sa * sb * se
     out[0, 1] = -sa * cb
     out[0, 2] = ca * se + sa * sb * ce
@@ -50,18 +62,14 @@ def _R_SW(s, phi, theta, eta, out):
 
 
 @njit(cache=True, fastmath=False)
-def _omega_rel(s, ang, rat, acc, w, wd):
-    """frames.wing_angular_velocity_W for one sample (see there)."""
-    eta = ang[2]
+def _omega_rel_trig(s, cb, sb, ce, se, rat, acc, w, wd):
+    """frames.wing_angular_velocity_W for one sample (see there), from :func:`wing_trig`'s values."""
     a_dot = -s * rat[0]
-    b = s * ang[1]
     b_dot = s * rat[1]
     deta = rat[2]
     a_dd = -s * acc[0]
     b_dd = s * acc[1]
     ddeta = acc[2]
-    ce, se = math.cos(eta), math.sin(eta)
-    cb, sb = math.cos(b), math.sin(b)
     w[0] = se * cb * a_dot + ce * b_dot
     w[1] = sb * a_dot - deta
     w[2] = ce * cb * a_dot - se * b_dot
@@ -101,10 +109,37 @@ def centre_of_pressure(vx, speed, fl, ft, c, d0, d1):
     return ft + c * (d0 + d1 * (math.pi - alpha) / half_pi)
 
 
+#: rows of the per-element factors of :func:`element_factors`
+N_ELEMENT_FACTORS = 6
+
+
 @njit(cache=True, fastmath=False)
-def wing_sample_loads(r, dr, c, fl, ft, co, rho, v, a, w, wd, Fw, Mw):
-    """CDAM loads of one wing at one sample (wing frame): fills Fw (3,), Mw (3,) about the hinge."""
+def element_factors(dr, c, fl, ft, co, rho, K):
+    """The constant factor of each of the six normal-force terms of one wing, per blade element: K (6, n).
+
+    Each factor is the leading product of its term in :func:`wing_sample_loads` (eq. 2.12-2.17:
+    translational, rotational, drag, rotational damping and the two added-mass terms), computed
+    once per wing instead of at every sample. The terms are evaluated left to right, so
+    ``K[0, j] * vx * vx * vz / |v|`` is the same number, to the bit, as the whole product written out.
+    """
     kT, kR, kD, krd, kA1, kA2 = co[0], co[1], co[2], co[3], co[4], co[5]
+    for j in range(c.shape[0]):
+        cj = c[j]
+        drj = dr[j]
+        K[0, j] = -rho * cj * drj * kT
+        K[1, j] = 0.5 * rho * cj * cj * drj * kR
+        K[2, j] = 0.5 * rho * cj * drj * kD
+        K[3, j] = (rho / 6.0) * (fl[j] ** 3 + ft[j] ** 3) * drj * krd
+        K[4, j] = (math.pi * rho / 4.0) * cj * cj * drj * kA1
+        K[5, j] = (math.pi * rho / 8.0) * (fl[j] + ft[j]) * cj * cj * drj * kA2
+
+
+@njit(cache=True, fastmath=False)
+def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw):
+    """CDAM loads of one wing at one sample (wing frame): fills Fw (3,), Mw (3,) about the hinge.
+
+    ``K``: the wing's per-element factors (:func:`element_factors` of the same ``dr, c, fl, ft, co, rho``).
+    """
     extended = co[10] > 0.5
     Fx = 0.0
     Fz = 0.0
@@ -113,26 +148,27 @@ def wing_sample_loads(r, dr, c, fl, ft, co, rho, v, a, w, wd, Fw, Mw):
     Mz = 0.0
     wy = w[1]
     wdy = wd[1]
+    awy = abs(wy)
     g_rd = 0.0     # sum (f_l^4 + f_t^4) dr and sum c^2 (c^2/32 + x_m^2) dr (cdam.feathering_moment_factors)
     g_am = 0.0
     for j in range(r.shape[0]):
         rj = r[j]
-        cj = c[j]
-        drj = dr[j]
         vx = v[0] - w[2] * rj
         vz = v[2] + w[0] * rj
         sp = math.sqrt(vx * vx + vz * vz)
         az = a[2] + (wd[0] + w[1] * w[2]) * rj
         inv = 1.0 / sp if sp > 0.0 else 0.0
-        fN = (-rho * cj * drj * kT * vx * vx * vz * inv
-              - 0.5 * rho * cj * cj * drj * kR * wy * vx
-              - 0.5 * rho * cj * drj * kD * vz * vz * vz * inv
-              + (rho / 6.0) * (fl[j] ** 3 + ft[j] ** 3) * drj * krd * abs(wy) * wy
-              - (math.pi * rho / 4.0) * cj * cj * drj * kA1 * az
-              + (math.pi * rho / 8.0) * (fl[j] + ft[j]) * cj * cj * drj * kA2 * wdy)
+        fN = (K[0, j] * vx * vx * vz * inv
+              - K[1, j] * wy * vx
+              - K[2, j] * vz * vz * vz * inv
+              + K[3, j] * awy * wy
+              - K[4, j] * az
+              + K[5, j] * wdy)
         Fz += fN
         Mx += rj * fN
         if extended:
+            cj = c[j]
+            drj = dr[j]
             xcp = centre_of_pressure(vx, sp, fl[j], ft[j], cj, co[6], co[7])
             My -= xcp * fN
             sgn = 1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else 0.0)
@@ -188,6 +224,8 @@ def insect_loads_kernel(r, dr, c, fl, ft, co, rho, bc, L, R_BS, hinge_left, angl
     Outputs: F_B (n, 3), M_B (n, 3) about the centre of mass, P (2, n) aerodynamic power per wing.
     """
     n = angles.shape[2]
+    K = np.empty((N_ELEMENT_FACTORS, c.shape[0]))
+    element_factors(dr, c, fl, ft, co, rho, K)
     RSW = np.empty((3, 3))
     RBW = np.empty((3, 3))
     wr = np.empty(3)
@@ -211,11 +249,12 @@ def insect_loads_kernel(r, dr, c, fl, ft, co, rho, bc, L, R_BS, hinge_left, angl
             M_B[i, k] = 0.0
         for side in range(2):
             s = 1.0 if side == 0 else -1.0
-            _R_SW(s, angles[side, 0, i], angles[side, 1, i], angles[side, 2, i], RSW)
+            ca, sa, cb, sb, ceta, seta = wing_trig(s, angles[side, 0, i], angles[side, 1, i], angles[side, 2, i])
+            _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, RSW)
             for p in range(3):
                 for q in range(3):
                     RBW[p, q] = R_BS[p, 0] * RSW[0, q] + R_BS[p, 1] * RSW[1, q] + R_BS[p, 2] * RSW[2, q]
-            _omega_rel(s, angles[side, :, i], rates[side, :, i], accels[side, :, i], wr, wdr)
+            _omega_rel_trig(s, cb, sb, ceta, seta, rates[side, :, i], accels[side, :, i], wr, wdr)
             h[0] = hinge_left[0]
             h[1] = s * hinge_left[1]
             h[2] = hinge_left[2]
@@ -240,7 +279,7 @@ def insect_loads_kernel(r, dr, c, fl, ft, co, rho, bc, L, R_BS, hinge_left, angl
             for k in range(3):
                 wdW[k] += wdr[k] - tmp[k]
                 wW[k] += wr[k]
-            wing_sample_loads(r, dr, c, fl, ft, co, rho, vW, aW, wW, wdW, Fw, Mw)
+            wing_sample_loads(r, dr, c, fl, ft, K, co, rho, vW, aW, wW, wdW, Fw, Mw)
             P[side, i] = -(Mw[0] * wr[0] + Mw[1] * wr[1] + Mw[2] * wr[2])
             for p in range(3):
                 fb = RBW[p, 0] * Fw[0] + RBW[p, 1] * Fw[1] + RBW[p, 2] * Fw[2]
@@ -295,5 +334,5 @@ class FastInsectAero:
         return F_B, M_B, P
 
 
-__all__ = ["FastInsectAero", "insect_loads_kernel", "wing_sample_loads", "body_sample_loads", "centre_of_pressure",
+__all__ = ["FastInsectAero", "insect_loads_kernel", "element_factors", "N_ELEMENT_FACTORS", "wing_sample_loads", "body_sample_loads", "centre_of_pressure",
            "coefficient_vector", "COEFF_LAYOUT"]

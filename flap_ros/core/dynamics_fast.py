@@ -69,18 +69,18 @@ def _fast_njit(fn):
     return njit(cache=True, fastmath=False)(fn)
 
 
-_R_SW = cdam_fast._R_SW
+_wing_trig = cdam_fast.wing_trig
+_R_SW_trig = cdam_fast._R_SW_trig
+_omega_rel_trig = cdam_fast._omega_rel_trig
 _wing_sample_loads = cdam_fast.wing_sample_loads
 _body_sample_loads = cdam_fast.body_sample_loads
 _centre_of_pressure = cdam_fast.centre_of_pressure
 
 
 @_fast_njit
-def _joint_G(s, q, G):
-    """G (3, 3) with omega_rel_W = G qd (frames.wing_angular_velocity_W, columns phi, theta, eta)."""
-    ce, se = math.cos(q[2]), math.sin(q[2])
-    b = s * q[1]
-    cb, sb = math.cos(b), math.sin(b)
+def _joint_G(s, cb, sb, ce, se, G):
+    """G (3, 3) with omega_rel_W = G qd (frames.wing_angular_velocity_W, columns phi, theta, eta), from
+    cos/sin of ``s theta`` and of ``eta`` (cdam_fast.wing_trig)."""
     # phi column: -s (se cb, sb, ce cb); theta column: s (ce, 0, -se); eta column: (0, -1, 0)
     G[0, 0] = -s * se * cb
     G[1, 0] = -s * sb
@@ -224,7 +224,7 @@ def _cross(a, b, out):
 
 @_fast_njit
 def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia, T,
-         aero_on, r, dr, ch, fl, ft, co, amA, amB, amS, rho, bc, Lb, tethered, xdot, diag, want_diag, wk):
+         aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered, xdot, diag, want_diag, wk):
     """Right-hand side at (t, x); see dynamics.evaluate. Fills xdot (25,) and, if want_diag, diag (72,).
     Also writes the hinge angles/rates used into wk['qq'] (wk.qq = wk[0:12])."""
     # --- work arrays (views of wk) ---
@@ -308,14 +308,14 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
         R = wk.R[wing]
         G = wk.G
         RG = wk.RG[wing]
-        _R_SW(s, q6[3 * wing], q6[3 * wing + 1], q6[3 * wing + 2], wk.RSW)
+        ca, sa, cb, sb, ceta, seta = _wing_trig(s, q6[3 * wing], q6[3 * wing + 1], q6[3 * wing + 2])
+        _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, wk.RSW)
         for a in range(3):
             for b in range(3):
                 R[a, b] = RBS[a, 0] * wk.RSW[0, b] + RBS[a, 1] * wk.RSW[1, b] + RBS[a, 2] * wk.RSW[2, b]
-        qw = q6[3 * wing:3 * wing + 3]
         qdw = qd6[3 * wing:3 * wing + 3]
-        _joint_G(s, qw, G)
-        cdam_fast._omega_rel(s, qw, qdw, wk.zero3, wk.wrelW, wk.biasW)
+        _joint_G(s, cb, sb, ceta, seta, G)
+        _omega_rel_trig(s, cb, sb, ceta, seta, qdw, wk.zero3, wk.wrelW, wk.biasW)
         for a in range(3):
             for b in range(3):
                 RG[a, b] = R[a, 0] * G[0, b] + R[a, 1] * G[1, b] + R[a, 2] * G[2, b]
@@ -391,7 +391,7 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
                 vW[a] = R[0, a] * tmp2[0] + R[1, a] * tmp2[1] + R[2, a] * tmp2[2]
                 oW[a] = R[0, a] * Om[0] + R[1, a] * Om[1] + R[2, a] * Om[2]
             cow = co[wing]
-            _wing_sample_loads(r, dr, ch, fl, ft, cow, rho, vW, wk.zero3, oW, wk.zero3, wk.Fw, wk.Mw)
+            _wing_sample_loads(r, dr, ch, fl, ft, ek[wing], cow, rho, vW, wk.zero3, oW, wk.zero3, wk.Fw, wk.Mw)
             # affine part (eq. 2.17): dF_N,j = ... + amA_j (a_z + wdot_x r_j) + amB_j wdot_y
             AW = wk.AW
             for a in range(6):
@@ -711,7 +711,7 @@ def _check(x, max_w, max_qd, max_v):
 def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_const, wind_tab,
                       ext_mode, ext_const, ext_tab,
                       mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia,
-                      aero_on, r, dr, ch, fl, ft, co, amA, amB, amS, rho, bc, Lb, tethered,
+                      aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered,
                       max_w, max_qd, max_v, want_diag, wk, T_out, X_out, D_out, status, x_bad):
     """The RK4 loop. Fills T_out (n+1,), X_out (n+1, 25), D_out (n+1, 72) (if want_diag); status =
     (code, sample) with code 0 ok, 1-4 see _check, 5 non-finite derivative; x_bad the offending sample."""
@@ -774,7 +774,7 @@ def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_con
             else:
                 drow = dummy
             _rhs(ts, xs, jph, u, wind, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia, T,
-                 aero_on, r, dr, ch, fl, ft, co, amA, amB, amS, rho, bc, Lb, tethered, K[stage], drow, first, wk)
+                 aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered, K[stage], drow, first, wk)
             if first:
                 for i in range(6):
                     if presc[i]:
@@ -806,10 +806,10 @@ def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_con
 
 @njit(cache=True, fastmath=False)
 def _rhs_once(t, x, u, wind, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia, T,
-              aero_on, r, dr, ch, fl, ft, co, amA, amB, amS, rho, bc, Lb, tethered, wk, xdot, diag):
+              aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered, wk, xdot, diag):
     """One right-hand-side evaluation with its diagnostics (hover kinematics in hov[0])."""
     _rhs(t, x, 0, u, wind, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia, T,
-         aero_on, r, dr, ch, fl, ft, co, amA, amB, amS, rho, bc, Lb, tethered, xdot, diag, True, wk)
+         aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered, xdot, diag, True, wk)
 
 
 def _added_mass_sums(r, amA, amB) -> np.ndarray:
@@ -878,6 +878,11 @@ class FastDynamics:
             raise TypeError("the compiled integrator supports no wind, a constant wind or a spatially uniform "
                             "wind callable (attribute spatially_uniform = True); use "
                             "flap_ros.core.integrator.integrate for a general wind field")
+        # the blade elements' constant factors of each wing (cdam_fast.element_factors), once per insect
+        ek = np.zeros((2, cdam_fast.N_ELEMENT_FACTORS, geom_arrays[0].size))
+        for k in range(2):
+            cdam_fast.element_factors(geom_arrays[1], geom_arrays[2], geom_arrays[3], geom_arrays[4],
+                                      np.ascontiguousarray(co[k]), rho, ek[k])
         props = [wing_mass_properties(morph, s) for s in frames.SIDES]
         w_ = lambda a: np.array(a, dtype=float)   # noqa: E731  (writable, C-contiguous: one numba specialization)
         self._static = dict(
@@ -889,7 +894,7 @@ class FastDynamics:
             hinges=w_(pack_hinges(*params.hinges)), presc=np.array(params.prescribed_mask, dtype=np.bool_),
             phim=np.array([hr.phi_mean for hr in params.hover]), phia=np.array([hr.phi_amplitude for hr in params.hover]),
             aero_on=self.aero_on, r=geom_arrays[0], dr=geom_arrays[1], ch=geom_arrays[2], fl=geom_arrays[3],
-            ft=geom_arrays[4], co=np.ascontiguousarray(co), amA=np.ascontiguousarray(amA),
+            ft=geom_arrays[4], co=np.ascontiguousarray(co), ek=ek, amA=np.ascontiguousarray(amA),
             amB=np.ascontiguousarray(amB), amS=_added_mass_sums(geom_arrays[0], amA, amB), rho=rho, bc=bc, Lb=Lb, tethered=bool(params.tethered),
         )
         self._hov_cache = {}
@@ -943,7 +948,7 @@ class FastDynamics:
                                              else np.array(e(float(t)), float).reshape(6))
         _rhs_once(float(t), x, u, np.array(wind_W, dtype=float), ext, st["mb"], st["Ib"], st["mw"], st["IW"], st["cW"],
                   st["hB"], st["RBS"], st["g"], st["hinges"], st["presc"], hov, st["phim"], st["phia"], p.period_s,
-                  st["aero_on"], st["r"], st["dr"], st["ch"], st["fl"], st["ft"], st["co"], st["amA"], st["amB"],
+                  st["aero_on"], st["r"], st["dr"], st["ch"], st["fl"], st["ft"], st["co"], st["ek"], st["amA"], st["amB"],
                   st["amS"], st["rho"], st["bc"], st["Lb"], st["tethered"], self._work, xdot, diag)
         return xdot, diag
 
@@ -997,7 +1002,7 @@ class FastDynamics:
                           ext_mode, ext_const, ext_tab,
                           st["mb"], st["Ib"], st["mw"], st["IW"], st["cW"], st["hB"], st["RBS"], st["g"],
                           st["hinges"], st["presc"], self.hover_table(t0), st["phim"], st["phia"],
-                          st["aero_on"], st["r"], st["dr"], st["ch"], st["fl"], st["ft"], st["co"], st["amA"],
+                          st["aero_on"], st["r"], st["dr"], st["ch"], st["fl"], st["ft"], st["co"], st["ek"], st["amA"],
                           st["amB"], st["amS"], st["rho"], st["bc"], st["Lb"], st["tethered"],
                           p.max_body_rate_rad_s, p.max_wing_rate_rad_s, p.max_speed_m_s, bool(diagnostics),
                           self._work, T_out, X_out, D_out, status, x_bad)
