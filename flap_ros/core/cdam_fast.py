@@ -17,6 +17,25 @@ from numba import njit
 
 from flap_ros.core import cdam
 
+try:   # numba's private option: compile without NRT reference counting (see fast_njit)
+    from numba.core.cpu import CPUTargetOptions as _CPUOpts
+    _HAS_NRT_FLAG = hasattr(_CPUOpts, "_nrt")
+except Exception:  # pragma: no cover - other numba versions
+    _HAS_NRT_FLAG = False
+
+
+def fast_njit(fn):
+    """njit for functions that allocate nothing: without NRT reference counting when numba offers it.
+
+    Array views, array arguments and namedtuple members otherwise cost atomic incref/decref pairs at
+    every call and view (in the integrator's loop they took about a fifth of its time; ``bench/dynamics.py``
+    measures it). ``_nrt`` is a private numba option: when a numba version lacks it, plain ``njit`` is used
+    (same results, slower).
+    """
+    if _HAS_NRT_FLAG:
+        return njit(cache=True, fastmath=False, _nrt=False)(fn)
+    return njit(cache=True, fastmath=False)(fn)
+
 #: layout of the coefficient vector passed to the kernel
 COEFF_LAYOUT = cdam.WING_TERMS + ("cp_d0", "cp_d1", "C_tan", "C_tan_rot", "extended", "C_m_rd", "C_m_am")
 
@@ -28,7 +47,7 @@ def coefficient_vector(co: cdam.WingCoefficients) -> np.ndarray:
                        co.C_m_rd, co.C_m_am])
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def wing_trig(s, phi, theta, eta):
     """The six sines and cosines a wing's frame and angular velocity need at one sample:
     ``(cos a, sin a, cos b, sin b, cos eta, sin eta)`` with ``a = -s phi``, ``b = s theta`` (frames.R_SW).
@@ -41,7 +60,7 @@ def wing_trig(s, phi, theta, eta):
     return math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(eta), math.sin(eta)
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, out):
     """frames.R_SW (stroke-plane from wing frame) from :func:`wing_trig`'s values."""
     ce = ceta             # cos(-eta)
@@ -61,7 +80,7 @@ def _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, out):
             out[i, 2] = -out[i, 2]
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def _omega_rel_trig(s, cb, sb, ce, se, rat, acc, w, wd):
     """frames.wing_angular_velocity_W for one sample (see there), from :func:`wing_trig`'s values."""
     a_dot = -s * rat[0]
@@ -83,14 +102,14 @@ def _omega_rel_trig(s, cb, sb, ce, se, rat, acc, w, wd):
         wd[2] = -wd[2]
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def centre_of_pressure(vx, speed, fl, ft, c, d0, d1):
     """Chordwise centre of pressure of the extended variant at one element (cdam.centre_of_pressure_basis).
 
@@ -113,7 +132,7 @@ def centre_of_pressure(vx, speed, fl, ft, c, d0, d1):
 N_ELEMENT_FACTORS = 6
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def element_factors(dr, c, fl, ft, co, rho, K):
     """The constant factor of each of the six normal-force terms of one wing, per blade element: K (6, n).
 
@@ -134,7 +153,7 @@ def element_factors(dr, c, fl, ft, co, rho, K):
         K[5, j] = (math.pi * rho / 8.0) * (fl[j] + ft[j]) * cj * cj * drj * kA2
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw):
     """CDAM loads of one wing at one sample (wing frame): fills Fw (3,), Mw (3,) about the hinge.
 
@@ -188,7 +207,7 @@ def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw):
     Mw[2] = Mz
 
 
-@njit(cache=True, fastmath=False)
+@fast_njit
 def body_sample_loads(bc, rho, L, u, Fb, Mb):
     """Body model (cdam.body_loads) for one sample; bc = (C_L, C_D0, C_D90, x_p_hat, z_p_hat)."""
     sp2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
@@ -334,5 +353,5 @@ class FastInsectAero:
         return F_B, M_B, P
 
 
-__all__ = ["FastInsectAero", "insect_loads_kernel", "element_factors", "N_ELEMENT_FACTORS", "wing_sample_loads", "body_sample_loads", "centre_of_pressure",
+__all__ = ["fast_njit", "FastInsectAero", "insect_loads_kernel", "element_factors", "N_ELEMENT_FACTORS", "wing_sample_loads", "body_sample_loads", "centre_of_pressure",
            "coefficient_vector", "COEFF_LAYOUT"]

@@ -30,7 +30,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from flap_ros.core import cdam, cdam_fast, frames
 from flap_ros.core.dynamics import N_STATE, SL, DynamicsParams, wing_mass_properties
@@ -50,25 +49,7 @@ DIAG_LAYOUT = {
 }
 N_DIAG = 72
 
-try:   # numba's private option: compile without NRT reference counting (see _fast_njit)
-    from numba.core.cpu import CPUTargetOptions as _CPUOpts
-    _HAS_NRT_FLAG = hasattr(_CPUOpts, "_nrt")
-except Exception:  # pragma: no cover - other numba versions
-    _HAS_NRT_FLAG = False
-
-
-def _fast_njit(fn):
-    """njit for functions that allocate nothing: without NRT reference counting when numba offers it.
-
-    Array views and namedtuple members in a large function otherwise cost atomic incref/decref pairs
-    (``bench/dynamics.py`` measures the integrator). ``_nrt`` is a private numba option: when
-    a numba version lacks it, plain ``njit`` is used (same results, slower).
-    """
-    if _HAS_NRT_FLAG:
-        return njit(cache=True, fastmath=False, _nrt=False)(fn)
-    return njit(cache=True, fastmath=False)(fn)
-
-
+_fast_njit = cdam_fast.fast_njit
 _wing_trig = cdam_fast.wing_trig
 _R_SW_trig = cdam_fast._R_SW_trig
 _omega_rel_trig = cdam_fast._omega_rel_trig
@@ -662,6 +643,8 @@ _WORK_SHAPES = {
     "vW": (3,), "oW": (3,), "Fw": (3,), "Mw": (3,), "AW": (6, 6), "R6": (6, 6), "T6": (6, 6), "r6": (6,),
     "Me": (6, 6), "MJ": (6, 9), "tau": (6,), "tel": (6,), "tdm": (6,), "tac": (6,), "Af": (12, 12),
     "bf": (12,), "res": (12,), "acc6": (6,), "Wa": (6,), "Wr": (6,),
+    # the RK4 loop's own (_integrate_kernel): state, stage state, stage derivatives, commands, wind, wrench
+    "kx": (25,), "kxs": (25,), "kK": (4, 25), "ku": (10,), "kwind": (3,), "kext": (6,), "kdiag": (72,),
 }
 _WORK_INT = {"cols": (9,), "fidx": (12,), "piv": (12,)}
 _WORK_BOOL = {"known": (12,)}
@@ -678,7 +661,7 @@ def _make_work() -> Work:
     return Work(*arrs)
 
 
-@njit(cache=True, fastmath=False)
+@_fast_njit
 def _u_pair(t, T, table, m0, u):
     m = int(math.floor(t / T))
     i = m - m0 + 1
@@ -691,7 +674,7 @@ def _u_pair(t, T, table, m0, u):
         u[5 + k] = table[i, k]
 
 
-@njit(cache=True, fastmath=False)
+@_fast_njit
 def _check(x, max_w, max_qd, max_v):
     """0 ok, 1 non-finite, 2 body rate, 3 hinge-angle rate, 4 speed (integrator.check_sample)."""
     for i in range(x.shape[0]):
@@ -707,7 +690,7 @@ def _check(x, max_w, max_qd, max_v):
     return 0
 
 
-@njit(cache=True, fastmath=False)
+@_fast_njit
 def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_const, wind_tab,
                       ext_mode, ext_const, ext_tab,
                       mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia,
@@ -715,13 +698,19 @@ def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_con
                       max_w, max_qd, max_v, want_diag, wk, T_out, X_out, D_out, status, x_bad):
     """The RK4 loop. Fills T_out (n+1,), X_out (n+1, 25), D_out (n+1, 72) (if want_diag); status =
     (code, sample) with code 0 ok, 1-4 see _check, 5 non-finite derivative; x_bad the offending sample."""
-    x = x0.copy()
-    xs = np.empty(25)
-    K = np.empty((4, 25))
-    u = np.empty(10)
-    wind = np.zeros(3)
-    ext = np.zeros(6)
-    dummy = np.empty(72)
+    x = wk.kx           # the kernel allocates nothing (compiled without reference counting: _fast_njit)
+    for i in range(25):
+        x[i] = x0[i]
+    xs = wk.kxs
+    K = wk.kK
+    u = wk.ku
+    wind = wk.kwind
+    ext = wk.kext
+    for i in range(3):
+        wind[i] = 0.0
+    for i in range(6):
+        ext[i] = 0.0
+    dummy = wk.kdiag
     twoN = 2 * n_per
     status[0] = 0
     status[1] = -1
@@ -804,7 +793,7 @@ def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_con
                 x[i] /= nq
 
 
-@njit(cache=True, fastmath=False)
+@_fast_njit
 def _rhs_once(t, x, u, wind, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia, T,
               aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered, wk, xdot, diag):
     """One right-hand-side evaluation with its diagnostics (hover kinematics in hov[0])."""
@@ -960,8 +949,20 @@ class FastDynamics:
         """
         p = self.params
         x, n_steps = check_integration_args(p, x0, n_steps)
-        h = p.step_s
         m0, table, sats = prepare_commands(p, t0, n_steps, commands, u_before)
+        T_out, X_out, D_out = self.integrate_raw(x, t0, n_steps, m0, table, diagnostics, sats)
+        return _trajectory(T_out, X_out, D_out if diagnostics else None, table, sats, m0, p.steps_per_stroke)
+
+    def integrate_raw(self, x, t0: float, n_steps: int, m0: int, table, diagnostics: bool = True, sats=None):
+        """The kernel's own arrays ``(T_out (n+1,), X_out (n+1, 25), D_out (n+1, 72))`` (``D_out``: columns
+        :data:`DIAG_LAYOUT`; one NaN row when ``diagnostics`` is False) for an already prepared command
+        ``table`` (:func:`flap_ros.core.integrator.prepare_commands`: row 0 the command before stroke ``m0``)
+        from a (25,) float state ``x``: :meth:`integrate` without building a :class:`Trajectory`, for callers
+        that integrate stroke by stroke (:class:`flap_ros.core.physics_stepper.PhysicsStepper`). Raises
+        :class:`IntegrationError` as :meth:`integrate` does, with the arrays up to the last valid sample
+        as its ``raw`` attribute (``sats``: the table's saturation flags for its partial trajectory)."""
+        p = self.params
+        h = p.step_s
         wind_const = np.zeros(3)
         wind_tab = np.zeros((1, 3, 3))
         if self.wind_mode == 1:
@@ -1006,16 +1007,19 @@ class FastDynamics:
                           st["amB"], st["amS"], st["rho"], st["bc"], st["Lb"], st["tethered"],
                           p.max_body_rate_rad_s, p.max_wing_rate_rad_s, p.max_speed_m_s, bool(diagnostics),
                           self._work, T_out, X_out, D_out, status, x_bad)
-        tr = _trajectory(T_out, X_out, D_out if diagnostics else None, table, sats, m0, p.steps_per_stroke)
         code, n_bad = int(status[0]), int(status[1])
         if code != 0:
             from flap_ros.core.integrator import check_sample
+            tr = _trajectory(T_out, X_out, D_out if diagnostics else None, table,
+                             list(sats) if sats is not None else [None] * (len(table) - 1), m0, p.steps_per_stroke)
             t_bad = t0 + n_bad * h
             bad = check_sample(t_bad, x_bad, p) if code != 5 else None
             if bad is None:
                 bad = ("dx/dt", float("nan"), "non-finite derivative")
-            raise IntegrationError(t_bad, *bad, trajectory=tr.truncated(n_bad))
-        return tr
+            err = IntegrationError(t_bad, *bad, trajectory=tr.truncated(n_bad))
+            err.raw = (T_out[:n_bad], X_out[:n_bad], D_out[:n_bad] if diagnostics else D_out)
+            raise err
+        return T_out, X_out, D_out
 
 
 def _trajectory(T_out, X_out, D_out, table, sats, m0, spst) -> Trajectory:

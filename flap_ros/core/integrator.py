@@ -26,7 +26,7 @@ import numpy as np
 from flap_ros.core.commands import N_COMMAND, apply_limits
 from flap_ros.core.dynamics import N_STATE, SL, STATE_NAMES, DynamicsParams, evaluate
 
-__all__ = ["IntegrationError", "Trajectory", "integrate", "prepare_commands", "check_sample",
+__all__ = ["IntegrationError", "Trajectory", "integrate", "hover_amplitude", "prepare_commands", "check_sample",
            "power_summary", "stroke_index"]
 
 
@@ -107,6 +107,16 @@ def stroke_index(t: float, period_s: float) -> int:
     return int(math.floor(t / period_s))
 
 
+def hover_amplitude(params: DynamicsParams) -> float:
+    """The hover's peak-to-peak positional amplitude (rad) the command limits of section 5.3.3 refer to;
+    ValueError when the two wings' differ."""
+    amp = params.hover[0].phi_amplitude
+    if abs(params.hover[1].phi_amplitude - amp) > 1e-12 * abs(amp):
+        raise ValueError("left and right hover amplitudes differ: the amplitude limits of section 5.3.3 "
+                         "assume one hover amplitude")
+    return amp
+
+
 def prepare_commands(params: DynamicsParams, t0: float, n_steps: int, commands, u_before=None):
     """Clip the per-stroke commands and check they cover ``[t0, t0 + n h]``.
 
@@ -123,10 +133,7 @@ def prepare_commands(params: DynamicsParams, t0: float, n_steps: int, commands, 
     m0 = stroke_index(t0, T)
     m_last = stroke_index(t0 + n_steps * h, T)
     need = m_last - m0 + 1
-    amp = params.hover[0].phi_amplitude
-    if abs(params.hover[1].phi_amplitude - amp) > 1e-12 * abs(amp):
-        raise ValueError("left and right hover amplitudes differ: the amplitude limits of section 5.3.3 "
-                         "assume one hover amplitude")
+    amp = hover_amplitude(params)
     if commands is None:
         cmds = np.zeros((need, N_COMMAND))
     else:

@@ -27,10 +27,10 @@ from typing import NamedTuple
 import numpy as np
 
 from flap_ros.core import frames, gusts
-from flap_ros.core.commands import N_COMMAND
+from flap_ros.core.commands import N_COMMAND, apply_limits
 from flap_ros.core.dynamics import SL, DynamicsParams, initial_state
 from flap_ros.core.insect_model import params_from_insect
-from flap_ros.core.integrator import IntegrationError
+from flap_ros.core.integrator import IntegrationError, hover_amplitude, stroke_index
 from flap_ros.core.lockstep import HeldSignal, stroke_start_s
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
@@ -226,7 +226,7 @@ class PhysicsStepper:
     def __init__(self, params: DynamicsParams, x0, samples_per_stroke: int = 10,
                  max_position_deviation_m: float = 1.0, max_attitude_deviation_rad: float = 2.0,
                  limits: gusts.PerturbationLimits = gusts.PerturbationLimits(), wing_wrenches: bool = True):
-        from flap_ros.core.dynamics_fast import FastDynamics
+        from flap_ros.core.dynamics_fast import DIAG_LAYOUT, FastDynamics
 
         S = params.steps_per_stroke
         N = int(samples_per_stroke)
@@ -240,6 +240,7 @@ class PhysicsStepper:
         self.wrench = HeldSignal(6)
         self.params = params.replace(wind=self.wind, external_wrench_B=self.wrench)
         self.fd = FastDynamics(self.params)
+        self._diag = DIAG_LAYOUT
         self.period_s = self.params.period_s
         self.step_s = self.params.step_s
         self.steps_per_stroke = S
@@ -252,6 +253,8 @@ class PhysicsStepper:
         self.x0 = self.x.copy()
         self.stroke = 0
         self.u_prev = np.zeros(N_COMMAND)
+        self._amplitude_rad = hover_amplitude(self.params)
+        self._clipped: dict[bytes, np.ndarray] = {}
         self._kicks: list[tuple[float, np.ndarray, np.ndarray, str]] = []
 
     @classmethod
@@ -392,7 +395,9 @@ class PhysicsStepper:
         x = self.x.copy()
         applied: list[AppliedKick] = []
         jumps: list[tuple] = []          # (step index, pre-kick row) of every step with a kick
-        cmds = [u, u]
+        # the command table of integrator.prepare_commands for [u, u] after u_prev, each clipped once
+        u_applied = self._clip(u)
+        table = np.stack([self._clip(self.u_prev), u_applied, u_applied])
         for a, b in zip(bounds[:-1], bounds[1:]):
             t_a = t_n if a == 0 else t_n + a * h
             if due.get(a):
@@ -401,18 +406,18 @@ class PhysicsStepper:
             for kk in due.get(a, []):
                 applied.append(self._apply_kick(x, t_a, kk[0], kk[1], kk[2], kk[3]))
             try:
-                tr = self.fd.integrate(x, t_a, b - a, cmds, u_before=self.u_prev)
+                Ts, Xs, Ds = self.fd.integrate_raw(x, t_a, b - a, stroke_index(t_a, self.period_s), table)
             except IntegrationError as exc:
-                m = exc.trajectory.t.size if exc.trajectory is not None else 0
+                Ts, Xs, Ds = exc.raw
+                m = Ts.size
                 partial = None
-                if exc.trajectory is not None and m:
-                    tr = exc.trajectory
-                    self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m, self.params.morphology)
+                if m:
+                    self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, m)
                     partial = self._result(n, T_all[: a + m], X_all[: a + m], tau[: a + m], aero[: a + m],
                                            None, None, u, applied, t_n, decimate_upto=a + m - 1, jumps=jumps)
                 raise Divergence(exc.t, exc.quantity, exc.value, exc.reason, partial) from None
-            self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, b - a + 1, self.params.morphology)
-            x = tr.x[-1].copy()
+            self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, b - a + 1)
+            x = Xs[-1].copy()
         T_all[S] = stroke_start_s(n + 1, self.period_s)
         # time-mean powers (trapezoid over the S steps)
         pa = 0.5 * (p_aero[1:] + p_aero[:-1]).mean(axis=0)
@@ -435,18 +440,30 @@ class PhysicsStepper:
         self.stroke = n + 1
         return res
 
-    @staticmethod
-    def _fill(T_all, X_all, tau, aero, p_aero, p_act, a, tr, m, morph=None):
+    def _fill(self, T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, m):
+        """Rows ``a .. a + m`` of the stroke's arrays from the kernel's (``FastDynamics.integrate_raw``)."""
         sl = slice(a, a + m)
-        T_all[sl] = tr.t[:m]
-        X_all[sl] = tr.x[:m]
-        tau[sl] = tr.tau[:m]
-        aero[sl, :6] = tr.aero_wrench_B[:m]
+        T_all[sl] = Ts[:m]
+        X_all[sl] = Xs[:m]
+        tau[sl] = Ds[:m, self._diag["tau"]]
+        aero[sl, :6] = Ds[:m, self._diag["aero_wrench_B"]]
         # each wing's load in its own frame; turned into body-frame wrenches for the kept samples only (_result)
-        aero[sl, 6:12] = tr.F_aero_W[:m].reshape(m, 6)
-        aero[sl, 12:18] = tr.M_aero_W[:m].reshape(m, 6)
-        p_aero[sl] = tr.power["aero"][:m]
-        p_act[sl] = tr.power["actuator"][:m]
+        aero[sl, 6:12] = Ds[:m, self._diag["F_aero_W"]]
+        aero[sl, 12:18] = Ds[:m, self._diag["M_aero_W"]]
+        p_aero[sl] = Ds[:m, self._diag["p_aero"]]
+        p_act[sl] = Ds[:m, self._diag["p_actuator"]]
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        """The command as the wings apply it (commands.apply_limits), computed once per distinct command:
+        a stroke's command is the next stroke's previous one."""
+        key = u.tobytes()
+        hit = self._clipped.get(key)
+        if hit is None:
+            hit = apply_limits(u, self._amplitude_rad, self.params.limits)[0]
+            if len(self._clipped) >= 4:
+                self._clipped.pop(next(iter(self._clipped)))
+            self._clipped[key] = hit
+        return hit
 
     def _result(self, n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, decimate_upto=None,
                 jumps=()) -> StrokeResult:
