@@ -456,6 +456,7 @@ class PhysicsStepper:
     def _clip(self, u: np.ndarray) -> np.ndarray:
         """The command as the wings apply it (commands.apply_limits), computed once per distinct command:
         a stroke's command is the next stroke's previous one."""
+        u = np.asarray(u, dtype=float).reshape(-1)
         key = u.tobytes()
         hit = self._clipped.get(key)
         if hit is None:

@@ -180,3 +180,40 @@ def test_kernels_cached_tells_a_first_run_from_a_cached_one(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["False", "True"]
+
+
+def test_hot_loop_runs_without_reference_counting():
+    """The RK4 loop and every compiled helper it calls allocate nothing and are compiled without numba's
+    reference counting (an allocation added to them fails to compile instead of slowing every stage with
+    atomic incref/decref pairs, as the loop's own work arrays once did)."""
+    from flap_ros.core import cdam_fast, dynamics_fast as df
+
+    if not cdam_fast._HAS_NRT_FLAG:
+        pytest.skip("this numba has no _nrt option")
+    hot = [df._integrate_kernel, df._rhs, df._rhs_once, df._check, df._u_pair, df._joint_G, df._commanded,
+           df._hinge, df._solve_inplace, cdam_fast.wing_trig, cdam_fast._R_SW_trig, cdam_fast._omega_rel_trig,
+           cdam_fast.element_factors, cdam_fast.wing_sample_loads, cdam_fast.body_sample_loads]
+    assert [f.py_func.__name__ for f in hot if f.targetoptions.get("_nrt") is not False] == []
+
+
+def test_integrate_raw_is_integrate_without_the_trajectory():
+    """The stepper's entry gives the kernel's arrays: the same samples as integrate's Trajectory, and on a
+    divergence the samples up to the last valid one, as the Trajectory of the error."""
+    from flap_ros.core.dynamics_fast import DIAG_LAYOUT
+    from flap_ros.core.integrator import IntegrationError, prepare_commands
+
+    par = params_from_insect(n_elements=12)
+    fd = FastDynamics(par)
+    x0 = initial_state(par, w_WB_B=(0.0, 2.0, 0.0))
+    cmds = [[0.05, 0.02, 0.01, 0.0, 0.0], [0.0, 0.0, 0.0, 0.02, 0.01]]
+    tr = fd.integrate(x0, 0.0, 150, cmds)
+    m0, table, _ = prepare_commands(par, 0.0, 150, cmds)
+    T, X, D = fd.integrate_raw(np.array(x0, float), 0.0, 150, m0, table)
+    assert np.array_equal(T, tr.t) and np.array_equal(X, tr.x)
+    assert np.array_equal(D[:, DIAG_LAYOUT["tau"]], tr.tau)
+    assert np.array_equal(D[:, DIAG_LAYOUT["p_aero"]], tr.power["aero"])
+    falling = params_from_insect(aerodynamics=False, max_speed_m_s=0.05)   # g reaches it in 5 ms, within the stroke
+    with pytest.raises(IntegrationError) as e:
+        FastDynamics(falling).integrate_raw(initial_state(falling), 0.0, 150, m0, table)
+    Tp, Xp, _ = e.value.raw
+    assert 0 < Tp.size < 100 and np.array_equal(Tp, e.value.trajectory.t) and np.array_equal(Xp, e.value.trajectory.x)
