@@ -965,9 +965,10 @@ class FastDynamics:
         h = p.step_s
         wind_const = np.zeros(3)
         wind_tab = np.zeros((1, 3, 3))
-        if self.wind_mode == 1:
+        wind_mode = 0 if _held_nothing(p.wind) else self.wind_mode
+        if wind_mode == 1:
             wind_const = np.array(p.wind, dtype=float)
-        elif self.wind_mode == 2:
+        elif wind_mode == 2:
             ts = t0 + np.arange(n_steps + 1) * h
             if hasattr(p.wind, "table"):        # a held signal: all stage times at once (same values)
                 wind_tab = np.ascontiguousarray(p.wind.table(ts[:, None] + np.array([0.0, 0.5 * h, h])[None, :]))
@@ -978,7 +979,7 @@ class FastDynamics:
                     for s_, dt in enumerate((0.0, 0.5 * h, h)):
                         wind_tab[n, s_] = np.asarray(p.wind(tn + dt, p0), float)
         ext_mode, ext_const, ext_tab = 0, np.zeros(6), np.zeros((1, 3, 6))
-        e = p.external_wrench_B
+        e = None if _held_nothing(p.external_wrench_B) else p.external_wrench_B
         if isinstance(e, np.ndarray):
             ext_mode, ext_const = 1, np.array(e, dtype=float)
         elif e is not None and hasattr(e, "table"):
@@ -999,7 +1000,7 @@ class FastDynamics:
         x_bad = np.zeros(N_STATE)
         st = self._static
         _integrate_kernel(x, float(t0), float(h), n_steps, p.steps_per_stroke, p.period_s,
-                          np.ascontiguousarray(table), int(m0), self.wind_mode, wind_const, wind_tab,
+                          np.ascontiguousarray(table), int(m0), wind_mode, wind_const, wind_tab,
                           ext_mode, ext_const, ext_tab,
                           st["mb"], st["Ib"], st["mw"], st["IW"], st["cW"], st["hB"], st["RBS"], st["g"],
                           st["hinges"], st["presc"], self.hover_table(t0), st["phim"], st["phia"],
@@ -1020,6 +1021,12 @@ class FastDynamics:
             err.raw = (T_out[:n_bad], X_out[:n_bad], D_out[:n_bad] if diagnostics else D_out)
             raise err
         return T_out, X_out, D_out
+
+
+def _held_nothing(signal) -> bool:
+    """Whether ``signal`` is a held signal (:class:`flap_ros.core.lockstep.HeldSignal`: a ``table`` and a length)
+    that holds no sample yet, so zero at every time: the kernel then runs without its table (the same zeros)."""
+    return hasattr(signal, "table") and hasattr(signal, "__len__") and len(signal) == 0
 
 
 def _trajectory(T_out, X_out, D_out, table, sats, m0, spst) -> Trajectory:

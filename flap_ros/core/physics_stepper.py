@@ -481,20 +481,22 @@ class PhysicsStepper:
         every = S // N
         last = S if decimate_upto is None else decimate_upto
         idx = np.arange(every, last + 1, every)
-        rows = {int(i): (float(T_all[i]), X_all[i], tau[i], aero[i]) for i in idx}
-        extra = []
-        for a, pre in jumps:
-            if a > last:
-                continue
-            if pre is not None:
-                rows[int(a)] = (float(pre[0]), pre[1], pre[2], pre[3])
-            extra.append((float(T_all[a]) + _JUMP_S, X_all[a], tau[a], aero[a]))
-        out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
-        col = lambda k, width: np.array([r[k] for r in out], float).reshape(-1, width)     # noqa: E731
-        aero_all = col(3, 18)
-        x_rows = col(1, X_all.shape[1])
+        if not any(a <= last for a, _ in jumps):         # no kick in this stroke: the regular samples
+            t_rows, x_rows, tau_rows, aero_all = T_all[idx], X_all[idx], tau[idx], aero[idx]
+        else:
+            rows = {int(i): (float(T_all[i]), X_all[i], tau[i], aero[i]) for i in idx}
+            extra = []
+            for a, pre in jumps:
+                if a > last:
+                    continue
+                if pre is not None:
+                    rows[int(a)] = (float(pre[0]), pre[1], pre[2], pre[3])
+                extra.append((float(T_all[a]) + _JUMP_S, X_all[a], tau[a], aero[a]))
+            out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
+            col = lambda k, width: np.array([r[k] for r in out], float).reshape(-1, width)     # noqa: E731
+            t_rows, x_rows, tau_rows, aero_all = col(0, 1)[:, 0], col(1, X_all.shape[1]), col(2, 6), col(3, 18)
         wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
                                aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
-        return StrokeResult(n, col(0, 1)[:, 0], x_rows, col(2, 6), aero_all[:, :6],
+        return StrokeResult(n, t_rows, x_rows, tau_rows, aero_all[:, :6],
                             pa if pa is not None else np.full(2, np.nan),
                             pp if pp is not None else float("nan"), u.copy(), applied, [], [], wing)
