@@ -3,7 +3,8 @@ r"""Compiled (numba) evaluation of the whole-insect CDAM loads: the fast twin of
 The arithmetic is exactly that of :func:`flap_ros.core.aero.insect_loads` (frames of
 :mod:`flap_ros.core.frames`, wing model of :mod:`flap_ros.core.cdam`), written as loops for numba;
 ``tests/core/test_cdam_fast.py`` checks both agree to round-off. Use :class:`FastInsectAero` from
-Python, or call :func:`insect_loads_kernel` from other numba code (the dynamics integrator).
+Python; the dynamics integrator calls the per-sample kernels (:func:`wing_trig`, :func:`wing_sample_loads`,
+:func:`body_sample_loads`) from its own compiled loop, which is why they allocate nothing (:func:`fast_njit`).
 
 The compiled kernel is cached on disk (``cache=True``): the first call in a fresh environment
 compiles for a few seconds, later processes load it.
