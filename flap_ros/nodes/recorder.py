@@ -22,11 +22,10 @@ the visualizer's), which
 
 Nothing is dropped on the recorder's side: its subscriptions to the reliable topics are keep-all (a recorder
 behind the run holds the backlog in its readers), and after the physics' final diagnostic it closes only once
-no message arrived for ``finish_grace_s``. It spins a single-threaded executor, not the EventsExecutor the
-lockstep nodes use: with the EventsExecutor a recorder behind the run now and then never had a topic's messages
-delivered to its callback (every ``/flap/wing_command`` of a run, in about half the runs of
-``tests/ros/test_recording_complete.py``'s slow recorder; the messages were acknowledged and stayed in the reader),
-as the gust injector's requests once were.
+no message arrived for ``finish_grace_s``. Before the bag closes it takes what its readers still hold without the
+executor (:meth:`flap_ros.ros.raw_recorder.RawTopicRecorder.drain`; a warning names what it took): the EventsExecutor
+now and then never called a subscription's callback for messages the reader had acknowledged (a slow recorder lost
+every ``/flap/wing_command`` of a run that way).
 
 Parameters
 ----------
@@ -82,9 +81,10 @@ class RecorderNode(Node):
                                 custom_data={"flap_ros.scenario": sc.name, "flap_ros.scenario_file": sc.file,
                                              "flap_ros.seed": str(sc.seed), "flap_ros.stroke_period_s": repr(T)})
         self.writer.open()
+        import os
+        events = os.environ.get("FLAP_ROS_EXECUTOR", "events") != "single"
         delay = float(g("write_delay_s"))
-        # the single-threaded executor (main): it passes each message's info (its publish time goes into the bag)
-        self.rec = RawTopicRecorder(self, self.writer, log_clock="node", message_info=True,
+        self.rec = RawTopicRecorder(self, self.writer, log_clock="node", message_info=not events,
                                     on_message=self._slow(delay) if delay > 0 else None)
         for key, topic in TOPICS.items():
             # /clock is best effort: take it with a deep queue (compatible) so a burst is not dropped
@@ -159,6 +159,10 @@ class RecorderNode(Node):
 
     def close(self) -> dict:
         """Close the bag (idempotent) and return the summary."""
+        late = self.rec.drain()            # what the executor left in the readers (RawTopicRecorder.drain)
+        if late:
+            self.get_logger().warning("recorded at the close what the executor had not delivered: "
+                                      + ", ".join(f"{t} {n}" for t, n in late.items()))
         self.rec.destroy()
         self.writer.custom_data["flap_ros.received_counts"] = json.dumps(self.rec.received)
         self.writer.close()
@@ -173,7 +177,7 @@ def main(args=None) -> int:
         sys.stdout.flush()
 
     return run_node("recorder", RecorderNode, args, body=lambda node, ex: spin(ex, stop=lambda: node.finished),
-                    finish=finish, executor="single")
+                    finish=finish)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -9,11 +9,8 @@ DDS. :func:`prepare_dds` is called by each node's ``main()`` before ``rclpy.init
 the launcher, which always passes :func:`flap_ros.ros.dds_env.dds_environment`) the environment is left
 alone.
 
-Executor. The lockstep nodes spin with ``rclpy.experimental.EventsExecutor`` (it kept up with higher message
-rates than the single-threaded executor on rclpy 7.1 from PyPI); ``FLAP_ROS_EXECUTOR=single`` selects the
-single-threaded one. The recorder and the gust injector always spin the single-threaded one: with the
-EventsExecutor, messages their readers had acknowledged were now and then never delivered to a callback (a lost
-lockstep message would stop the loop with a timeout; a lost recorded one would only leave a gap in the bag).
+Executor. Nodes spin with ``rclpy.experimental.EventsExecutor`` (it kept up with higher message rates
+than the single-threaded executor on rclpy 7.1 from PyPI); ``FLAP_ROS_EXECUTOR=single`` selects the single-threaded one.
 
 Scheduling. ``FLAP_ROS_SCHED=batch`` (the launcher sets it for the processes it starts, see
 :mod:`flap_ros.ros.launcher`) puts the node's process under Linux's ``SCHED_BATCH`` policy before rclpy starts

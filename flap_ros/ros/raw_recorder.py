@@ -146,6 +146,40 @@ class RawTopicRecorder:
 
         return on_raw if self.message_info else on_raw_only
 
+    def drain(self) -> dict[str, int]:
+        """Take and record what each reader still holds, without the executor; returns ``{topic: messages}``
+        taken this way (topics with none left out).
+
+        The EventsExecutor now and then never calls a subscription's callback for messages its reader has
+        acknowledged (they stay in the reader; a slow recorder lost every ``/flap/wing_command`` of a run that
+        way): called before the bag closes, this records them. A subscription whose handle is gone (the
+        context shut down by a signal) is skipped."""
+        from flap_ros.ros.conversions import cdr_stamp_ns
+
+        taken: dict[str, int] = {}
+        now = self.node.get_clock().handle.get_now
+        for full, sub in self._subs.items():
+            stamped = "header" in sub.msg_type.get_fields_and_field_types()
+            n = 0
+            try:
+                with sub.handle:
+                    while True:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                        if got is None:
+                            break
+                        data, info = got
+                        # logged at its own stamp (sim time when it was published), not at the close
+                        log_ns = cdr_stamp_ns(data) if stamped else now().nanoseconds
+                        self.writer.write(full, data, log_time_ns=log_ns,
+                                          publish_time_ns=int(info.get("source_timestamp") or log_ns))
+                        self.received[full] += 1
+                        n += 1
+            except Exception:  # noqa: BLE001 - an invalid handle or context after a signal: nothing to take
+                pass
+            if n:
+                taken[full] = n
+        return taken
+
     def destroy(self) -> None:
         """Destroy the subscriptions (the writer stays open)."""
         for sub in self._subs.values():
