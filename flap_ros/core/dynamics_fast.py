@@ -1017,9 +1017,8 @@ class FastDynamics:
             bad = check_sample(t_bad, x_bad, p) if code != 5 else None
             if bad is None:
                 bad = ("dx/dt", float("nan"), "non-finite derivative")
-            err = IntegrationError(t_bad, *bad, trajectory=tr.truncated(n_bad))
-            err.raw = (T_out[:n_bad], X_out[:n_bad], D_out[:n_bad] if diagnostics else D_out)
-            raise err
+            raise IntegrationError(t_bad, *bad, trajectory=tr.truncated(n_bad),
+                                   raw=(T_out[:n_bad], X_out[:n_bad], D_out[:n_bad] if diagnostics else D_out))
         return T_out, X_out, D_out
 
 

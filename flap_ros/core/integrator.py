@@ -42,14 +42,18 @@ class IntegrationError(RuntimeError):
     value : float
     trajectory : Trajectory or None
         Samples up to the last valid one.
+    raw : tuple or None
+        The same samples as the compiled kernel's arrays ``(t, x, diagnostics)``
+        (:meth:`flap_ros.core.dynamics_fast.FastDynamics.integrate_raw`); None from the reference integrator.
     """
 
-    def __init__(self, t: float, quantity: str, value: float, reason: str, trajectory=None):
+    def __init__(self, t: float, quantity: str, value: float, reason: str, trajectory=None, raw=None):
         self.t = float(t)
         self.quantity = quantity
         self.value = float(value)
         self.reason = reason
         self.trajectory = trajectory
+        self.raw = raw
         super().__init__(f"integration stopped at t = {self.t:.9g} s: {quantity} = {self.value:.6g} ({reason}); "
                          "no later sample is valid")
 

@@ -254,7 +254,7 @@ class PhysicsStepper:
         self.stroke = 0
         self.u_prev = np.zeros(N_COMMAND)
         self._amplitude_rad = hover_amplitude(self.params)
-        self._clipped: dict[bytes, np.ndarray] = {}
+        self._clipped: tuple[bytes | None, np.ndarray | None] = (None, None)     # (command's bytes, clipped)
         self._kicks: list[tuple[float, np.ndarray, np.ndarray, str]] = []
 
     @classmethod
@@ -396,8 +396,9 @@ class PhysicsStepper:
         applied: list[AppliedKick] = []
         jumps: list[tuple] = []          # (step index, pre-kick row) of every step with a kick
         # the command table of integrator.prepare_commands for [u, u] after u_prev, each clipped once
+        u_before = self._clip(self.u_prev)          # (the previous stroke's command: kept from its clip)
         u_applied = self._clip(u)
-        table = np.stack([self._clip(self.u_prev), u_applied, u_applied])
+        table = np.stack([u_before, u_applied, u_applied])
         for a, b in zip(bounds[:-1], bounds[1:]):
             t_a = t_n if a == 0 else t_n + a * h
             if due.get(a):
@@ -454,17 +455,13 @@ class PhysicsStepper:
         p_act[sl] = Ds[:m, self._diag["p_actuator"]]
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
-        """The command as the wings apply it (commands.apply_limits), computed once per distinct command:
-        a stroke's command is the next stroke's previous one."""
+        """The command as the wings apply it (commands.apply_limits); the last one clipped is kept, since a
+        stroke's command is the next stroke's previous one."""
         u = np.asarray(u, dtype=float).reshape(-1)
         key = u.tobytes()
-        hit = self._clipped.get(key)
-        if hit is None:
-            hit = apply_limits(u, self._amplitude_rad, self.params.limits)[0]
-            if len(self._clipped) >= 4:
-                self._clipped.pop(next(iter(self._clipped)))
-            self._clipped[key] = hit
-        return hit
+        if self._clipped[0] != key:
+            self._clipped = (key, apply_limits(u, self._amplitude_rad, self.params.limits)[0])
+        return self._clipped[1]
 
     def _result(self, n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, decimate_upto=None,
                 jumps=()) -> StrokeResult:
