@@ -154,6 +154,9 @@ class RawTopicRecorder:
         acknowledged (they stay in the reader; a slow recorder lost every ``/flap/wing_command`` of a run that
         way): called before the bag closes, this records them. A subscription whose handle is gone (the
         context shut down by a signal) is skipped."""
+        from rclpy.exceptions import InvalidHandle
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
         from flap_ros.ros.conversions import cdr_stamp_ns
 
         taken: dict[str, int] = {}
@@ -174,7 +177,7 @@ class RawTopicRecorder:
                                           publish_time_ns=int(info.get("source_timestamp") or log_ns))
                         self.received[full] += 1
                         n += 1
-            except Exception:  # noqa: BLE001 - an invalid handle or context after a signal: nothing to take
+            except (InvalidHandle, _rclpy.RCLError):  # the subscription or the context is gone (a signal): nothing to take
                 pass
             if n:
                 taken[full] = n
