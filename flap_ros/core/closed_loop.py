@@ -505,6 +505,10 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
     ctrl = LoopController(gains, insect, scenario.controller.enabled, reference_pose=pose)
     ctrl.declare_sensor(run.sensor.declaration())           # the haltere node's start-up diagnostic
     cmds, cmds_u = [], []
+    poses = None
+    if settle is not None:
+        from flap_ros.core.settle import RunPoses
+        poses = RunPoses()
     for n in range(n_strokes):
         run.deliver()                                       # on /clock n T
         out = ctrl.on_reading(n, run.wire)
@@ -512,7 +516,8 @@ def run_closed_loop(scenario, *, strokes: int | None = None, seed: int | None = 
         cmds_u.append(out.command_unlimited)
         if not run.fly(out.command):
             break
-        if settle is not None and settle.due(n + 1) and settle.settled(run.t_ns, run.x, n + 1, samples_per_stroke):
+        if settle is not None and settle.due(n + 1) and settle.settled(run.t_ns, run.x, n + 1, samples_per_stroke,
+                                                                        poses):
             break
     return ClosedLoopResult(np.array(run.t_ns, dtype=np.int64), np.array(run.x),
                             np.array(cmds).reshape(-1, N_COMMAND), np.array(cmds_u).reshape(-1, N_COMMAND),

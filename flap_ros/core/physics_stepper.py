@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flap_ros.core import frames, gusts
+from flap_ros.core.cdam_fast import fast_njit
 from flap_ros.core.commands import N_COMMAND, apply_limits
 from flap_ros.core.dynamics import SL, DynamicsParams, initial_state
 from flap_ros.core.insect_model import params_from_insect
@@ -39,6 +40,28 @@ __all__ = ["StrokeResult", "AppliedKick", "Divergence", "PhysicsStepper", "kick_
 
 #: kick stamps within this fraction of an RK4 step of a boundary snap to it (ns rounding of stamps)
 _STEP_SNAP = 1e-4   # 7 ns at 100 steps per stroke: covers the 0.5 ns rounding of stamps
+
+
+@fast_njit
+def _first_maybe_out(X, x0, max_position_m, max_angle_rad):
+    """Index of the first state row of ``X`` (M, 25) that may be beyond a deviation bound from ``x0``, or -1: a
+    screen with a margin above round-off (|p - p0| > bound (1 - 1e-9); rotation angle 2 atan2(|v|, |w|) of
+    ``conj(q0) q`` > ``max_angle_rad``), so that the exact check (:meth:`PhysicsStepper._check`) runs only from
+    there."""
+    a0, a1, a2, a3 = x0[3], -x0[4], -x0[5], -x0[6]
+    lim_p = max_position_m * (1.0 - 1e-9)
+    for k in range(X.shape[0]):
+        d0, d1, d2 = X[k, 0] - x0[0], X[k, 1] - x0[1], X[k, 2] - x0[2]
+        if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) > lim_p:
+            return k
+        b0, b1, b2, b3 = X[k, 3], X[k, 4], X[k, 5], X[k, 6]
+        w = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
+        v0 = a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2
+        v1 = a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1
+        v2 = a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0
+        if 2.0 * math.atan2(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), abs(w)) > max_angle_rad:
+            return k
+    return -1
 
 
 class AppliedKick(NamedTuple):
@@ -338,23 +361,17 @@ class PhysicsStepper:
         return AppliedKick(t, v - v0, w - w0, req_t)
 
     def _check(self, t: np.ndarray, x: np.ndarray) -> tuple[int, str, float, str] | None:
-        dp = np.linalg.norm(x[:, SL.p] - self.x0[SL.p], axis=1)
-        q0c = quat_conj(self.x0[SL.q])
-        # vectorised screen (the rotation angle 2 atan2(|v|, w) of q0^-1 q, to round-off), then the exact
-        # per-sample check from the first sample that may be out of bounds
-        a0, a1, a2, a3 = q0c
-        b0, b1, b2, b3 = x[:, 3], x[:, 4], x[:, 5], x[:, 6]
-        w = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
-        v = np.stack([a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2, a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-                      a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0])
-        ang = 2.0 * np.arctan2(np.sqrt((v * v).sum(axis=0)), np.abs(w))
-        maybe = np.flatnonzero((dp > self.max_position_deviation_m)
-                               | (ang > self.max_attitude_deviation_rad * (1.0 - 1e-6)))
-        if maybe.size == 0:
+        # compiled screen (the rotation angle 2 atan2(|v|, |w|) of q0^-1 q and |p - p0|, with a margin above
+        # round-off), then the exact per-sample check from the first sample that may be out of bounds
+        k0 = _first_maybe_out(x, self.x0, self.max_position_deviation_m,
+                              self.max_attitude_deviation_rad * (1.0 - 1e-6))
+        if k0 < 0:
             return None
-        for k in range(int(maybe[0]), x.shape[0]):
-            if dp[k] > self.max_position_deviation_m:
-                return k, "|p_WB_W - p_WB_W(0)|", float(dp[k]), f"position deviation above {self.max_position_deviation_m:g} m"
+        q0c = quat_conj(self.x0[SL.q])
+        dp = np.linalg.norm(x[k0:, SL.p] - self.x0[SL.p], axis=1)
+        for k in range(k0, x.shape[0]):
+            if dp[k - k0] > self.max_position_deviation_m:
+                return k, "|p_WB_W - p_WB_W(0)|", float(dp[k - k0]), f"position deviation above {self.max_position_deviation_m:g} m"
             ang = float(np.linalg.norm(quat_log(quat_mul(q0c, x[k, SL.q]))))
             if ang > self.max_attitude_deviation_rad:
                 return k, "attitude deviation angle", ang, f"attitude deviation above {self.max_attitude_deviation_rad:g} rad"
@@ -386,6 +403,64 @@ class PhysicsStepper:
                 rest.append(k)
         self._kicks = rest
         bounds = sorted(set([0, S] + list(due)))
+        # the command table of integrator.prepare_commands for [u, u] after u_prev, each clipped once
+        u_before = self._clip(self.u_prev)          # (the previous stroke's command: kept from its clip)
+        u_applied = self._clip(u)
+        table = np.stack([u_before, u_applied, u_applied])
+        applied: list[AppliedKick] = []
+        if not due:                                 # no kick: the kernel's own arrays are the stroke's
+            res = self._stroke_without_kicks(n, t_n, table, u)
+        else:
+            res = self._stroke_with_kicks(n, t_n, table, u, bounds, due, applied)
+        bad = self._check(res.t_s, res.x)
+        if bad is not None:
+            k, qty, val, why = bad
+            cut = res._replace(t_s=res.t_s[:k], x=res.x[:k], tau_N_m=res.tau_N_m[:k],
+                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=None if res.wing_wrench_B is None else res.wing_wrench_B[:k]) if k else None
+            raise Divergence(float(res.t_s[k]), qty, val, why, cut)
+        t_next = float(res.t_s[-1])                 # the boundary (n + 1) T
+        res = res._replace(wind_changes=self.wind.changes(t_n if n else -math.inf, t_next),
+                           wrench_changes=self.wrench.changes(t_n if n else -math.inf, t_next))
+        self.wind.prune(t_next)
+        self.wrench.prune(t_next)
+        self.x = res.x[-1].copy()
+        self.u_prev = u
+        self.stroke = n + 1
+        return res
+
+    @staticmethod
+    def _powers(p_aero, p_act) -> tuple[np.ndarray, float]:
+        """Stroke-mean aerodynamic power per wing and positive actuator power, trapezoid over the S steps of the
+        (S + 1) samples ``p_aero``, ``p_act`` (W)."""
+        S = p_aero.shape[0] - 1         # (np.add.reduce(a) / S is what ndarray.mean computes, without its wrapper)
+        pa = 0.5 * (np.add.reduce(p_aero[1:] + p_aero[:-1], axis=0) / S)
+        pp_inst = np.add.reduce(np.maximum(p_act, 0.0), axis=1)
+        return pa, float(0.5 * (np.add.reduce(pp_inst[1:] + pp_inst[:-1]) / S))
+
+    def _stroke_without_kicks(self, n: int, t_n: float, table, u) -> StrokeResult:
+        """A stroke in one kernel call: its samples taken from the kernel's arrays by index."""
+        S, every = self.steps_per_stroke, self.steps_per_stroke // self.samples_per_stroke
+        try:
+            Ts, Xs, Ds = self.fd.integrate_raw(self.x.copy(), t_n, S, stroke_index(t_n, self.period_s), table)
+        except IntegrationError as exc:
+            raise self._divergence(exc, n, t_n, u, 0, [], []) from None
+        d = self._diag
+        idx = np.arange(every, S + 1, every)
+        t_rows = Ts[idx]
+        t_rows[-1] = stroke_start_s(n + 1, self.period_s)
+        x_rows = Xs[idx]
+        Dk = Ds[idx]
+        # total (6), then each wing's force and moment in its own frame (2 x 3, 2 x 3), as _fill lays them out
+        aero_all = np.concatenate((Dk[:, d["aero_wrench_B"]], Dk[:, d["F_aero_W"]], Dk[:, d["M_aero_W"]]), axis=1)
+        pa, pp = self._powers(Ds[:, d["p_aero"]], Ds[:, d["p_actuator"]])
+        wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
+                               aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
+        return StrokeResult(n, t_rows, x_rows, np.ascontiguousarray(Dk[:, d["tau"]]), aero_all[:, :6], pa, pp,
+                            u.copy(), [], [], [], wing)
+
+    def _stroke_with_kicks(self, n: int, t_n: float, table, u, bounds, due, applied) -> StrokeResult:
+        """A stroke integrated in segments between the step boundaries ``bounds`` at which kicks (``due``) apply."""
+        S, h = self.steps_per_stroke, self.step_s
         T_all = np.empty(S + 1)
         X_all = np.empty((S + 1, self.x.size))
         tau = np.empty((S + 1, 6))
@@ -393,12 +468,7 @@ class PhysicsStepper:
         p_aero = np.empty((S + 1, 2))
         p_act = np.empty((S + 1, 2))
         x = self.x.copy()
-        applied: list[AppliedKick] = []
         jumps: list[tuple] = []          # (step index, pre-kick row) of every step with a kick
-        # the command table of integrator.prepare_commands for [u, u] after u_prev, each clipped once
-        u_before = self._clip(self.u_prev)          # (the previous stroke's command: kept from its clip)
-        u_applied = self._clip(u)
-        table = np.stack([u_before, u_applied, u_applied])
         for a, b in zip(bounds[:-1], bounds[1:]):
             t_a = t_n if a == 0 else t_n + a * h
             if due.get(a):
@@ -409,37 +479,31 @@ class PhysicsStepper:
             try:
                 Ts, Xs, Ds = self.fd.integrate_raw(x, t_a, b - a, stroke_index(t_a, self.period_s), table)
             except IntegrationError as exc:
-                Ts, Xs, Ds = exc.raw
-                m = Ts.size
-                partial = None
-                if m:
-                    self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, m)
-                    partial = self._result(n, T_all[: a + m], X_all[: a + m], tau[: a + m], aero[: a + m],
-                                           None, None, u, applied, t_n, decimate_upto=a + m - 1, jumps=jumps)
-                raise Divergence(exc.t, exc.quantity, exc.value, exc.reason, partial) from None
+                raise self._divergence(exc, n, t_n, u, a, applied, jumps,
+                                       (T_all, X_all, tau, aero, p_aero, p_act)) from None
             self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, b - a + 1)
             x = Xs[-1].copy()
         T_all[S] = stroke_start_s(n + 1, self.period_s)
-        # time-mean powers (trapezoid over the S steps)
-        pa = 0.5 * (p_aero[1:] + p_aero[:-1]).mean(axis=0)
-        pp_inst = np.maximum(p_act, 0.0).sum(axis=1)
-        pp = float(0.5 * (pp_inst[1:] + pp_inst[:-1]).mean())
-        res = self._result(n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, jumps=jumps)
-        bad = self._check(res.t_s, res.x)
-        if bad is not None:
-            k, qty, val, why = bad
-            cut = res._replace(t_s=res.t_s[:k], x=res.x[:k], tau_N_m=res.tau_N_m[:k],
-                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=None if res.wing_wrench_B is None else res.wing_wrench_B[:k]) if k else None
-            raise Divergence(float(res.t_s[k]), qty, val, why, cut)
-        t_next = float(T_all[S])
-        res = res._replace(wind_changes=self.wind.changes(t_n if n else -math.inf, t_next),
-                           wrench_changes=self.wrench.changes(t_n if n else -math.inf, t_next))
-        self.wind.prune(t_next)
-        self.wrench.prune(t_next)
-        self.x = X_all[S].copy()
-        self.u_prev = u
-        self.stroke = n + 1
-        return res
+        pa, pp = self._powers(p_aero, p_act)
+        return self._result(n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, jumps=jumps)
+
+    def _divergence(self, exc, n, t_n, u, a, applied, jumps, arrays=None) -> "Divergence":
+        """The :class:`Divergence` of an integrator error in the segment from step ``a``, with the valid samples
+        of the stroke so far (``arrays``: the stroke's arrays filled up to step ``a``; None for a stroke
+        integrated in one segment)."""
+        S = self.steps_per_stroke
+        Ts, Xs, Ds = exc.raw
+        m = Ts.size
+        partial = None
+        if m:
+            if arrays is None:
+                arrays = (np.empty(S + 1), np.empty((S + 1, self.x.size)), np.empty((S + 1, 6)),
+                          np.empty((S + 1, 18)), np.empty((S + 1, 2)), np.empty((S + 1, 2)))
+            T_all, X_all, tau, aero, p_aero, p_act = arrays
+            self._fill(T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, m)
+            partial = self._result(n, T_all[: a + m], X_all[: a + m], tau[: a + m], aero[: a + m],
+                                   None, None, u, applied, t_n, decimate_upto=a + m - 1, jumps=jumps)
+        return Divergence(exc.t, exc.quantity, exc.value, exc.reason, partial)
 
     def _fill(self, T_all, X_all, tau, aero, p_aero, p_act, a, Ts, Xs, Ds, m):
         """Rows ``a .. a + m`` of the stroke's arrays from the kernel's (``FastDynamics.integrate_raw``)."""

@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 
-__all__ = ["OrbitSettled"]
+__all__ = ["OrbitSettled", "RunPoses"]
 
 #: samples closer than this are a kick's pre/post pair (stamped 1 ns apart)
 _PAIR_NS = 1000
@@ -104,24 +104,17 @@ class OrbitSettled:
         return after >= max(self.min_strokes, self.window_strokes) and \
             (after - self.min_strokes) % self.every_strokes == 0
 
-    def settled(self, t_ns, x, strokes_flown: int, samples_per_stroke: int) -> bool:
+    def settled(self, t_ns, x, strokes_flown: int, samples_per_stroke: int, poses: "RunPoses | None" = None) -> bool:
         """The test on the samples ``(t_ns, x)`` of a run: the initial state, then each stroke's samples, its
         boundary last (the body state's layout, :data:`flap_ros.core.dynamics.SL`); a velocity kick's pre-kick
-        sample, 1 ns before the kicked one, is left out (the pose is continuous through a kick)."""
-        from flap_ros.core.dynamics import SL
-        from flap_ros.core.frames import quat_to_euler_rpy
-
+        sample, 1 ns before the kicked one, is left out (the pose is continuous through a kick). ``poses``: the
+        run's :class:`RunPoses`, so that a test converts only the samples added since the last one (the same
+        numbers)."""
         S, n = int(samples_per_stroke), int(strokes_flown)
-        t = np.asarray(t_ns, np.int64)
-        X = np.asarray(x, float)
-        if t.shape[0] != X.shape[0]:
-            raise ValueError(f"OrbitSettled: {t.shape[0]} stamps for {X.shape[0]} states")
-        keep = np.ones(t.shape[0], bool)
-        keep[:-1] = np.diff(t) > _PAIR_NS
-        X = X[keep]
-        if X.shape[0] != 1 + n * S:
-            raise ValueError(f"OrbitSettled: {X.shape[0]} states for {n} strokes of {S} samples")
-        pose = np.concatenate([X[1:, SL.p], quat_to_euler_rpy(X[1:, SL.q])], axis=1).reshape(n, S, 6)
+        P = (poses if poses is not None else RunPoses()).update(t_ns, x)
+        if P.shape[0] != 1 + n * S:
+            raise ValueError(f"OrbitSettled: {P.shape[0]} states for {n} strokes of {S} samples")
+        pose = P[1:].reshape(n, S, 6)
         d = pose[self.perturbation_stroke:] - pose[0]
         d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
         a = np.abs(d).max(axis=1)                     # (strokes after the perturbation, 6): per-stroke peaks
@@ -139,3 +132,35 @@ class OrbitSettled:
         quiet = (a.max(axis=0) <= res) & (at_end <= res)
         small = (last <= self.fraction * peak_mean) & (new <= old)
         return bool(np.all(quiet | small))
+
+
+class RunPoses:
+    """A run's pose samples for :meth:`OrbitSettled.settled`, converted as the run grows: position (m) and ZYX Euler
+    angles (rad, :func:`flap_ros.core.frames.quat_to_euler_rpy`) of every sample but a velocity kick's pre-kick
+    one. One per run; each :meth:`update` converts the samples added since the last (the newest sample again,
+    since a kick at the next stroke's start may still make it a pre-kick one)."""
+
+    def __init__(self):
+        self._chunks: list[np.ndarray] = []     # (k, 6) poses of the samples that are final
+        self._done = 0                          # samples taken for good (all but the newest of the last update)
+
+    def update(self, t_ns, x) -> np.ndarray:
+        """All poses (M', 6) of the samples ``(t_ns, x)`` (a run's lists or arrays, grown since the last call)."""
+        from flap_ros.core.dynamics import SL
+        from flap_ros.core.frames import quat_to_euler_rpy
+
+        if len(t_ns) != len(x):
+            raise ValueError(f"OrbitSettled: {len(t_ns)} stamps for {len(x)} states")
+        if len(t_ns) < self._done + 1:
+            raise ValueError("RunPoses: the run's samples shrank since the last update")
+        i0 = self._done
+        t = np.asarray(t_ns[i0:], np.int64)
+        X = np.asarray(x[i0:], float)
+        keep = np.ones(t.shape[0], bool)
+        keep[:-1] = np.diff(t) > _PAIR_NS
+        X = X[keep]
+        pose = np.concatenate([X[:, SL.p], quat_to_euler_rpy(X[:, SL.q])], axis=1)
+        if pose.shape[0] > 1:
+            self._chunks.append(pose[:-1])
+        self._done = len(t_ns) - 1
+        return np.concatenate(self._chunks + [pose[-1:]])

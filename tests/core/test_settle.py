@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from flap_ros.core.frames import euler_rpy_to_quat
-from flap_ros.core.settle import OrbitSettled
+from flap_ros.core.settle import OrbitSettled, RunPoses
 
 REPO = Path(__file__).resolve().parents[2]
 S = 10
@@ -72,6 +72,22 @@ def test_an_exponential_decay_settles_where_the_window_first_falls_below_the_fra
     expect = next(m for m in range(32, 153, 5) if m >= need)
     assert expect == 67
     assert _first_settled(rule, t_ns, x, 152) == expect
+
+
+def test_run_poses_fed_as_the_run_grows_are_the_poses_of_the_whole_run():
+    """The run's poses converted a stroke at a time (the kick's 1 ns pair arriving across a call) equal those of
+    the whole run converted at once, bit for bit, and the test decides the same at every stroke either way."""
+    t_ns, x = _run(lambda t: 3e-4 * 0.9 ** (t - 2.0), 80, dof=3)
+    whole, grown, rule = RunPoses(), RunPoses(), _rule()
+    for m in range(1, 81):
+        k = int(np.searchsorted(t_ns, m * 7_000_000, side="right"))   # m = 2: ends on the pre-kick sample
+        P = grown.update(list(t_ns[:k]), list(x[:k]))
+        assert P.tobytes() == RunPoses().update(t_ns[:k], x[:k]).tobytes()
+        if rule.due(m):
+            assert rule.settled(t_ns[:k], x[:k], m, S, grown) == rule.settled(t_ns[:k], x[:k], m, S)
+    assert whole.update(t_ns, x).shape == (1 + 80 * S, 6)
+    with pytest.raises(ValueError, match="shrank"):
+        grown.update(t_ns[:5], x[:5])
 
 
 def test_a_growing_or_oscillating_deviation_never_settles():
