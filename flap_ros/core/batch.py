@@ -21,11 +21,14 @@ Pure numpy (+ the numba kernels of the loop); no ROS import.
 from __future__ import annotations
 
 import atexit
+import copy
 import dataclasses
 import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
+
+from flap_ros.core.memo import LastValue
 
 __all__ = ["BatchMember", "BatchTree", "fly_tree", "run_batch", "shutdown", "default_workers"]
 
@@ -64,11 +67,14 @@ def fly_member(m: BatchMember):
     from flap_ros.core.laws import gains_from_data
 
     g = m.gains
-    if g is not None and isinstance(g, dict):
-        g = gains_from_data(g, source="batch gains")
+    if g is not None and isinstance(g, dict):       # (a tuning candidate's kick runs come one after the other)
+        g = _GAINS.get(copy.deepcopy(g), lambda data: gains_from_data(data, source="batch gains"))
     return run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
                            **dict(m.options))
 
+
+#: the last gains mapping's gains object (:func:`fly_member`; keyed by value, a mapping may be rebuilt)
+_GAINS = LastValue(lambda a, b: a == b)
 
 _INSECTS: dict = {}
 

@@ -157,13 +157,14 @@ def apply_limits(u, hover_amplitude_rad: float, limits: CommandLimits = CommandL
     u = np.array(u, dtype=float).reshape(-1)
     if u.shape != (N_COMMAND,):
         raise ValueError(f"wing command must have {N_COMMAND} components {COMMAND_NAMES}, got shape {u.shape}")
-    if not np.all(np.isfinite(u)):
+    if not np.isfinite(u).all():
         bad = [COMMAND_NAMES[i] for i in np.nonzero(~np.isfinite(u))[0]]
         raise ValueError(f"wing command has non-finite components: {', '.join(bad)}")
     Ph = float(hover_amplitude_rad)
+    v = u.tolist()                      # Python floats: the same double arithmetic, without numpy's scalar calls
     lo, hi = limits.amplitude_min_ratio * Ph, limits.amplitude_max_ratio * Ph
-    amp_l = Ph + u[0] - 0.5 * u[2]
-    amp_r = Ph + u[0] + 0.5 * u[2]
+    amp_l = Ph + v[0] - 0.5 * v[2]
+    amp_r = Ph + v[0] + 0.5 * v[2]
     cl = min(max(amp_l, lo), hi)
     cr = min(max(amp_r, lo), hi)
     sat_l, sat_r = cl != amp_l, cr != amp_r
@@ -176,8 +177,9 @@ def apply_limits(u, hover_amplitude_rad: float, limits: CommandLimits = CommandL
         """Clip component ``i`` to ``+-bound`` (None: unbounded); True if that changed it."""
         if bound is None:
             return False
-        out[i] = min(max(u[i], -bound), bound)
-        return bool(out[i] != u[i])
+        c = min(max(v[i], -bound), bound)
+        out[i] = c
+        return bool(c != v[i])
 
     sat_m = clip(1, limits.mean_positional_max_rad)
     sat_f = clip(4, limits.mean_feathering_max_rad)

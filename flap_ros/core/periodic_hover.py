@@ -44,6 +44,7 @@ import numpy as np
 from flap_ros.core import frames as F
 from flap_ros.core.commands import N_COMMAND
 from flap_ros.core.dynamics import SL, initial_state
+from flap_ros.core.memo import LastValue
 from flap_ros.core.sensor import SensorReading, quat_conj, quat_exp, quat_log, quat_mul
 
 __all__ = ["PeriodicHover", "periodic_hover", "nominal_pose", "START_MODES", "resolve_start"]
@@ -105,6 +106,10 @@ def _reading(x: np.ndarray, q0: np.ndarray, delay_s: float) -> SensorReading:
 _CACHE: dict = {}
 _CACHE_SIZE = 64
 _PHYSICS_JACOBIANS: dict = {}          # the linearised solver's physics part, per insect (periodic_hover)
+
+
+#: the last solve's key (:func:`_cache_key` hashes the whole insect and gains; a run of kicks asks for one pair)
+_KEYS = LastValue(lambda a, b: a[0] is b[0] and a[1] is b[1] and a[2:] == b[2:])
 
 
 def _remember(cache: dict, key, value) -> None:
@@ -187,8 +192,8 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
                          "start it at rest")
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
-    key = _cache_key(insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations),
-                     float(step), *(() if solver == "chord" else (solver,)))
+    key = _KEYS.get((insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations),
+                     float(step), *(() if solver == "chord" else (solver,))), lambda inputs: _cache_key(*inputs))
     hit = _CACHE.get(key) if key is not None else None
     if hit is not None:
         return hit

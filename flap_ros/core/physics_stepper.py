@@ -22,6 +22,7 @@ Pure numpy (+ the numba integrator); no ROS import.
 from __future__ import annotations
 
 import math
+import operator
 from typing import NamedTuple
 
 import numpy as np
@@ -33,6 +34,7 @@ from flap_ros.core.dynamics import SL, DynamicsParams, initial_state
 from flap_ros.core.insect_model import params_from_insect
 from flap_ros.core.integrator import IntegrationError, hover_amplitude, stroke_index
 from flap_ros.core.lockstep import HeldSignal, stroke_start_s
+from flap_ros.core.memo import LastValue
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
 __all__ = ["StrokeResult", "AppliedKick", "Divergence", "PhysicsStepper", "kick_reason", "wind_reason",
@@ -62,6 +64,10 @@ def _first_maybe_out(X, x0, max_position_m, max_angle_rad):
         if 2.0 * math.atan2(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), abs(w)) > max_angle_rad:
             return k
     return -1
+
+
+#: the last insect's dynamics parameters (:meth:`PhysicsStepper.from_insect`; an InsectParams is immutable)
+_INSECT_PARAMS = LastValue()
 
 
 class AppliedKick(NamedTuple):
@@ -277,7 +283,7 @@ class PhysicsStepper:
         self.stroke = 0
         self.u_prev = np.zeros(N_COMMAND)
         self._amplitude_rad = hover_amplitude(self.params)
-        self._clipped: tuple[bytes | None, np.ndarray | None] = (None, None)     # (command's bytes, clipped)
+        self._clipped = LastValue(operator.eq)      # the command's bytes -> the command clipped
         self._kicks: list[tuple[float, np.ndarray, np.ndarray, str]] = []
 
     @classmethod
@@ -286,7 +292,7 @@ class PhysicsStepper:
         from flap_ros.core.params import load_insect
         if insect is None or not hasattr(insect, "morphology"):
             insect = load_insect(insect)
-        par = params_from_insect(insect)          # its wind and wrench: the stepper's held signals
+        par = _INSECT_PARAMS.get(insect, params_from_insect)   # its wind and wrench: the stepper's held signals
         return cls(par, initial_hover_state(par, insect), **kwargs)
 
     def initial_loads(self) -> tuple[np.ndarray, np.ndarray]:
@@ -522,10 +528,7 @@ class PhysicsStepper:
         """The command as the wings apply it (commands.apply_limits); the last one clipped is kept, since a
         stroke's command is the next stroke's previous one."""
         u = np.asarray(u, dtype=float).reshape(-1)
-        key = u.tobytes()
-        if self._clipped[0] != key:
-            self._clipped = (key, apply_limits(u, self._amplitude_rad, self.params.limits)[0])
-        return self._clipped[1]
+        return self._clipped.get(u.tobytes(), lambda _key: apply_limits(u, self._amplitude_rad, self.params.limits)[0])
 
     def _result(self, n, T_all, X_all, tau, aero, pa, pp, u, applied, t_n, decimate_upto=None,
                 jumps=()) -> StrokeResult:
