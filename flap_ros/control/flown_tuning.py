@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import os
 from typing import Mapping, Sequence
@@ -197,6 +198,30 @@ def orbit_baseline(run, strokes: int, step_s: float, steps_per_stroke: int):
     return pose_arrays(np.array(t_ns, dtype=np.int64) / 1e9, x[:, SL.p], x[:, SL.q])
 
 
+def orbit_restoring(run, *, at_stroke: float, strokes: int, step_s: float, steps_per_stroke: int) -> dict | None:
+    """The restoring times (strokes, per DoF) of a kick ``run`` on a periodic loop, against its own first stroke
+    (:func:`orbit_baseline`; every kick run of one gains starts on the same orbit with the same first stroke), the
+    kick at ``at_stroke``; None when the run diverged. A batch member's ``reduce`` (flown and measured in the
+    worker)."""
+    from flap_ros.bags.metrics import dof_metrics
+
+    if run.divergence is not None:
+        return None
+    pose, T, _ = _pose(run)
+    met = dof_metrics(pose, t_perturbation_s=at_stroke * T, stroke_period_s=T,
+                      baseline=orbit_baseline(run, strokes, step_s, steps_per_stroke))
+    return {q: v["t_restore_strokes"] for q, v in met.items()}
+
+
+def _steps(insect) -> tuple[float, int]:
+    """``(step_s, steps_per_stroke)`` of the insect's dynamics (None: the shipped one; a path; an InsectParams)."""
+    from flap_ros.core.batch import _insect
+    from flap_ros.core.insect_model import params_from_insect
+
+    p = params_from_insect(_insect(insect))
+    return p.step_s, p.steps_per_stroke
+
+
 def _protocol(gains_list, hover_strokes, insect, sensor, baseline):
     """``(hover scenario, hover_strokes, orbit baseline per gains)`` of :func:`flown_restoring_many`'s arguments."""
     from flap_ros.core.batch import _insect
@@ -265,6 +290,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
     if settle and hover_strokes is not None and int(hover_strokes) >= 1:
         rule = OrbitSettled(int(hover_strokes), n, tuple(DOF_RESOLUTION[d] for d in DOFS))
     opts = {"periodic_solver": periodic_solver}
+    steps = None                    # (step_s, steps_per_stroke) of the insect, for the orbit baselines
     members, spans = [], []         # spans: per gains, (its members, flown hover or not)
     for gains, use_orbit in zip(gains_list, orbit):
         trunk = BatchMember(hover, strokes=n, gains=dict(gains), insect=insect, options=opts)
@@ -275,7 +301,12 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             fork = max(0, int(hover_strokes) - DEFAULT_LOOKAHEAD_STROKES - 1)
             if use_orbit and fork == 0:     # nothing shared: each kick run on its own (balanced over the workers)
                 kick_opts = dict(opts, settle=rule) if rule is not None else opts
-                members += [BatchMember(s, gains=dict(gains), insect=insect, options=kick_opts)
+                if steps is None:
+                    steps = _steps(insect)
+                # each run measured against its own first stroke (the orbit) where it is flown
+                members += [BatchMember(s, gains=dict(gains), insect=insect, options=kick_opts,
+                                        reduce=functools.partial(orbit_restoring, at_stroke=s.events[0].at_stroke,
+                                                                 strokes=n, step_s=steps[0], steps_per_stroke=steps[1]))
                             for s in scen.values()]
             elif use_orbit:                 # the trunk only up to the fork (its result is not used)
                 members.append(BatchTree(dataclasses.replace(trunk, strokes=fork),
@@ -305,6 +336,9 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             flat.extend(r if isinstance(r, list) else [r])
         if not flown and len(flat) > len(scen):
             flat = flat[1:]                 # the trunk of the fork
+        if flat and all(f is None or isinstance(f, dict) for f in flat):     # measured where flown (orbit_restoring)
+            tables.append(None if any(f is None for f in flat) else dict(zip(scen, flat)))
+            continue
         base_run, flights = (flat[0], flat[1:]) if flown else (None, flat)
         if (base_run is not None and base_run.divergence is not None) or any(f.divergence is not None for f in flights):
             tables.append(None)
@@ -313,11 +347,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             base = _pose(base_run)[0]
         else:
             if steps is None:
-                from flap_ros.core.batch import _insect
-                from flap_ros.core.insect_model import params_from_insect
-
-                p = params_from_insect(_insect(insect))
-                steps = (p.step_s, p.steps_per_stroke)
+                steps = _steps(insect)
             base = orbit_baseline(flights[0], n, *steps)
         out = {}
         for name, f in zip(scen, flights):

@@ -51,6 +51,10 @@ class BatchMember:
         when it cannot be pickled.
     options : dict
         Other keyword arguments of ``run_closed_loop`` (``samples_per_stroke``, divergence bounds, ...).
+    reduce : callable or None
+        A picklable function of the member's result, applied where the member is flown (in the worker): the
+        batch returns its value instead of the result (what a caller keeps of a run, computed in parallel and
+        not sent back as whole trajectories).
     """
 
     scenario: object
@@ -59,6 +63,7 @@ class BatchMember:
     gains: object = None
     insect: object = None
     options: dict = dataclasses.field(default_factory=dict)
+    reduce: object = None
 
 
 def fly_member(m: BatchMember):
@@ -69,8 +74,9 @@ def fly_member(m: BatchMember):
     g = m.gains
     if g is not None and isinstance(g, dict):       # (a tuning candidate's kick runs come one after the other)
         g = _GAINS.get(copy.deepcopy(g), lambda data: gains_from_data(data, source="batch gains"))
-    return run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
-                           **dict(m.options))
+    r = run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
+                        **dict(m.options))
+    return r if m.reduce is None else m.reduce(r)
 
 
 #: the last gains mapping's gains object (:func:`fly_member`; keyed by value, a mapping may be rebuilt)
@@ -260,7 +266,8 @@ def run_batch(members, workers: int | None = None, executor=None, chunk_size: in
     Returns
     -------
     list of ClosedLoopResult
-        (For a :class:`BatchTree` the entry is the list ``[trunk, branches...]``.) A member that diverges has its ``divergence`` set, as in ``run_closed_loop``; an error of a
+        (A member's ``reduce`` of it when it has one; for a :class:`BatchTree` the entry is the list
+        ``[trunk, branches...]``.) A member that diverges has its ``divergence`` set, as in ``run_closed_loop``; an error of a
         member (a bad scenario, say) is raised.
     """
     members = list(members)

@@ -219,3 +219,26 @@ def test_cli_writes_tuned_gains_the_controller_accepts(tmp_path):
     p = subprocess.run(exe + ["--gains", str(tmp_path / "none.yaml")], capture_output=True, text=True,
                        timeout=120, cwd=REPO)
     assert p.returncode == 2 and "none.yaml" in p.stderr
+
+
+def test_every_kick_run_of_one_gains_has_the_same_orbit_so_each_is_measured_where_it_is_flown():
+    """The tuning's runs (kicks after 2 strokes of the periodic hover) share their first stroke to the bit, so the
+    orbit baseline of any one of them is every other's (orbit_restoring measures each run against its own, in the
+    worker), and flown_restoring gives orbit_restoring of each run."""
+    from flap_ros.core.closed_loop import run_closed_loop
+    from flap_ros.core.insect_model import params_from_insect
+    from flap_ros.core.params import load_insect
+
+    p = params_from_insect(load_insect(None))
+    names = ("kick_wx", "kick_vz", "kick_wy")
+    gains = from_mapping(ControllerGains, SHIPPED, source="shipped")
+    runs = {k: run_closed_loop(ft._shifted(k, ft.PERIODIC_HOVER_STROKES, 40), periodic_solver="linearised", gains=gains)
+            for k in names}
+    orbits = [ft.orbit_baseline(r, 42, p.step_s, p.steps_per_stroke) for r in runs.values()]
+    for o in orbits[1:]:
+        assert np.array_equal(o.t_s, orbits[0].t_s)
+        assert all(np.array_equal(o.values[k], orbits[0].values[k]) for k in orbits[0].values)
+    got = ft.flown_restoring(SHIPPED, names, after_strokes=40)
+    for k, r in runs.items():
+        assert got[k] == ft.orbit_restoring(r, at_stroke=ft.PERIODIC_HOVER_STROKES, strokes=42, step_s=p.step_s,
+                                            steps_per_stroke=p.steps_per_stroke)

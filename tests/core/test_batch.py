@@ -67,3 +67,18 @@ def test_branches_of_a_tree_are_their_own_runs():
     # through run_batch (processes): the tree's entry is the list of its runs
     out = run_batch([tree, BatchMember(hover, strokes=3)], workers=2)
     assert isinstance(out[0], list) and np.array_equal(out[0][2].x, refs[2].x) and out[1].x.shape[0] == 31
+
+
+def _t_end(run):
+    """A member's reduce (module level: it crosses to the workers): what a caller keeps of a run."""
+    return int(run.t_ns[-1]), run.divergence is not None
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_members_reduce_is_applied_where_it_is_flown(workers):
+    ms = [BatchMember("kick_wx", strokes=4, reduce=_t_end), BatchMember("hover", strokes=3),
+          BatchMember("kick_vz", strokes=8, options={"max_position_deviation_m": 1e-6}, reduce=_t_end)]
+    got = run_batch(ms, workers=workers, chunk_size=1)
+    assert got[0] == _t_end(run_closed_loop("kick_wx", strokes=4))
+    assert np.array_equal(got[1].x, run_closed_loop("hover", strokes=3).x)
+    assert got[2][1] is True
