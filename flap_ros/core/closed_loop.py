@@ -41,8 +41,8 @@ from flap_ros.core.laws import load_gains, make_controller
 from flap_ros.core.dynamics import SL
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns
 from flap_ros.core.sensor_fast import OUT_LAYOUT, FastHaltereSensor
-from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, quat_conj, quat_exp, quat_log,
-                                  quat_mul)
+from flap_ros.core.sensor import (HaltereSensor, SensorConfig, SensorReading, float_values, quat_conj, quat_exp,
+                                  quat_log, quat_mul)
 
 __all__ = ["WireReading", "LoopSensor", "LoopController", "LoopRun", "sample_stamps_ns", "sensor_inputs",
            "ClosedLoopResult", "run_closed_loop", "scenario_with_seed", "yaw_of", "DEFAULT_LOOKAHEAD_STROKES"]
@@ -52,7 +52,7 @@ DEFAULT_LOOKAHEAD_STROKES = 4
 
 def yaw_of(q_wxyz) -> float:
     """Yaw (ZYX, about world z) of a quaternion (w, x, y, z), rad."""
-    w, x, y, z = q_wxyz
+    w, x, y, z = float_values(q_wxyz)
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
@@ -71,7 +71,9 @@ def sensor_inputs(v_B, q_WB):
 
 def sample_stamps_ns(t_s, stroke: int, period_s: float) -> np.ndarray:
     """Stamps (ns) of a stroke's samples: ``round(t * 1e9)``, the last one the exact boundary stamp."""
-    st = np.array([s_to_ns(t) for t in t_s], dtype=np.int64)
+    t = np.asarray(t_s, dtype=float).reshape(-1) * 1e9
+    # s_to_ns of each (round half to even, as np.rint); a non-finite time raises there
+    st = np.rint(t).astype(np.int64) if np.isfinite(t).all() else np.array([s_to_ns(v) for v in t_s], dtype=np.int64)
     if st.size:
         st[-1] = stroke_stamp_ns(stroke + 1, period_s)
     return st
@@ -119,6 +121,7 @@ class LoopSensor:
         self.reference = bool(reference)
         self.sensor: HaltereSensor | FastHaltereSensor | None = None
         self.last_ns: int | None = None
+        self._boundaries: dict[int, int | None] = {}
 
     def warm_up(self) -> None:
         """Load the compiled sensor's kernel now (numba's cache), not on the first sample of the run."""
@@ -188,7 +191,7 @@ class LoopSensor:
         st = np.asarray(t_ns, dtype=np.int64).reshape(-1)
         if st.size == 0:
             return []
-        if not (np.all(st[1:] > st[:-1]) and (self.last_ns is None or st[0] > self.last_ns)):
+        if not ((st[1:] > st[:-1]).all() and (self.last_ns is None or st[0] > self.last_ns)):
             prev = self.last_ns
             for t in st.tolist():
                 if prev is not None and t <= prev:
@@ -206,8 +209,7 @@ class LoopSensor:
         else:        # the samples stamped on a stroke boundary (stroke_of_stamp), among the few in range
             T = self.period_s
             n0, n1 = max(0, math.floor(int(st[0]) / 1e9 / T) - 1), math.ceil(int(st[-1]) / 1e9 / T) + 1
-            bounds = {b for b in (stroke_stamp_ns(n, T) for n in range(n0, n1 + 1))
-                      if stroke_of_stamp(b, T) is not None}
+            bounds = {b for b in (self._boundary_ns(n) for n in range(n0, n1 + 1)) if b is not None}
             pub = [k for k, t in enumerate(st.tolist()) if t in bounds]
         out = []
         for k in pub:
@@ -215,6 +217,18 @@ class LoopSensor:
             out.append((k, WireReading(int(st[k]), r[L["w"]].copy(), r[L["q_sel"]].copy(), r[L["p"]].copy(),
                                        r[L["v"]].copy())))
         return out
+
+    def _boundary_ns(self, n: int) -> int | None:
+        """The stamp of stroke ``n``'s boundary when it is one (``stroke_of_stamp`` of it is ``n``), else None;
+        remembered for the strokes just around the last asked for."""
+        b = self._boundaries.get(n, False)
+        if b is False:
+            b = stroke_stamp_ns(n, self.period_s)
+            b = b if stroke_of_stamp(b, self.period_s) is not None else None
+            if len(self._boundaries) > 8:
+                self._boundaries = {k: v for k, v in self._boundaries.items() if k >= n - 4}
+            self._boundaries[n] = b
+        return b
 
     def wire(self, t_ns: int, r: SensorReading) -> WireReading:
         """The message content of a reading (orientation = the selected attitude estimate)."""

@@ -590,7 +590,8 @@ class HierarchicalPD:
             return held
         vals = [np.asarray(v, float) for v in (reading.attitude_B_rad, reading.w_WB_B_rad_s,
                                                  reading.p_WB_W_m, reading.v_WB_W_m_s)]
-        if not all(np.all(np.isfinite(v)) for v in vals) or not math.isfinite(reading.heading_W_rad):
+        if not (np.isfinite(np.concatenate([v.reshape(-1) for v in vals])).all()
+                and math.isfinite(reading.heading_W_rad)):
             return self._hold("non-finite sensor reading", stroke)
         if not self._checked_delays:
             self._check_delays(reading)
@@ -598,9 +599,10 @@ class HierarchicalPD:
         L, U, Tu = self.units.length_m, self.units.velocity_m_s, self.units.time_s
         # position error and velocity in the heading frame (x forward, y left, z up), nondimensional
         c, s = math.cos(reading.heading_W_rad), math.sin(reading.heading_W_rad)
-        dp = p - self.p_ref_W_m
-        e_H = np.array([c * dp[0] + s * dp[1], -s * dp[0] + c * dp[1], dp[2]]) / L
-        v_H = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]]) / U
+        d0, d1, d2 = (p - self.p_ref_W_m).tolist()        # (Python floats: the same double arithmetic)
+        v0, v1, v2 = v.tolist()
+        e_H = np.array([c * d0 + s * d1, -s * d0 + c * d1, d2]) / L
+        v_H = np.array([c * v0 + s * v1, -s * v0 + c * v1, v2]) / U
         w_nd = w * Tu
         chi_des = roll_des = 0.0
         sat_att = False
@@ -622,7 +624,7 @@ class HierarchicalPD:
         u_n = -(self.K_position @ e + self.K_rate @ qd)              # eq. 5.29 / 5.15
         u = np.zeros(N_COMMAND)
         u[list(self.layout.inputs)] = u_n
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             return self._hold("non-finite command from the PD law", stroke)
         u_applied, sat = apply_limits(u, self.hover_amplitude_rad, self.command_limits)
         saturated = sat.any or sat_att

@@ -187,8 +187,11 @@ class PerturbationPlayer:
             if not np.array_equal(v, self._last_wind):
                 out.append(Outgoing("wind", a, "world", v, _Z3.copy(), "scenario"))
                 self._last_wind = v
-        # wrench: piecewise constant between its breakpoints (exact), valued at the cell midpoints
-        for a, b in self._cells(h0, h1, None, self._wrench_breaks + self._user_wrench_breaks):
+        # wrench: piecewise constant between its breakpoints (exact), valued at the cell midpoints (no pulse and
+        # none injected: zero, equal to the last value sent; skipped, as the wind)
+        wcells = (self._cells(h0, h1, None, self._wrench_breaks + self._user_wrench_breaks)
+                  if self.timeline.pulses or self._user_wrench_breaks or np.any(self._last_wrench) else [])
+        for a, b in wcells:
             w = self.wrench_B(0.5 * (ns_to_s(a) + ns_to_s(b)))
             if not np.array_equal(w, self._last_wrench):
                 out.append(Outgoing("wrench", a, "body", w[:3].copy(), w[3:].copy(), "scenario"))

@@ -96,7 +96,7 @@ from flap_ros.core.config import field_spec, load_config
 
 __all__ = [
     "SensorConfig", "SensorReading", "DelayLine", "HaltereSensor", "load_sensor_config", "checked_sensor_inputs",
-    "quat_mul", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL", "JUMP_S", "ATTITUDE_INTEGRATIONS",
+    "quat_mul", "float_values", "quat_exp", "quat_log", "quat_conj", "SNAP_RTOL", "JUMP_S", "ATTITUDE_INTEGRATIONS",
 ]
 
 #: Relative tolerance (of the stroke period) under which a delayed query time snaps to a stored sample.
@@ -115,10 +115,16 @@ ATTITUDE_INTEGRATIONS = ("increment", "quaternion", "per_axis")
 # quaternion helpers (scalar first, (w, x, y, z), as in flap_ros.core.frames)
 
 
+def float_values(v):
+    """A float64 array's numbers as Python floats (the same double arithmetic, without numpy's scalar calls); any
+    other sequence as it is."""
+    return v.tolist() if isinstance(v, np.ndarray) and v.dtype == np.float64 else v
+
+
 def quat_mul(a, b) -> np.ndarray:
     """Hamilton product ``a (x) b`` of quaternions (w, x, y, z), shape (4,)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
+    aw, ax, ay, az = float_values(a)
+    bw, bx, by, bz = float_values(b)
     return np.array([aw * bw - ax * bx - ay * by - az * bz,
                      aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx,

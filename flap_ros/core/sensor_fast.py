@@ -268,6 +268,41 @@ def _sensor_kernel(mode, d_rate, d_pos, snap, jump, q0, sigma, walk, sigma_p, si
     return nh
 
 
+_NO_ROWS3 = np.zeros((0, 3))
+_NO_ROWS4 = np.zeros((0, 4))
+
+
+@njit(cache=True, fastmath=False)
+def _finite(A):
+    for k in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if not math.isfinite(A[k, j]):
+                return False
+    return True
+
+
+@njit(cache=True, fastmath=False)
+def _samples_good(t, W, Q, P, V, last, q_nonzero):
+    """Every number of the samples finite, the times increasing and after ``last``, and (``q_nonzero``) every
+    quaternion row nonzero: the common case of :meth:`FastHaltereSensor._check`."""
+    prev = last
+    for k in range(t.size):
+        if not (math.isfinite(t[k]) and t[k] > prev):
+            return False
+        prev = t[k]
+    if not (_finite(W) and _finite(P) and _finite(V)):
+        return False
+    for k in range(Q.shape[0]):
+        s = 0.0
+        for j in range(4):
+            if not math.isfinite(Q[k, j]):
+                return False
+            s += Q[k, j] * Q[k, j]
+        if q_nonzero and not s > 0.0:
+            return False
+    return True
+
+
 class FastHaltereSensor:
     """:class:`flap_ros.core.sensor.HaltereSensor`, compiled (module docstring); same parameters.
 
@@ -343,15 +378,13 @@ class FastHaltereSensor:
     def _check(self, t, W, Q, P, V) -> None:
         last = float(self._ht[self._nh - 1]) if self._nh else None
         have_pv = P is not None or V is not None
-        # the common case in few numpy calls: every number finite (their sum is; a NaN or an infinity
-        # anywhere makes it not), times increasing, quaternions nonzero
-        total = float(t.sum()) + float(W.sum()) + (float(Q.sum()) if Q is not None else 0.0) \
-            + (float(P.sum()) + float(V.sum()) if (P is not None and V is not None) else 0.0)
-        if (math.isfinite(total) and (t.size < 2 or bool((t[1:] > t[:-1]).all()))
-                and (last is None or t.size == 0 or t[0] > last)
-                and (self.mode != 0 or (Q is not None and bool(((Q * Q).sum(axis=1) > 0).all())))
-                and (not have_pv or (P is not None and V is not None))
-                and (self._have_pv is None or have_pv == self._have_pv)):
+        # the common case in one compiled call: every number finite, times increasing, quaternions nonzero;
+        # else the checks below name what is wrong
+        if ((not have_pv or (P is not None and V is not None))
+                and (self._have_pv is None or have_pv == self._have_pv)
+                and (self.mode != 0 or Q is not None)
+                and _samples_good(t, W, Q if Q is not None else _NO_ROWS4, P if have_pv else _NO_ROWS3,
+                                  V if have_pv else _NO_ROWS3, -math.inf if last is None else last, self.mode == 0)):
             return
         ok = t.size == 0 or (bool(np.all(np.isfinite(t))) and bool(np.all(t[1:] > t[:-1]))
                              and (last is None or t[0] > last))
