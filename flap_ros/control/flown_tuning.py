@@ -43,6 +43,9 @@ a few strokes per candidate instead of 54; the start agrees with the nodes' to 1
 measured against the orbit stops once it has settled (:class:`flap_ros.core.settle.OrbitSettled`: every DoF within
 1 % of its peak and not growing over 20 strokes), which gives the full run's restoring times with about half its
 strokes (tests/core/test_settle.py); ``settle=False`` (``design tune --full-runs``) flies every run in full.
+A kick run on the orbit that shares nothing with the others (the kicks at stroke 2: the tuning's protocol) is
+measured where it is flown (the batch member's ``reduce``, :func:`orbit_restoring`: against its own first stroke,
+which every kick run of one gains shares), so a worker sends back restoring times, not trajectories.
 The result is then flown through the five node processes (``bench/ros_targets.py``).
 
 Pure numpy (and cma); no ROS import.
@@ -291,7 +294,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
         rule = OrbitSettled(int(hover_strokes), n, tuple(DOF_RESOLUTION[d] for d in DOFS))
     opts = {"periodic_solver": periodic_solver}
     steps = None                    # (step_s, steps_per_stroke) of the insect, for the orbit baselines
-    members, spans = [], []         # spans: per gains, (its members, flown hover or not)
+    members, spans = [], []         # spans: per gains, (its members, flown hover or not, measured where flown)
     for gains, use_orbit in zip(gains_list, orbit):
         trunk = BatchMember(hover, strokes=n, gains=dict(gains), insect=insect, options=opts)
         i0 = len(members)
@@ -317,7 +320,8 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             if not use_orbit:
                 members.append(trunk)
             members += [BatchMember(s, gains=dict(gains), insect=insect, options=opts) for s in scen.values()]
-        spans.append((slice(i0, len(members)), not use_orbit))
+        spans.append((slice(i0, len(members)), not use_orbit,
+                      all(isinstance(m, BatchMember) and m.reduce is not None for m in members[i0:])))
     chunk = None
     if all(orbit) and all(isinstance(m, BatchMember) for m in members) and workers and int(workers) > 1:
         if rule is not None:
@@ -330,13 +334,13 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             chunk = math.ceil(len(members) / int(workers))
     results = run_batch(members, workers=workers, executor=executor, chunk_size=chunk)
     tables, steps = [], None
-    for sl, flown in spans:
+    for sl, flown, reduced in spans:
         flat = []
         for r in results[sl]:
             flat.extend(r if isinstance(r, list) else [r])
         if not flown and len(flat) > len(scen):
             flat = flat[1:]                 # the trunk of the fork
-        if flat and all(f is None or isinstance(f, dict) for f in flat):     # measured where flown (orbit_restoring)
+        if reduced:                         # measured where flown (orbit_restoring: None for a diverged run)
             tables.append(None if any(f is None for f in flat) else dict(zip(scen, flat)))
             continue
         base_run, flights = (flat[0], flat[1:]) if flown else (None, flat)

@@ -28,7 +28,7 @@ import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
-from flap_ros.core.memo import LastValue
+from flap_ros.core.memo import LastValue, value_key
 
 __all__ = ["BatchMember", "BatchTree", "fly_tree", "run_batch", "shutdown", "default_workers"]
 
@@ -67,20 +67,21 @@ class BatchMember:
 
 
 def fly_member(m: BatchMember):
-    """One member through ``run_closed_loop`` (top level: picklable)."""
+    """One member through ``run_closed_loop`` (top level: picklable); its ``reduce`` of the result when it has one."""
     from flap_ros.core.closed_loop import run_closed_loop
     from flap_ros.core.laws import gains_from_data
 
     g = m.gains
     if g is not None and isinstance(g, dict):       # (a tuning candidate's kick runs come one after the other)
-        g = _GAINS.get(copy.deepcopy(g), lambda data: gains_from_data(data, source="batch gains"))
+        g = _GAINS.get((value_key(g), copy.deepcopy(g)), lambda key: gains_from_data(key[1], source="batch gains"))
     r = run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
                         **dict(m.options))
     return r if m.reduce is None else m.reduce(r)
 
 
-#: the last gains mapping's gains object (:func:`fly_member`; keyed by value, a mapping may be rebuilt)
-_GAINS = LastValue(lambda a, b: a == b)
+#: the last gains mapping's gains object (:func:`fly_member`; keyed by the mapping's value, types included, so a
+#: mapping the parser would refuse is never taken for an equal one it accepted)
+_GAINS = LastValue(lambda a, b: a[0] is not None and a[0] == b[0])
 
 _INSECTS: dict = {}
 
@@ -136,6 +137,8 @@ def fly_tree(tree: BatchTree) -> list:
     from flap_ros.core.scenario import load_scenario
 
     m = tree.trunk
+    if m.reduce is not None:
+        raise ValueError("BatchTree: the trunk's reduce is not applied to a tree's runs; reduce the list fly_tree returns")
     insect = _insect(m.insect)
     opts = dict(m.options)
     run_kw = {k: opts.pop(k) for k in ("samples_per_stroke", "wind_samples_per_stroke", "lookahead_strokes",
@@ -267,8 +270,8 @@ def run_batch(members, workers: int | None = None, executor=None, chunk_size: in
     -------
     list of ClosedLoopResult
         (A member's ``reduce`` of it when it has one; for a :class:`BatchTree` the entry is the list
-        ``[trunk, branches...]``.) A member that diverges has its ``divergence`` set, as in ``run_closed_loop``; an error of a
-        member (a bad scenario, say) is raised.
+        ``[trunk, branches...]``.) A member that diverges has its ``divergence`` set, as in ``run_closed_loop`` (what its
+        ``reduce`` makes of that, for a reduced member); an error of a member (a bad scenario, say) is raised.
     """
     members = list(members)
     for m in members:

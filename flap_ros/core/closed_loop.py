@@ -219,7 +219,7 @@ class LoopSensor:
         return out
 
     def _boundary_ns(self, n: int) -> int | None:
-        """The stamp of stroke ``n``'s boundary when it is one (``stroke_of_stamp`` of it is ``n``), else None;
+        """The stamp of stroke ``n``'s boundary when ``stroke_of_stamp`` takes it for a boundary, else None;
         remembered for the strokes just around the last asked for."""
         b = self._boundaries.get(n, False)
         if b is False:

@@ -44,7 +44,7 @@ import numpy as np
 from flap_ros.core import frames as F
 from flap_ros.core.commands import N_COMMAND
 from flap_ros.core.dynamics import SL, initial_state
-from flap_ros.core.memo import LastValue
+from flap_ros.core.memo import LastValue, value_key
 from flap_ros.core.sensor import SensorReading, quat_conj, quat_exp, quat_log, quat_mul
 
 __all__ = ["PeriodicHover", "periodic_hover", "nominal_pose", "START_MODES", "resolve_start"]
@@ -125,34 +125,9 @@ def _remember(cache: dict, key, value) -> None:
 SOLVERS = ("chord", "linearised")
 
 
-def _canonical(obj):
-    """A picklable value-only copy of ``obj`` (dataclasses, mappings incl. mapping proxies, arrays, sequences)."""
-    import dataclasses as dc
-    from collections.abc import Mapping
-
-    if dc.is_dataclass(obj) and not isinstance(obj, type):
-        return (type(obj).__qualname__,) + tuple((f.name, _canonical(getattr(obj, f.name))) for f in dc.fields(obj))
-    if isinstance(obj, Mapping):
-        return tuple(sorted((str(k), _canonical(v)) for k, v in obj.items()))
-    if isinstance(obj, np.ndarray):
-        return (obj.shape, str(obj.dtype), obj.tobytes())
-    if isinstance(obj, (list, tuple)):
-        return tuple(_canonical(v) for v in obj)
-    if obj is None or isinstance(obj, (bool, int, float, str, bytes)):
-        return obj
-    return repr(obj)
-
-
 def _cache_key(*inputs) -> str | None:
-    """A key of the solve's inputs by value (the insect and gains are unhashable dataclasses holding arrays and
-    mapping proxies): the SHA-256 of their canonical pickle; None when that fails (no cache)."""
-    import hashlib
-    import pickle
-
-    try:
-        return hashlib.sha256(pickle.dumps(_canonical(inputs), protocol=4)).hexdigest()
-    except Exception:  # noqa: BLE001 - anything that does not reduce to values is simply not cached
-        return None
+    """A key of the solve's inputs by value (:func:`flap_ros.core.memo.value_key`)."""
+    return value_key(*inputs)
 
 
 def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool = True, tol: float = 1e-13,

@@ -66,10 +66,6 @@ def _first_maybe_out(X, x0, max_position_m, max_angle_rad):
     return -1
 
 
-#: the last insect's dynamics parameters (:meth:`PhysicsStepper.from_insect`; an InsectParams is immutable)
-_INSECT_PARAMS = LastValue()
-
-
 class AppliedKick(NamedTuple):
     """A kick as applied: at ``t_s`` (an RK4 step boundary), body-frame changes of ``v_B`` and ``w_WB_B``."""
 
@@ -292,7 +288,7 @@ class PhysicsStepper:
         from flap_ros.core.params import load_insect
         if insect is None or not hasattr(insect, "morphology"):
             insect = load_insect(insect)
-        par = _INSECT_PARAMS.get(insect, params_from_insect)   # its wind and wrench: the stepper's held signals
+        par = params_from_insect(insect)          # its wind and wrench: the stepper's held signals
         return cls(par, initial_hover_state(par, insect), **kwargs)
 
     def initial_loads(self) -> tuple[np.ndarray, np.ndarray]:

@@ -117,7 +117,7 @@ ATTITUDE_INTEGRATIONS = ("increment", "quaternion", "per_axis")
 
 def float_values(v):
     """A float64 array's numbers as Python floats (the same double arithmetic, without numpy's scalar calls); any
-    other sequence as it is."""
+    other sequence as it is. For the (4,) quaternions of :func:`quat_mul` (a 2-D array would become nested lists)."""
     return v.tolist() if isinstance(v, np.ndarray) and v.dtype == np.float64 else v
 
 

@@ -238,7 +238,12 @@ def test_every_kick_run_of_one_gains_has_the_same_orbit_so_each_is_measured_wher
     for o in orbits[1:]:
         assert np.array_equal(o.t_s, orbits[0].t_s)
         assert all(np.array_equal(o.values[k], orbits[0].values[k]) for k in orbits[0].values)
-    got = ft.flown_restoring(SHIPPED, names, after_strokes=40)
-    for k, r in runs.items():
-        assert got[k] == ft.orbit_restoring(r, at_stroke=ft.PERIODIC_HOVER_STROKES, strokes=42, step_s=p.step_s,
-                                            steps_per_stroke=p.steps_per_stroke)
+    # what the parent measured before: every run against the first run's orbit
+    from flap_ros.bags.metrics import dof_metrics
+
+    for workers, settle in ((1, False), (2, True)):
+        got = ft.flown_restoring(SHIPPED, names, after_strokes=40, workers=workers, settle=settle)
+        for k, r in runs.items():
+            pose, T, _ = ft._pose(r)
+            met = dof_metrics(pose, t_perturbation_s=ft.PERIODIC_HOVER_STROKES * T, stroke_period_s=T, baseline=orbits[0])
+            assert got[k] == {q: v["t_restore_strokes"] for q, v in met.items()}, (k, workers, settle)

@@ -70,15 +70,51 @@ def test_branches_of_a_tree_are_their_own_runs():
 
 
 def _t_end(run):
-    """A member's reduce (module level: it crosses to the workers): what a caller keeps of a run."""
-    return int(run.t_ns[-1]), run.divergence is not None
+    """A member's reduce (module level: it crosses to the workers): what a caller keeps of a run, and where."""
+    import os
+
+    return int(run.t_ns[-1]), run.divergence is not None, os.getpid()
 
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_members_reduce_is_applied_where_it_is_flown(workers):
     ms = [BatchMember("kick_wx", strokes=4, reduce=_t_end), BatchMember("hover", strokes=3),
           BatchMember("kick_vz", strokes=8, options={"max_position_deviation_m": 1e-6}, reduce=_t_end)]
+    import os
+
     got = run_batch(ms, workers=workers, chunk_size=1)
-    assert got[0] == _t_end(run_closed_loop("kick_wx", strokes=4))
+    assert got[0][:2] == _t_end(run_closed_loop("kick_wx", strokes=4))[:2]
     assert np.array_equal(got[1].x, run_closed_loop("hover", strokes=3).x)
     assert got[2][1] is True
+    assert (got[0][2] == os.getpid()) == (workers == 1)          # reduced in the worker that flew it
+    from flap_ros.core.batch import BatchTree, fly_tree
+    with pytest.raises(ValueError, match="trunk's reduce"):
+        fly_tree(BatchTree(BatchMember("hover", strokes=3, reduce=_t_end), (("kick_wx", None),), 1))
+
+
+def test_gains_mappings_one_after_another_are_each_their_own():
+    """A, B, A in one process each fly as alone; a mapping equal by == but of other types (a bool for a number) is
+    parsed on its own, so the parser refuses it as it would alone."""
+    import copy
+
+    import yaml
+
+    from flap_ros.core.controller import default_gains_path
+    from flap_ros.core.laws import gains_from_data
+
+    with open(default_gains_path()) as fh:
+        A = yaml.safe_load(fh)
+    B = copy.deepcopy(A)
+    B["direct"]["K_position"] = (0.8 * np.asarray(B["direct"]["K_position"], float)).tolist()
+    got = run_batch([BatchMember("kick_wx", strokes=3, gains=g) for g in (A, B, A)], workers=1)
+    for g, r in zip((A, B, A), got):
+        assert np.array_equal(r.x, run_closed_loop("kick_wx", strokes=3, gains=gains_from_data(g)).x)
+    assert not np.array_equal(got[0].x, got[1].x)
+    from flap_ros.core.config import ConfigError
+
+    assert A["direct"]["rate_delay_strokes"] == 1.0
+    C = copy.deepcopy(A)
+    C["direct"]["rate_delay_strokes"] = True
+    assert C == A
+    with pytest.raises(ConfigError, match="expected a number, got bool"):
+        run_batch([BatchMember("kick_wx", strokes=3, gains=A), BatchMember("kick_wx", strokes=3, gains=C)], workers=1)

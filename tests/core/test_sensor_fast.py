@@ -72,6 +72,17 @@ def test_fast_sensor_refuses_what_the_reference_refuses():
         fast.update(1e-3, [0, 0, 0], [0, 0, 0], [0, 0, 0], q_WB=[0, 0, 0, 0])
     with pytest.raises(ValueError, match="vision channel"):
         fast.update(1e-3, [0, 0, 0], q_WB=[1, 0, 0, 0])
+    with pytest.raises(ValueError, match="vision sample is not finite"):
+        fast.update(1e-3, [0, 0, 0], [0, np.inf, 0], [0, 0, 0], q_WB=[1, 0, 0, 0])
+    with pytest.raises(ValueError, match="vision sample is not finite"):
+        fast.update(1e-3, [0, 0, 0], [0, 0, 0], [0, 0, np.nan], q_WB=[1, 0, 0, 0])
+    with pytest.raises(ValueError, match="sample time must be finite"):
+        fast.update(np.nan, [0, 0, 0], [0, 0, 0], [0, 0, 0], q_WB=[1, 0, 0, 0])
+    with pytest.raises(ValueError, match="quaternion"):
+        fast.update(1e-3, [0, 0, 0], [0, 0, 0], [0, 0, 0], q_WB=[1, np.nan, 0, 0])
+    with pytest.raises(ValueError, match="increase"):            # a sample of a call before another of the same call
+        fast.update_world(np.array([1e-3, 1e-3]), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
+                          np.array([[1.0, 0, 0, 0]] * 2))
     # nothing of a refused call was taken: the next valid sample reads as if the refused ones never came
     ref = HaltereSensor(SensorConfig(), T, 0)
     ref.update(0.0, [0, 0, 0], [0, 0, 0], [0, 0, 0], q_WB=[1, 0, 0, 0])
