@@ -333,7 +333,7 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
             # hover is solved once per worker that flies one of its runs)
             chunk = math.ceil(len(members) / int(workers))
     results = run_batch(members, workers=workers, executor=executor, chunk_size=chunk)
-    tables, steps = [], None
+    tables = []
     for sl, flown, reduced in spans:
         flat = []
         for r in results[sl]:

@@ -21,7 +21,6 @@ Pure numpy (+ the numba kernels of the loop); no ROS import.
 from __future__ import annotations
 
 import atexit
-import copy
 import dataclasses
 import math
 import multiprocessing
@@ -73,7 +72,8 @@ def fly_member(m: BatchMember):
 
     g = m.gains
     if g is not None and isinstance(g, dict):       # (a tuning candidate's kick runs come one after the other)
-        g = _GAINS.get((value_key(g), copy.deepcopy(g)), lambda key: gains_from_data(key[1], source="batch gains"))
+        data = g
+        g = _GAINS.get(value_key(data), lambda _key: gains_from_data(data, source="batch gains"))
     r = run_closed_loop(m.scenario, strokes=m.strokes, seed=m.seed, insect=_insect(m.insect), gains=g,
                         **dict(m.options))
     return r if m.reduce is None else m.reduce(r)
@@ -81,7 +81,7 @@ def fly_member(m: BatchMember):
 
 #: the last gains mapping's gains object (:func:`fly_member`; keyed by the mapping's value, types included, so a
 #: mapping the parser would refuse is never taken for an equal one it accepted)
-_GAINS = LastValue(lambda a, b: a[0] is not None and a[0] == b[0])
+_GAINS = LastValue(lambda a, b: a is not None and a == b)
 
 _INSECTS: dict = {}
 

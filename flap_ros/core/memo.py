@@ -1,9 +1,9 @@
 """A one-entry memory for values that consecutive calls ask for again (the loop's per-run and per-stroke set-up).
 
 :class:`LastValue` keeps the value made for the last key and makes it again only when the key changes: the
-clipped command of a stroke (the next stroke's previous one), an insect's dynamics parameters (every run of a
-batch flies the same insect), the gains of a candidate (every kick run of a tuning candidate), the periodic hover's
-cache key of an (insect, gains) pair. Nothing is evicted but by the next key; nothing is kept across processes.
+clipped command of a stroke (the next stroke's previous one), the gains of a candidate (every kick run of a tuning
+candidate), the periodic hover's cache key of an (insect, gains) pair. Nothing is evicted but by the next key;
+nothing is kept across processes. :func:`value_key` keys unhashable inputs (insects, gains) by their value.
 
 Pure Python; no ROS import.
 """

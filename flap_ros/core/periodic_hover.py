@@ -108,7 +108,7 @@ _CACHE_SIZE = 64
 _PHYSICS_JACOBIANS: dict = {}          # the linearised solver's physics part, per insect (periodic_hover)
 
 
-#: the last solve's key (:func:`_cache_key` hashes the whole insect and gains; a run of kicks asks for one pair)
+#: the last solve's key (:func:`flap_ros.core.memo.value_key` hashes the whole insect and gains; a run of kicks asks for one pair)
 _KEYS = LastValue(lambda a, b: a[0] is b[0] and a[1] is b[1] and a[2:] == b[2:])
 
 
@@ -123,11 +123,6 @@ def _remember(cache: dict, key, value) -> None:
 
 #: how :func:`periodic_hover` solves (its ``solver``)
 SOLVERS = ("chord", "linearised")
-
-
-def _cache_key(*inputs) -> str | None:
-    """A key of the solve's inputs by value (:func:`flap_ros.core.memo.value_key`)."""
-    return value_key(*inputs)
 
 
 def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool = True, tol: float = 1e-13,
@@ -168,7 +163,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     key = _KEYS.get((insect, gains, int(samples_per_stroke), bool(enabled), float(tol), int(max_iterations),
-                     float(step), *(() if solver == "chord" else (solver,))), lambda inputs: _cache_key(*inputs))
+                     float(step), *(() if solver == "chord" else (solver,))), lambda inputs: value_key(*inputs))
     hit = _CACHE.get(key) if key is not None else None
     if hit is not None:
         return hit
@@ -215,7 +210,7 @@ def periodic_hover(insect, gains, *, samples_per_stroke: int = 10, enabled: bool
     J = None
     if solver == "linearised":
         u0 = command(z)
-        gkey = _cache_key(insect, int(samples_per_stroke), u0, float(step))
+        gkey = value_key(insect, int(samples_per_stroke), u0, float(step))
         G = _PHYSICS_JACOBIANS.get(gkey) if gkey is not None else None
         if G is None:
             def phi(z_, u_):

@@ -404,7 +404,6 @@ class PhysicsStepper:
             else:
                 rest.append(k)
         self._kicks = rest
-        bounds = sorted(set([0, S] + list(due)))
         # the command table of integrator.prepare_commands for [u, u] after u_prev, each clipped once
         u_before = self._clip(self.u_prev)          # (the previous stroke's command: kept from its clip)
         u_applied = self._clip(u)
@@ -413,7 +412,7 @@ class PhysicsStepper:
         if not due:                                 # no kick: the kernel's own arrays are the stroke's
             res = self._stroke_without_kicks(n, t_n, table, u)
         else:
-            res = self._stroke_with_kicks(n, t_n, table, u, bounds, due, applied)
+            res = self._stroke_with_kicks(n, t_n, table, u, sorted(set([0, S] + list(due))), due, applied)
         bad = self._check(res.t_s, res.x)
         if bad is not None:
             k, qty, val, why = bad
