@@ -1,23 +1,45 @@
 # Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design
-# pd --law predictive`; loaded by the controller node. Regenerate, do not edit.
-# `flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml`
-# Forward model: the insect's physics one stroke ahead (designed on its linearisation); feedback of
-# the predicted present state. On that linear loop, six small kicks: worst restoring time of
-# z/roll/pitch/yaw 9.1 strokes, x/y 57.2 strokes (flown: docs/validation.md).
+# schedule`; loaded by the controller node. Regenerate, do not edit.
+# `flap-ros design schedule --near config/controller_gains_predictive_near.yaml --far config/controller_gains_predictive_contractive.yaml --from 1 --to 1.5 --out config/controller_gains_predictive.yaml`:
+# the near-hover feedback of config/controller_gains_predictive_near.yaml (efference-copy recursion radius 2.111), the far one of
+# config/controller_gains_predictive_contractive.yaml (0.949) beyond 1.5 near state scales of deviation, the far file's blend into the PD.
 law: predictive
 units: thesis_nondimensional
-source: 'flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction
-  1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml: feedback of the present state predicted
-  by the insect''s physics run one stroke ahead (its linearisation, the identified stroke map, for the design) from
-  the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500 evaluations x 2 runs per block, objective
-  ''all'', longitudinal commands amplitude, mean_positional, mean_feathering, small-kick commands within 1 of the
-  ranges of section 5.3.3) on the linear loop: worst restoring time z/roll/pitch/yaw 9.1 strokes, x/y 57.2 strokes;
-  correction bounded at 3 x the small-kick state scale; the efference-copy recursion''s spectral radius kept <=
-  0.95: 0.949; beyond 2 small-kick state scales of deviation the command blends into the thesis PD''s (the start
-  gains), entirely at 4'
-provenance: {command: flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts
-    2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml, plant: identified
-    stroke map of the nodes' physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T03:19:14+00:00'}
+source: 'flap-ros design schedule --near config/controller_gains_predictive_near.yaml --far config/controller_gains_predictive_contractive.yaml
+  --from 1 --to 1.5 --out config/controller_gains_predictive.yaml (2026-12-21T15:03:10+00:00): near hover the feedback
+  of [flap-ros design tune --law predictive --gains /tmp/s15/chain/tuned1.yaml --objective all --evaluations 90
+  --seed 1 --dofs z pitch --max-recursion-radius inf --position-target 60 --as-shipped (2026-12-21T15:02:29+00:00):
+  the predicted-state feedback G of [flap-ros design tune --law predictive --gains /tmp/s15/chain/spliced.yaml --objective
+  all --evaluations 90 --seed 1 --dofs z pitch --max-recursion-radius inf --position-target 60 --as-shipped (2026-12-21T14:56:12+00:00):
+  the predicted-state feedback G of [flap-ros design pd --law predictive --forward-model physics --evaluations 1500
+  --restarts 2 --command-fraction 1.0 --objective all --seed 1 --max-recursion-radius inf --start-feedback longitudinal=/tmp/s15/chain/unbounded_from_contractive.yaml
+  --start-feedback lateral=/tmp/s15/chain/unbounded.yaml --search-blocks none --out /tmp/s15/chain/spliced.yaml:
+  feedback of the present state predicted by the insect''s physics run one stroke ahead (its linearisation, the
+  identified stroke map, for the design) from the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500
+  evaluations x 2 runs per block, blocks searched none, started with the longitudinal from /tmp/s15/chain/unbounded_from_contractive.yaml,
+  lateral from /tmp/s15/chain/unbounded.yaml, objective ''all'', longitudinal commands amplitude, mean_positional,
+  mean_feathering, small-kick commands within 1 of the ranges of section 5.3.3) on the linear loop: worst restoring
+  time z/roll/pitch/yaw 7.8 strokes, x/y 46.7 strokes; correction bounded at 3 x the small-kick state scale; the
+  efference-copy recursion''s spectral radius unconstrained: 2.035; beyond 2 small-kick state scales of deviation
+  the command blends into the thesis PD''s (the start gains), entirely at 4] with its row/DoF groups on z, pitch
+  scaled by CMA-ES (99 evaluations) on the restoring times of the nodes'' loop flown in one process (control/predictive_tuning.py);
+  flown worst restoring time z/roll/pitch/yaw 10.2 strokes, x/y 46.9 strokes; the efference-copy recursion unconstrained:
+  1.881 (start 2.035)] with its row/DoF groups on z, pitch scaled by CMA-ES (99 evaluations) on the restoring times
+  of the nodes'' loop flown in one process (control/predictive_tuning.py); flown worst restoring time z/roll/pitch/yaw
+  9.6 strokes, x/y 46.9 strokes; the efference-copy recursion unconstrained: 2.111 (start 1.881)] (efference-copy
+  recursion radius 2.111); beyond 1.5 of its state scales that of [flap-ros design pd --law predictive --forward-model
+  physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml:
+  feedback of the present state predicted by the insect''s physics run one stroke ahead (its linearisation, the
+  identified stroke map, for the design) from the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500
+  evaluations x 2 runs per block, objective ''all'', longitudinal commands amplitude, mean_positional, mean_feathering,
+  small-kick commands within 1 of the ranges of section 5.3.3) on the linear loop: worst restoring time z/roll/pitch/yaw
+  9.1 strokes, x/y 57.2 strokes; correction bounded at 3 x the small-kick state scale; the efference-copy recursion''s
+  spectral radius kept <= 0.95: 0.949; beyond 2 small-kick state scales of deviation the command blends into the
+  thesis PD''s (the start gains), entirely at 4] (radius 0.949), mixed linearly from 1; the blend into the thesis
+  PD the far file''s'
+provenance: {command: flap-ros design schedule --near config/controller_gains_predictive_near.yaml --far config/controller_gains_predictive_contractive.yaml
+    --from 1 --to 1.5 --out config/controller_gains_predictive.yaml, plant: identified stroke map of the nodes'
+    physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T15:03:10+00:00'}
 hover:
   frequency_hz: 139.0
   phi_amplitude_rad: 2.3555534760503134
@@ -82,26 +104,44 @@ model:
   - [-8.635302657211433e-17, -1.375775451527585e-16, 1.1428058433856803e-05, -5.0501033601435175e-05, -8.777842833843263e-18]
   rate_delay_strokes: 1.0
 feedback:
-  structure: static
+  structure: scheduled
   G:
-  - [-0.03093071095769981, 1.9526672663707364e-18, 1.6167656983107157, -1.1071324185288996e-17, -0.19559179762738943,
-    3.830329436910343e-17, -9.887973898482871, 4.767096282481855e-16, 99.68157571850638, -2.778989540801857e-17,
-    -11.689191579331489, 4.459410379240914e-17]
-  - [-0.07095208188123917, -1.208143603091313e-16, 0.5560047233380668, 6.849989100840236e-16, -1.6230505233793813,
-    -4.780144552821561e-15, -25.09280308351564, -2.949471719114359e-14, 14.588802766048005, 4.005241144669008e-14,
-    -103.17759248302546, -3.547130580928643e-13]
-  - [1.100299258521677e-16, 0.11948758028546841, 4.0995946228780896e-15, -1.1723198025457369, 9.298095157661714e-16,
-    2.668113258110544, 2.684060259866043e-14, 44.29111425325323, 4.929866933680683e-13, -29.026075805070583, 8.281306028922473e-14,
-    129.41802769164582]
-  - [-1.169958416528065e-16, 0.10486639156265681, 1.498211223621918e-15, -0.5326774445730448, -9.886750902659862e-16,
-    -1.125495375442285, -2.853986192554465e-14, 31.936128767579557, 1.9631843957512678e-13, -0.9926935832601789,
-    -5.237976967138086e-14, -76.82646189677253]
-  - [-0.21394882545713187, 0.0, -0.1893027508331587, 0.0, -0.0965242317670172, 0.0, -50.623700580027545, 0.0, -8.841967708275666,
-    0.0, 20.552458038204218, 0.0]
+  - [-0.1420306670779117, 1.9526672663707364e-18, 4.104066583406128, -1.1071324185288996e-17, -4.369081541734689,
+    3.830329436910343e-17, -29.52951787575222, 4.767096282481855e-16, 157.51766121791908, -2.778989540801857e-17,
+    -50.35824489668999, 4.459410379240914e-17]
+  - [0.2190164080701459, -1.208143603091313e-16, -0.1518370656053266, 6.849989100840236e-16, -3.594622163457799,
+    -4.780144552821561e-15, 39.67741922423608, -2.949471719114359e-14, -11.775137115007244, 4.005241144669008e-14,
+    -76.88984201515933, -3.547130580928643e-13]
+  - [1.100299258521677e-16, 0.18407666636440692, 4.0995946228780896e-15, -1.2285936250075877, 9.298095157661714e-16,
+    2.780208059355635, 2.684060259866043e-14, 53.831028955067445, 4.929866933680683e-13, -28.94790301794861, 8.281306028922473e-14,
+    129.22216558815768]
+  - [-1.169958416528065e-16, 0.2154212037299802, 1.498211223621918e-15, -0.5009701649861886, -9.886750902659862e-16,
+    -3.259199524594706, -2.853986192554465e-14, 54.38894516791528, 1.9631843957512678e-13, 1.1692893437581589, -5.237976967138086e-14,
+    -123.97970387111987]
+  - [-0.6282165783410423, 0.0, 0.07564871853266346, 0.0, -1.4285458909276023, 0.0, -106.68413422046346, 0.0, -7.831032093209847,
+    0.0, -17.372991310259394, 0.0]
+  far:
+    G:
+    - [-0.03093071095769981, 1.9526672663707364e-18, 1.6167656983107157, -1.1071324185288996e-17, -0.19559179762738943,
+      3.830329436910343e-17, -9.887973898482871, 4.767096282481855e-16, 99.68157571850638, -2.778989540801857e-17,
+      -11.689191579331489, 4.459410379240914e-17]
+    - [-0.07095208188123917, -1.208143603091313e-16, 0.5560047233380668, 6.849989100840236e-16, -1.6230505233793813,
+      -4.780144552821561e-15, -25.09280308351564, -2.949471719114359e-14, 14.588802766048005, 4.005241144669008e-14,
+      -103.17759248302546, -3.547130580928643e-13]
+    - [1.100299258521677e-16, 0.11948758028546841, 4.0995946228780896e-15, -1.1723198025457369, 9.298095157661714e-16,
+      2.668113258110544, 2.684060259866043e-14, 44.29111425325323, 4.929866933680683e-13, -29.026075805070583, 8.281306028922473e-14,
+      129.41802769164582]
+    - [-1.169958416528065e-16, 0.10486639156265681, 1.498211223621918e-15, -0.5326774445730448, -9.886750902659862e-16,
+      -1.125495375442285, -2.853986192554465e-14, 31.936128767579557, 1.9631843957512678e-13, -0.9926935832601789,
+      -5.237976967138086e-14, -76.82646189677253]
+    - [-0.21394882545713187, 0.0, -0.1893027508331587, 0.0, -0.0965242317670172, 0.0, -50.623700580027545, 0.0,
+      -8.841967708275666, 0.0, 20.552458038204218, 0.0]
+    blend_from: 1.0
+    blend_to: 1.5
 prediction:
-  state_scale: [0.10440751445121564, 0.21515009056811518, 0.09019883375979326, 0.19142709928944227, 0.059614464429860944,
-    0.05084969265917225, 0.0029850746268656725, 0.002985074626865671, 0.002985074626865674, 0.005430054925215879,
-    0.0029400036740286984, 0.0020398009950248755]
+  state_scale: [0.08194840535129438, 0.1885314364837418, 0.08450130900944593, 0.23763614686172965, 0.040167218670316786,
+    0.04769405214907113, 0.003311014480465173, 0.002985074626865671, 0.0030172952171689106, 0.010701686421662193,
+    0.0034157736591885392, 0.002482555285480701]
   max_correction: 3.0
 fallback:
   blend_from: 2.0
@@ -140,4 +180,7 @@ fallback:
     limits: {amplitude_min_ratio: 0.1, amplitude_max_ratio: 1.2, mean_positional_max_deg: 20.0, mean_feathering_max_deg: null,
       desired_attitude_max_deg: 15.0, feathering_rl_max_deg: null}
     law: thesis_pd
+  state_scale: [0.10440751445121564, 0.21515009056811518, 0.09019883375979326, 0.19142709928944227, 0.059614464429860944,
+    0.05084969265917225, 0.0029850746268656725, 0.002985074626865671, 0.002985074626865674, 0.005430054925215879,
+    0.0029400036740286984, 0.0020398009950248755]
 limits: {mean_feathering_max_deg: 20.0}

@@ -88,6 +88,12 @@ def register(subparsers) -> None:
                         "feedback is designed on its linearisation, the identified map)")
     d.add_argument("--max-correction", type=float, default=None,
                    help="--law predictive: the prediction's correction bound, in small-kick state scales (default 3)")
+    d.add_argument("--start-feedback", action="append", default=None, metavar="BLOCK=FILE",
+                   help="--law predictive: start the search of a block (longitudinal, lateral, or all) from the feedback "
+                        "G of a predictive gains FILE instead of the PD's (repeatable)")
+    d.add_argument("--search-blocks", nargs="+", default=None, choices=("longitudinal", "lateral", "none"),
+                   help="--law predictive: the blocks of G searched (default both; the others keep their start; none: "
+                        "the start itself, e.g. two blocks of --start-feedback put together)")
     d.add_argument("--longitudinal-commands", nargs="+", default=None, metavar="NAME",
                    choices=("amplitude", "mean_positional", "mean_feathering"),
                    help="--law predictive: the commands the feedback of x, z and pitch uses (default all three: amplitude "
@@ -149,6 +155,12 @@ def register(subparsers) -> None:
                         "longitudinal block; default all)")
     t.add_argument("--popsize", type=int, default=None,
                    help="CMA-ES population per generation (default cma's: 11 for twelve numbers)")
+    t.add_argument("--position-target", type=float, default=None, metavar="STROKES",
+                   help="--law predictive: x/y restoring time (strokes) above which the objective adds a penalty "
+                        "(default 100, the issue-5 target; 60 for the predictive law's)")
+    t.add_argument("--as-shipped", action="store_true",
+                   help="--law predictive: each kick at its scenario's stroke (20) against the hover flown as long, as "
+                        "the bags measure it (default: after 60 strokes of hover)")
     t.add_argument("--max-recursion-radius", type=float, default=None, metavar="RHO",
                    help="--law predictive: bound of the spectral radius of the law's efference-copy recursion with "
                         "the reading frozen (control/predictive_tuning.py; default 0.95; inf: unconstrained)")
@@ -163,6 +175,26 @@ def register(subparsers) -> None:
     t.add_argument("--out", metavar="FILE", help="gains file to write (default: none)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_tune)
+
+    sc = sub.add_parser(
+        "schedule", help="one predictive gains file from a near-hover and a far-from-hover feedback",
+        description="Write a predictive gains file with a scheduled feedback (core/predictive.py, \"Scheduled "
+                    "feedback\"): the --near file's feedback G while the deviation (the larger of the reading's "
+                    "and the prediction's) is below --from of the near file's state scales, the --far file's G "
+                    "beyond --to, mixed linearly in between; the blend into the thesis PD is the far file's (its "
+                    "thresholds, measured in its state scales). Both files must carry the same forward model and "
+                    "hover (designed on the same insect and PD).")
+    sc.add_argument("--near", metavar="FILE", required=True, help="predictive gains file near hover (its model, "
+                                                                  "hover, limits and prediction bound are kept)")
+    sc.add_argument("--far", metavar="FILE", required=True, help="predictive gains file away from hover (with a "
+                                                                 "fallback: its PD and blend are kept)")
+    sc.add_argument("--from", dest="blend_from", type=float, default=1.0,
+                    help="deviation (near state scales) where the far feedback starts to come in (default 1.0)")
+    sc.add_argument("--to", dest="blend_to", type=float, default=1.5,
+                    help="deviation (near state scales) from which the far feedback alone acts (default 1.5)")
+    sc.add_argument("--out", metavar="FILE", required=True, help="gains file to write")
+    sc.add_argument("--json", action="store_true", help="print one JSON object")
+    sc.set_defaults(func=_schedule)
 
     b = sub.add_parser(
         "bound", help="best restoring times of any static feedback in the sampled loop (search)",
@@ -508,10 +540,32 @@ def _pd_predictive(args) -> int:
     rho_max = MAX_RECURSION_RADIUS if args.max_recursion_radius is None else args.max_recursion_radius
     if math.isnan(rho_max) or rho_max <= 0:
         return fail(f"--max-recursion-radius must be > 0 (inf: unconstrained), got {args.max_recursion_radius}")
+    starts, notes = {}, []
+    for item in args.start_feedback or []:
+        block, sep, path = item.partition("=")
+        if not sep or block not in ("longitudinal", "lateral", "all") or not path:
+            return fail(f"--start-feedback takes BLOCK=FILE with BLOCK longitudinal, lateral or all, got {item!r}")
+        try:
+            from flap_ros.core.laws import load_gains
+
+            sg = load_gains(path)
+        except (ConfigError, OSError) as exc:
+            return fail(f"--start-feedback {item}: {exc}")
+        if getattr(sg, "law", None) != "predictive":
+            return fail(f"--start-feedback {item}: not a predictive gains file (law: predictive)")
+        starts[block] = sg.feedback.G
+        notes.append(f"{block} from {path}")
+    search = tuple(args.search_blocks) if args.search_blocks else ("longitudinal", "lateral")
+    if "none" in search:
+        if len(search) > 1:
+            return fail("--search-blocks none stands alone")
+        search = ()
+    note = f", started with the {', '.join(notes)}" if notes else ""
     try:
         insect = load_insect(args.config)
         start = load_controller_gains(args.gains) if args.gains else None
-        res = design_predictive(insect, start, evaluations=args.evaluations, restarts=args.restarts, seed=args.seed,
+        res = design_predictive(insect, start, starts=starts, search=search, start_note=note,
+                                evaluations=args.evaluations, restarts=args.restarts, seed=args.seed,
                                 objective=args.objective, max_correction=mc, command_fraction=cf, command=cmd,
                                 forward_model=fm, model_insect=_relative_to_out(args.config, args.out),
                                 max_recursion_radius=None if math.isinf(rho_max) else rho_max,
@@ -538,6 +592,68 @@ def _pd_predictive(args) -> int:
     return 0
 
 
+def _schedule(args) -> int:
+    """``design schedule``: the near file's mapping with ``feedback.structure: scheduled`` and the far feedback."""
+    import copy
+    import datetime as _dt
+
+    import numpy as np
+    import yaml
+
+    from flap_ros.cli.output import emit, fail
+    from flap_ros.core.config import ConfigError
+    from flap_ros.core.laws import load_gains
+
+    if not (math.isfinite(args.blend_from) and math.isfinite(args.blend_to) and 0 < args.blend_from < args.blend_to):
+        return fail(f"--from and --to must be finite with 0 < --from < --to, got {args.blend_from}, {args.blend_to}")
+    try:
+        files = {}
+        for role, path in (("near", args.near), ("far", args.far)):
+            g = load_gains(path)
+            if getattr(g, "law", None) != "predictive":
+                return fail(f"--{role} {path}: not a predictive gains file (law: predictive)")
+            if g.feedback.structure != "static":
+                return fail(f"--{role} {path}: its feedback is already {g.feedback.structure!r}; give static files")
+            with open(path) as fh:
+                files[role] = (g, yaml.safe_load(fh))
+    except (ConfigError, OSError) as exc:
+        return fail(str(exc))
+    (gn, near), (gf, far) = files["near"], files["far"]
+    if gf.fallback is None:
+        return fail(f"--far {args.far}: has no fallback (the thesis PD the far feedback blends into)")
+    for key in ("A", "B0", "B1"):
+        if not np.allclose(np.array(getattr(gn.model, key)), np.array(getattr(gf.model, key)), rtol=1e-9, atol=1e-12):
+            return fail(f"model.{key} differs between --near and --far: they must share the forward model")
+    if gn.model.kind != gf.model.kind or gn.hover != gf.hover:
+        return fail("model.kind or hover differs between --near and --far: they must be designed on the same hover")
+    out = copy.deepcopy(near)
+    rn, rf = gn.recursion_spectral_radius(), gf.recursion_spectral_radius()
+    out["feedback"] = {"structure": "scheduled", "G": near["feedback"]["G"],
+                       "far": {"G": far["feedback"]["G"], "blend_from": float(args.blend_from),
+                               "blend_to": float(args.blend_to)}}
+    out["fallback"] = dict(far["fallback"], state_scale=list(far["prediction"]["state_scale"]))
+    stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    cmd = (f"flap-ros design schedule --near {args.near} --far {args.far} --from {args.blend_from:g} "
+           f"--to {args.blend_to:g} --out {args.out}")
+    out["source"] = (f"{cmd} ({stamp}): near hover the feedback of [{near['source']}] (efference-copy recursion radius "
+                     f"{rn:.3f}); beyond {args.blend_to:g} of its state scales that of [{far['source']}] (radius {rf:.3f}), "
+                     f"mixed linearly from {args.blend_from:g}; the blend into the thesis PD the far file's")
+    out["provenance"] = dict(near["provenance"], command=cmd, date=stamp)
+    header = ["# Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design",
+              "# schedule`; loaded by the controller node. Regenerate, do not edit.",
+              f"# `{cmd}`:",
+              f"# the near-hover feedback of {args.near} (efference-copy recursion radius {rn:.3f}), the far one of",
+              f"# {args.far} ({rf:.3f}) beyond {args.blend_to:g} near state scales of deviation, the far file's blend into the PD."]
+    err = _write_gains(args.out, header, out)
+    if err:
+        return fail(err)
+    emit({"out": str(args.out), "near": str(args.near), "far": str(args.far), "blend_from": float(args.blend_from),
+          "blend_to": float(args.blend_to), "recursion_spectral_radius": rn, "far_recursion_spectral_radius": rf},
+         args.json, lambda r: f"wrote {r['out']}: near {r['near']} (recursion radius {rn:.3f}) up to "
+                              f"{r['blend_from']:g}, far {r['far']} ({rf:.3f}) from {r['blend_to']:g} state scales")
+    return 0
+
+
 def _relative_to_out(path, out) -> str | None:
     """A file named in a written gains file: relative to the file's folder (None stays None)."""
     import os
@@ -554,6 +670,10 @@ def _pd(args) -> int:
 
     if args.law == "predictive":
         return _pd_predictive(args)
+    if args.start_feedback or args.search_blocks:
+        from flap_ros.cli.output import fail as _fail
+
+        return _fail("--start-feedback and --search-blocks are options of --law predictive")
 
     from flap_ros.flight.cycle import CycleAverager
     from flap_ros.control.design_pd import design_pd, format_strokes
@@ -690,6 +810,8 @@ def _tune_predictive(args) -> int:
     if args.rate_delay_strokes is not None or args.position_delay_strokes is not None:
         return fail("--law predictive predicts over the one-stroke sensor delay: no --rate-delay-strokes or "
                     "--position-delay-strokes")
+    if args.position_target is not None and not (math.isfinite(args.position_target) and args.position_target > 0):
+        return fail(f"--position-target must be a positive number of strokes, got {args.position_target}")
     rho_max = pt.MAX_RECURSION_RADIUS if args.max_recursion_radius is None else args.max_recursion_radius
     if math.isnan(rho_max) or rho_max <= 0:
         return fail(f"--max-recursion-radius must be > 0 (inf: unconstrained), got {args.max_recursion_radius}")
@@ -710,6 +832,8 @@ def _tune_predictive(args) -> int:
                                        kicks=tuple(args.kicks) if args.kicks else None, popsize=args.popsize,
                                        dofs=tuple(args.dofs) if args.dofs else None,
                                        max_recursion_radius=None if math.isinf(rho_max) else rho_max,
+                                       position_target=100.0 if args.position_target is None else args.position_target,
+                                       hover_strokes=None if args.as_shipped else 60,
                                        progress=lambda n, total, best: bar.update(n, total, best=f"{best:.4g}"))
     except (ConfigError, ValueError, OSError) as exc:
         return fail(str(exc))
@@ -739,6 +863,8 @@ def _emit_predictive_tuning(args, start: dict, start_path: str, res) -> int:
            + (f" --popsize {args.popsize}" if args.popsize is not None else "")
            + (f" --dofs {' '.join(args.dofs)}" if args.dofs else "")
            + (f" --max-recursion-radius {args.max_recursion_radius:g}" if args.max_recursion_radius is not None else "")
+           + (f" --position-target {args.position_target:g}" if args.position_target is not None else "")
+           + (" --as-shipped" if args.as_shipped else "")
            + (f" --kicks {' '.join(args.kicks)}" if args.kicks else ""))
     rho_max = res.settings.get("max_recursion_radius")
     bound = (f"the efference-copy recursion's spectral radius kept <= {rho_max:g}" if rho_max is not None
@@ -792,6 +918,8 @@ def _tune(args) -> int:
             return fail(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.law == "predictive":
         return _tune_predictive(args)
+    if args.position_target is not None or args.as_shipped:
+        return fail("--position-target and --as-shipped are options of --law predictive")
     bad = _finite_args(args, ["rate_delay_strokes", "position_delay_strokes"])
     if bad:
         return fail(bad)

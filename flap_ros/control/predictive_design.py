@@ -74,6 +74,29 @@ def command_budget(insect, fraction: float = DEFAULT_COMMAND_FRACTION) -> np.nda
     return fraction * lim
 
 
+#: the blocks of ``G`` (:func:`feedback_blocks`, in its order)
+BLOCKS = ("longitudinal", "lateral")
+
+
+def start_feedback(G_pd, starts: dict | None, longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> np.ndarray:
+    """The ``G`` a search starts from: ``G_pd`` (the PD's loop gains) with the entries of each block named in
+    ``starts`` (``{"longitudinal" | "lateral" | "all": G (5, 12)}``) taken from that ``G`` ("all": every entry)."""
+    G = np.array(G_pd, float)
+    starts = dict(starts or {})
+    if "all" in starts:
+        G = np.array(starts.pop("all"), float)
+    blocks = dict(zip(BLOCKS, feedback_blocks(longitudinal_commands)))
+    for name, Gs in starts.items():
+        if name not in blocks:
+            raise ValueError(f"start blocks are {BLOCKS + ('all',)}, got {name!r}")
+        Gs = np.asarray(Gs, float)
+        if Gs.shape != G.shape:
+            raise ValueError(f"start feedback of block {name!r} must be {G.shape[0]}x{G.shape[1]}, got {Gs.shape}")
+        rows, cols, _ = blocks[name]
+        G[np.ix_(rows, cols)] = Gs[np.ix_(rows, cols)]
+    return G
+
+
 def feedback_blocks(longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> tuple:
     """The blocks of ``G`` the search fills: ``((rows, state columns, kicks), ...)``, longitudinal then lateral
     (:data:`flap_ros.control.sampled_loop.BLOCK_STATES`), the longitudinal rows those of ``longitudinal_commands``
@@ -91,7 +114,7 @@ def feedback_blocks(longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> tupl
 def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int = 2, seed: int = 1,
                     objective: str = "all", strokes: int = 150,
                     max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
-                    longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> dict:
+                    longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS, search=BLOCKS) -> dict:
     """CMA-ES over every entry of the longitudinal and lateral blocks of the predicted-state feedback ``G``
     (5 x 12), each block with its three kicks, as :func:`flap_ros.control.sampled_loop.static_feedback_bound`
     does, with the small kicks' commands kept within ``budget`` (rad per input; a peak above it adds
@@ -100,7 +123,9 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
     (:func:`flap_ros.core.predictive.efference_recursion_radius`) at or below ``max_recursion_radius`` (a candidate
     beyond it scores ``2000 + excess``, above any other; None: unbounded). The blocks are those of
     :func:`feedback_blocks` (``longitudinal_commands``): a longitudinal command left out feeds nothing of x, z
-    and pitch back (its entries there are set to 0); other entries outside the blocks keep ``G0``'s. Returns ``{"G", "restoring_strokes",
+    and pitch back (its entries there are set to 0); other entries outside the blocks keep ``G0``'s. ``search``: the
+    blocks searched (of :data:`BLOCKS`); a block left out keeps ``G0``'s entries (none searched: ``G0``
+    itself, reported). Returns ``{"G", "restoring_strokes",
     "worst_fast_strokes", "worst_slow_strokes", "peak_command_rad", "spectral_radius", "recursion_spectral_radius",
     "objective"}``."""
     import cma
@@ -136,7 +161,12 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
     (rows_long, cols_long, _), _ = blocks
     left_out = [COMMAND_NAMES.index(n) for n in LONGITUDINAL_COMMANDS if COMMAND_NAMES.index(n) not in rows_long]
     G[np.ix_(left_out, cols_long)] = 0.0
-    for rows, cols, names in blocks:
+    search = tuple(search)
+    if any(b not in BLOCKS for b in search):
+        raise ValueError(f"search must be a subset of {BLOCKS}, got {list(search)!r}")
+    for block, (rows, cols, names) in zip(BLOCKS, blocks):
+        if block not in search:
+            continue
         G_b = G[np.ix_(rows, cols)].copy()
         sc = np.maximum(np.abs(G_b).max(axis=0), 1e-12)
 
@@ -169,7 +199,7 @@ def search_feedback(model, G0, budget, *, evaluations: int = 1500, restarts: int
             "settings": {"evaluations": int(evaluations), "restarts": int(restarts), "seed": int(seed),
                          "objective": objective, "strokes": int(strokes),
                          "max_recursion_radius": None if max_recursion_radius is None else float(max_recursion_radius),
-                         "longitudinal_commands": list(longitudinal_commands)}}
+                         "longitudinal_commands": list(longitudinal_commands), "search": list(search)}}
 
 
 def state_scale(model, G, strokes: int = 150) -> np.ndarray:
@@ -243,7 +273,8 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
                       command: str = "flap-ros design pd --law predictive", model=None,
                       forward_model: str = "identified_stroke_map", model_insect: str | None = None,
                       max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
-                      longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS) -> dict:
+                      longitudinal_commands=DEFAULT_LONGITUDINAL_COMMANDS, starts: dict | None = None,
+                      search=BLOCKS, start_note: str = "") -> dict:
     """Design the predictive law (module docstring).
 
     Parameters
@@ -268,6 +299,9 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
     longitudinal_commands : sequence of str
         The commands the longitudinal block uses (:func:`feedback_blocks`; module docstring, step 2). With
         ``mean_feathering`` the file limits it to :data:`MEAN_FEATHERING_RANGE_DEG` (the design's range).
+    starts, search
+        Where the search starts (:func:`start_feedback`; default the start gains' PD) and the blocks it searches
+        (:func:`search_feedback`); ``start_note`` says in the file's source where the starts came from.
 
     Returns
     -------
@@ -292,9 +326,10 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
         model = sl.identified_stroke_map(insect, gains=g)
     Kp, Kd = g.matrices()
     Gp, Ga = sl.loop_gains_matrices(Kp, Kd, g.indirect_gains())
-    res = search_feedback(model, Gp + Ga, command_budget(insect, command_fraction), evaluations=evaluations,
+    G0 = start_feedback(Gp + Ga, starts, longitudinal_commands)
+    res = search_feedback(model, G0, command_budget(insect, command_fraction), evaluations=evaluations,
                           restarts=restarts, seed=seed, objective=objective, max_recursion_radius=max_recursion_radius,
-                          longitudinal_commands=longitudinal_commands)
+                          longitudinal_commands=longitudinal_commands, search=search)
     G = np.asarray(res["G"], float)
     scale = state_scale(model, G)
     fmt = lambda v: "-" if v is None else f"{v:.1f}"          # noqa: E731
@@ -302,7 +337,7 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
                  "design)" if forward_model == "physics_one_stroke" else "the identified stroke map")
     source = (f"{command}: feedback of the present state predicted by {predictor} from the "
               f"stroke-old reading and the efference copy; CMA-ES (seed {seed}, {evaluations} evaluations x "
-              f"{restarts} runs per block, objective {objective!r}, longitudinal commands "
+              f"{restarts} runs per block, blocks searched {', '.join(search) or 'none'}{start_note}, objective {objective!r}, longitudinal commands "
               f"{', '.join(longitudinal_commands)}, small-kick commands within "
               f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
               f"z/roll/pitch/yaw {fmt(res['worst_fast_strokes'])} strokes, x/y {fmt(res['worst_slow_strokes'])} "

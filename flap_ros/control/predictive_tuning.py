@@ -141,7 +141,7 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
                           popsize: int | None = None, insect=None,
                           dofs: Sequence[str] | None = None,
                           max_recursion_radius: float | None = MAX_RECURSION_RADIUS,
-                          progress=None) -> PredictiveTuning:
+                          position_target: float = 100.0, progress=None) -> PredictiveTuning:
     """CMA-ES over the active group factors of ``G`` (:func:`active_groups`) on the flown loop (module docstring).
 
     ``start``: a predictive gains mapping; the other arguments as
@@ -149,7 +149,9 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     same arguments give the same gains. The best of the search and the start is returned (the start as
     given when it wins). ``dofs``: search only the factors of these DoFs (e.g. ``("x", "z", "pitch")``, the
     longitudinal block), the others kept at 1 (default: all of them). ``max_recursion_radius``: the bound of
-    the efference-copy recursion's spectral radius (module docstring; None: unconstrained). ``progress``:
+    the efference-copy recursion's spectral radius (module docstring; None: unconstrained). ``position_target``:
+    the x/y restoring time (strokes) above which the objective adds its penalty
+    (:func:`flap_ros.control.sampled_loop.restoring_score` ``slow_target``). ``progress``:
     called as ``progress(done, total, best)`` after each CMA-ES generation.
     """
     import cma
@@ -169,6 +171,8 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     dofs = tuple(DOF_STATES if dofs is None else dofs)
     if not dofs or any(d not in DOF_STATES for d in dofs) or len(set(dofs)) != len(dofs):
         raise ValueError(f"dofs must be distinct names among {tuple(DOF_STATES)}, got {list(dofs)!r}")
+    if not (math.isfinite(position_target) and position_target > 0):
+        raise ValueError(f"position_target must be a positive finite number of strokes, got {position_target!r}")
     if max_recursion_radius is not None and not (math.isfinite(max_recursion_radius) and max_recursion_radius > 0):
         raise ValueError(f"max_recursion_radius must be a positive finite number or None, got {max_recursion_radius!r}")
     groups = active_groups(start)                            # (checks the start)
@@ -207,7 +211,8 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
             for z, table in zip(new, tables):
                 e = excess(z)
                 cache[key_of(z)] = (INFEASIBLE + e if e > 0 else
-                                    1000.0 if table is None else restoring_score([table], horizon, objective=objective),
+                                    1000.0 if table is None else restoring_score([table], horizon, objective=objective,
+                                                                                 slow_target=float(position_target)),
                                     table)
         return [cache[key_of(z)] for z in zs]
 
@@ -231,6 +236,7 @@ def tune_predictive_flown(start: Mapping, *, objective: str = "all", evaluations
     settings = {"objective": objective, "evaluations": int(evaluations), "seed": int(seed), "sigma0": float(sigma0),
                 "popsize": None if popsize is None else int(popsize), "kicks": list(kicks), "dofs": list(dofs),
                 "max_recursion_radius": None if max_recursion_radius is None else float(max_recursion_radius),
+                "position_target": float(position_target),
                 "hover_strokes": None if hover_strokes is None else int(hover_strokes),
                 "after_strokes": None if after_strokes is None else int(after_strokes)}
     return PredictiveTuning(gains=gains, log_scale=np.asarray(best_z, float), restoring=table,

@@ -61,6 +61,16 @@ unit, after each state is divided by its ``prediction.state_scale``): within the
 is the model's, beyond it its size is capped (its direction kept). The efference copy holds the
 commands as applied (after the limits), so a saturated stroke is predicted with what the wings did.
 
+Scheduled feedback (``feedback.structure: scheduled``, optional): one gain near hover, another away from
+it. A feedback fast enough to restore the fast DoFs within 10 strokes of a small kick drives the commands
+beyond the wing limits when the deviation is several small-kick scales (a 10x kick), and its efference-copy
+recursion (next paragraph) need not contract. The scheduled law feeds back ``feedback.G`` while the larger
+of the reading's and the prediction's deviation (attitude, velocity, rate, in ``prediction.state_scale``) is
+below ``feedback.far.blend_from``, ``feedback.far.G`` (a slower, contractive feedback) beyond
+``feedback.far.blend_to``, and their linear mix in between; the blend into the PD (above) then works on the
+far feedback, measured in ``fallback.state_scale`` (the far design's scales). The prediction counts in the
+size because a reading near hover can carry a large predicted change (the efference copy of large commands).
+
 Efference-copy recursion. With the reading frozen (``s_{n-1} = s`` every stroke, as when the sensor
 stops changing or the plant does not respond), the law is a recursion on its own past commands::
 
@@ -162,11 +172,40 @@ class ForwardModel:
 
 
 @dataclasses.dataclass(frozen=True)
-class PredictiveFeedback:
-    """``u = u_h - G s_hat``; ``G`` (5, 12), rows the command entries, columns the deviation states."""
+class FarFeedback:
+    """The feedback a ``scheduled`` law goes over to away from hover (module docstring, "Scheduled feedback").
 
-    structure: Literal["static"]
+    G : (5, 12) the far feedback; blend_from, blend_to : deviation sizes (``prediction.state_scale`` units, the
+    larger of the reading's and the prediction's, attitude, velocity and rate) between which the gain goes over
+    linearly from ``feedback.G`` to this ``G``.
+    """
+
     G: Matrix
+    blend_from: float = field_spec(positive=True)
+    blend_to: float = field_spec(positive=True)
+
+    def __post_init__(self):
+        if not self.blend_to > self.blend_from:
+            raise ConfigError("", "feedback.far.blend_to", f"must be > blend_from ({self.blend_from})")
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictiveFeedback:
+    """``u = u_h - G s_hat``; ``G`` (5, 12), rows the command entries, columns the deviation states.
+    ``structure: scheduled`` adds ``far`` (:class:`FarFeedback`): ``G`` near hover, ``far.G`` away from it."""
+
+    structure: Literal["static", "scheduled"]
+    G: Matrix
+    far: Any = None                 # FarFeedback (structure: scheduled only)
+
+    def __post_init__(self):
+        if isinstance(self.far, dict):
+            object.__setattr__(self, "far", from_mapping(FarFeedback, self.far, source="", prefix="feedback.far"))
+        if self.structure == "scheduled" and self.far is None:
+            raise ConfigError("", "feedback.far", "missing required key (structure: scheduled needs the far "
+                                                  "feedback: G, blend_from, blend_to)")
+        if self.structure == "static" and self.far is not None:
+            raise ConfigError("", "feedback.far", "only for structure: scheduled")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,12 +227,15 @@ class Fallback:
 
     blend_from, blend_to : deviation sizes ``|s / state_scale|_inf`` of the reading's attitude, velocity and rate (in small-kick state scales)
     between which the command goes over linearly from the predictive law's to the PD's;
-    thesis_pd : the PD's gains (the schema of :class:`flap_ros.core.controller.ControllerGains`).
+    thesis_pd : the PD's gains (the schema of :class:`flap_ros.core.controller.ControllerGains`);
+    state_scale : (12,) the scales the blend's deviation is measured in (default ``prediction.state_scale``; a
+    scheduled file keeps the far feedback's, so that the far law blends into the PD where it was designed to).
     """
 
     blend_from: float = field_spec(positive=True)
     blend_to: float = field_spec(positive=True)
     thesis_pd: Any = None
+    state_scale: tuple[float, ...] | None = field_spec(None, positive=True)
 
     def __post_init__(self):
         from flap_ros.core.controller import ControllerGains
@@ -248,8 +290,11 @@ class PredictiveGains:
         if self.provenance is None:
             raise ConfigError("", "provenance", "missing required key (command, plant, date)")
         n, m = N_STATE_REDUCED, N_COMMAND
-        for key, M, shape in (("model.A", self.model.A, (n, n)), ("model.B0", self.model.B0, (n, m)),
-                              ("model.B1", self.model.B1, (n, m)), ("feedback.G", self.feedback.G, (m, n))):
+        mats = [("model.A", self.model.A, (n, n)), ("model.B0", self.model.B0, (n, m)),
+                ("model.B1", self.model.B1, (n, m)), ("feedback.G", self.feedback.G, (m, n))]
+        if self.feedback.far is not None:
+            mats.append(("feedback.far.G", self.feedback.far.G, (m, n)))
+        for key, M, shape in mats:
             a = _matrix(key, M)
             if a.shape != shape:
                 raise ConfigError("", key, f"must be a {shape[0]}x{shape[1]} matrix, got shape {a.shape}")
@@ -258,6 +303,9 @@ class PredictiveGains:
         if len(self.prediction.state_scale) != n:
             raise ConfigError("", "prediction.state_scale", f"must have {n} entries, got "
                                                             f"{len(self.prediction.state_scale)}")
+        fb = self.fallback
+        if fb is not None and fb.state_scale is not None and len(fb.state_scale) != n:
+            raise ConfigError("", "fallback.state_scale", f"must have {n} entries, got {len(fb.state_scale)}")
         q = np.array(self.hover.q_WB, float)
         if not abs(np.linalg.norm(q) - 1.0) < 1e-6:
             raise ConfigError("", "hover.q_WB", f"must be a unit quaternion, got norm {np.linalg.norm(q):.6g}")
@@ -271,9 +319,16 @@ class PredictiveGains:
         return (np.array(self.model.A, float), np.array(self.model.B0, float), np.array(self.model.B1, float),
                 np.array(self.feedback.G, float))
 
-    def recursion_spectral_radius(self) -> float:
-        """Spectral radius of the efference-copy recursion with the reading frozen (module docstring)."""
+    def recursion_spectral_radius(self, feedback: str = "near") -> float:
+        """Spectral radius of the efference-copy recursion with the reading frozen (module docstring), of
+        ``feedback.G`` (``"near"``) or, for a scheduled file, of ``feedback.far.G`` (``"far"``)."""
         _, B0, B1, G = self.arrays()
+        if feedback == "far":
+            if self.feedback.far is None:
+                raise ValueError("a static feedback has no far feedback")
+            G = np.array(self.feedback.far.G, float)
+        elif feedback != "near":
+            raise ValueError(f"feedback must be 'near' or 'far', got {feedback!r}")
         return efference_recursion_radius(G, B0, B1)
 
 
@@ -388,8 +443,13 @@ class PredictiveController:
         self.last_blend = 1.0
         self.notes: list[str] = []
         self._checked_delays = False
+        far = gains.feedback.far
+        self.G_far = None if far is None else np.array(far.G, float)
+        self.schedule = None if far is None else (float(far.blend_from), float(far.blend_to))
+        self.last_schedule = 1.0
         self.fallback = None
         fb = gains.fallback
+        self.fallback_scale = self.scale if fb is None or fb.state_scale is None else np.array(fb.state_scale, float)
         if fb is not None:
             from flap_ros.core.controller import HierarchicalPD
 
@@ -469,15 +529,34 @@ class PredictiveController:
         ``du = -G (A s + (B0 + B1) du)`` (the periodic-hover solver's law at a fixed point); with the physics
         model ``du = -G s_hat(s, du, du)``, its prediction of the stroke with ``du`` held."""
         s = self.deviation(reading)
-        M = np.eye(N_COMMAND) + self.G @ (self.B0 + self.B1)
-        du = np.linalg.solve(M, -self.G @ (self.A @ s))
+        G = self.feedback_gain(s, s)
+        M = np.eye(N_COMMAND) + G @ (self.B0 + self.B1)
+        du = np.linalg.solve(M, -G @ (self.A @ s))
         if self.internal_model is not None:        # the same fixed point with the physics' prediction (Newton,
             for _ in range(8):                       # the linear map's Jacobian)
-                r = du + self.G @ (s + self._correction(s, du, du, reading))
+                r = du + G @ (s + self._correction(s, du, du, reading))
                 if float(np.max(np.abs(r))) <= 1e-15 * max(1.0, float(np.max(np.abs(du)))):
                     break
                 du = du - np.linalg.solve(M, r)
         return self.u_h + du
+
+    def feedback_gain(self, s: np.ndarray, s_hat: np.ndarray) -> np.ndarray:
+        """The feedback ``G`` for the reading's deviation ``s`` and its prediction ``s_hat``: ``feedback.G`` for a
+        static file; for a scheduled one ``feedback.G`` up to ``far.blend_from`` of the larger of the two
+        deviations' sizes (attitude, velocity and rate, in ``prediction.state_scale``), ``far.G`` beyond
+        ``far.blend_to``, linear in between (module docstring); the weight of ``feedback.G`` in
+        :attr:`last_schedule`."""
+        if self.schedule is None:
+            return self.G
+        a, b = self.schedule
+        size = max(float(np.max(np.abs(s[3:] / self.scale[3:]))), float(np.max(np.abs(s_hat[3:] / self.scale[3:]))))
+        phi = min(1.0, max(0.0, (b - size) / (b - a)))
+        self.last_schedule = phi
+        if phi == 1.0:
+            return self.G
+        if phi == 0.0:
+            return self.G_far
+        return self.G_far + phi * (self.G - self.G_far)
 
     def _hold(self, reason: str, stroke) -> ControllerOutput:
         nan = np.full(6, np.nan)
@@ -500,10 +579,10 @@ class PredictiveController:
         s = self.deviation(reading)
         s_hat, beta = self._predict(s, self.last_command - self.u_h, self.prev_command - self.u_h, reading)
         self.last_correction_scale = beta
-        u = self.u_h - self.G @ s_hat
+        u = self.u_h - self.feedback_gain(s, s_hat) @ s_hat
         if self.fallback is not None:
             fb = self.gains.fallback
-            size = float(np.max(np.abs(s[3:] / self.scale[3:])))       # not the position (module docstring)
+            size = float(np.max(np.abs(s[3:] / self.fallback_scale[3:])))      # not the position (module docstring)
             w = min(1.0, max(0.0, (fb.blend_to - size) / (fb.blend_to - fb.blend_from)))
             u_pd = self.fallback.update(reading, stroke).command_unlimited
             self.last_blend = w

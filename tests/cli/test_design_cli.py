@@ -335,3 +335,73 @@ def test_design_pd_forward_model_physics_names_the_model_and_its_insect(capsys, 
     shutil.copy(f, moved)                          # the relative insect path no longer resolves: named
     with pytest.raises(Exception, match=r"model\.insect"):
         load_gains(moved)
+
+
+def test_design_pd_start_feedback_puts_blocks_together_and_search_none_keeps_them(capsys, tmp_path):
+    """`--start-feedback BLOCK=FILE` takes that block's entries of G from a predictive file; `--search-blocks none`
+    writes the start itself (two designs' blocks put together), a searched block starts from its start; bad
+    values are refused before any work."""
+    from flap_ros.control.predictive_design import feedback_blocks
+
+    cfg = Path(__file__).resolve().parents[2] / "config"
+    lin, con = cfg / "controller_gains_predictive_linear.yaml", cfg / "controller_gains_predictive_contractive.yaml"
+    for bad in (["--start-feedback", "middle=" + str(lin)], ["--start-feedback", str(lin)],
+                ["--search-blocks", "none", "lateral"]):
+        code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", *bad])
+        assert code == 2 and ("--start-feedback" in err or "--search-blocks" in err), (bad, err)
+    code, out, err = _run(capsys, ["design", "pd", "--start-feedback", "all=" + str(lin)])
+    assert code == 2 and "options of --law predictive" in err
+    f = tmp_path / "spliced.yaml"
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--evaluations", "2", "--restarts", "1",
+                                   "--start-feedback", f"longitudinal={lin}", "--start-feedback", f"lateral={con}",
+                                   "--search-blocks", "none", "--out", str(f), "--json"])
+    assert code == 0, err
+    G = np.array(yaml.safe_load(f.read_text())["feedback"]["G"])
+    G_lin = np.array(yaml.safe_load(lin.read_text())["feedback"]["G"])
+    G_con = np.array(yaml.safe_load(con.read_text())["feedback"]["G"])
+    (rl, cl, _), (ra, ca, _) = feedback_blocks()
+    assert np.array_equal(G[np.ix_(rl, cl)], G_lin[np.ix_(rl, cl)]) and np.array_equal(G[np.ix_(ra, ca)], G_con[np.ix_(ra, ca)])
+    assert "blocks searched none" in yaml.safe_load(f.read_text())["source"]
+    f2 = tmp_path / "lat.yaml"
+    code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--evaluations", "3", "--restarts", "1",
+                                   "--start-feedback", f"all={f}", "--search-blocks", "lateral", "--out", str(f2), "--json"])
+    assert code == 0, err
+    G2 = np.array(yaml.safe_load(f2.read_text())["feedback"]["G"])
+    assert np.array_equal(G2[np.ix_(rl, cl)], G[np.ix_(rl, cl)])          # the block not searched: kept
+
+
+def test_design_schedule_writes_a_scheduled_file_from_a_near_and_a_far_one(capsys, tmp_path):
+    """`design schedule`: the near file's G near hover, the far file's away from it and its PD blend (in its own
+    scales); the controller takes the file; files of another model, or without the far PD, are refused."""
+    import copy
+
+    from flap_ros.core.laws import load_gains, make_controller
+    from flap_ros.core.params import load_insect
+
+    cfg = Path(__file__).resolve().parents[2] / "config"
+    near, far = cfg / "controller_gains_predictive_linear.yaml", cfg / "controller_gains_predictive_contractive.yaml"
+    f = tmp_path / "sched.yaml"
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(far), "--far", str(far), "--from", "1",
+                                   "--to", "1.5", "--out", str(f), "--json"])
+    assert code == 0, err
+    g = load_gains(f)
+    d_far = yaml.safe_load(far.read_text())
+    assert g.feedback.structure == "scheduled" and g.feedback.far.blend_to == 1.5
+    assert np.array_equal(np.array(g.feedback.far.G), np.array(d_far["feedback"]["G"]))
+    assert list(g.fallback.state_scale) == d_far["prediction"]["state_scale"]
+    assert "design schedule" in g.provenance.command and make_controller(g, load_insect(None)) is not None
+    r = json.loads(out)
+    assert r["recursion_spectral_radius"] == pytest.approx(r["far_recursion_spectral_radius"])
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(near), "--far", str(far), "--out",
+                                   str(tmp_path / "x.yaml")])
+    assert code == 2 and ("must share the forward model" in err or "same hover" in err)   # another model
+    d = copy.deepcopy(d_far)
+    d.pop("fallback")
+    nofb = tmp_path / "nofb.yaml"
+    nofb.write_text(yaml.safe_dump(d))
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(far), "--far", str(nofb), "--out",
+                                   str(tmp_path / "y.yaml")])
+    assert code == 2 and "no fallback" in err
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(far), "--far", str(far), "--from", "2",
+                                   "--to", "1", "--out", str(tmp_path / "z.yaml")])
+    assert code == 2 and "--from" in err

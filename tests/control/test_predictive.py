@@ -18,6 +18,7 @@ from flap_ros.core.sensor import SensorReading, quat_exp, quat_mul
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "config" / "controller_gains_predictive.yaml"
 LINEAR = REPO / "config" / "controller_gains_predictive_linear.yaml"
+CONTRACTIVE = REPO / "config" / "controller_gains_predictive_contractive.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -180,12 +181,13 @@ def test_the_correction_is_bounded_and_small_deviations_are_predicted_in_full(in
             assert np.max(np.abs(c2.last_correction_scale * c / scale)) == pytest.approx(r)
 
 
-@pytest.mark.parametrize("path", [SHIPPED, LINEAR], ids=["shipped", "linear_design"])
+@pytest.mark.parametrize("path", [CONTRACTIVE, LINEAR], ids=["contractive", "linear_design"])
 def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
     """steady_command is the update's fixed point for a constant reading (with the efference copy holding it,
     the update returns it), and iterated from the hover command the update reaches it: the efference-copy
     recursion ``du_n = -G (A s + B0 du_{n-1} + B1 du_{n-2})`` contracts for both files (the linear design's by
-    its design, the flown-tuned one's by the tuning's bound, control/predictive_tuning.py)."""
+    its design, the flown-tuned contractive one's, the shipped file's far feedback, by the tuning's bound,
+    control/predictive_tuning.py)."""
     g = load_gains(path)
     ctrl = make_controller(g, insect)
     s = np.zeros(12)
@@ -202,3 +204,110 @@ def test_steady_command_is_the_fixed_point_of_the_update(insect, path):
     for n in range(1000):           # (the physics' recursion about this reading contracts by about 0.97 a stroke)
         out = c.update(rd, n)
     np.testing.assert_allclose(out.command_unlimited, u_star, atol=1e-10)
+
+
+def _scheduled(base: dict, G_far, blend=(1.0, 2.0)) -> dict:
+    d = copy.deepcopy(base)
+    d["feedback"] = {"structure": "scheduled", "G": d["feedback"]["G"],
+                     "far": {"G": [list(map(float, r)) for r in np.asarray(G_far, float)],
+                             "blend_from": blend[0], "blend_to": blend[1]}}
+    return d
+
+
+@pytest.mark.parametrize("mutate, key", [
+    (lambda d: d["feedback"].pop("far"), "feedback.far"),
+    (lambda d: d["feedback"]["far"].__setitem__("G", [r[:11] for r in d["feedback"]["far"]["G"]]), "feedback.far.G"),
+    (lambda d: d["feedback"]["far"]["G"][1].__setitem__(2, float("nan")), "feedback.far.G"),
+    (lambda d: d["feedback"]["far"].__setitem__("blend_to", 0.5), "feedback.far.blend_to"),
+    (lambda d: d["feedback"].__setitem__("structure", "static"), "feedback.far"),
+    (lambda d: d["fallback"].__setitem__("state_scale", [1.0] * 11), "fallback.state_scale"),
+])
+def test_a_malformed_scheduled_feedback_is_refused_naming_the_key(tmp_path, mutate, key):
+    d = _scheduled(yaml.safe_load(LINEAR.read_text()), np.zeros((5, 12)))
+    load_gains_data = gains_from_data(copy.deepcopy(d))            # the well-formed one loads
+    assert load_gains_data.feedback.far.blend_to == 2.0
+    mutate(d)
+    f = tmp_path / "g.yaml"
+    f.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError) as err:
+        load_gains(f)
+    assert err.value.key.startswith(key) and str(f) in str(err.value)
+
+
+def _readings(ctrl, T, sizes):
+    """Readings of deviations along one direction, ``size`` state scales in its largest entry (no position)."""
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=12)
+    d[0:3] = 0.0
+    d /= np.max(np.abs(d))
+    return [_reading(k * d * ctrl.scale, ctrl, T) for k in sizes]
+
+
+def test_a_scheduled_feedback_equal_to_its_near_one_is_the_static_law_bit_for_bit(insect):
+    base = yaml.safe_load(LINEAR.read_text())
+    static = make_controller(gains_from_data(copy.deepcopy(base)), insect)
+    sched = make_controller(gains_from_data(_scheduled(base, base["feedback"]["G"])), insect)
+    for n, rd in enumerate(_readings(static, insect.period_s, [0.1, 0.5, 1.2, 1.7, 2.5, 3.5, 0.3, 6.0, 0.05])):
+        a, b = static.update(rd, n), sched.update(rd, n)
+        assert np.array_equal(a.command, b.command) and np.array_equal(a.command_unlimited, b.command_unlimited)
+
+
+def test_the_scheduled_gain_is_near_g_near_hover_far_g_away_and_their_mix_between(insect):
+    """Against a static controller of the same file (the same prediction) and the schedule computed here: the
+    gain ``G_far + phi (G - G_far)``, ``phi`` linear in the larger of the reading's and the prediction's size."""
+    base = yaml.safe_load(LINEAR.read_text())
+    base.pop("fallback")                                    # the PD blend apart: the gain alone
+    G = np.array(base["feedback"]["G"], float)
+    G_far = 0.5 * G
+    static = make_controller(gains_from_data(copy.deepcopy(base)), insect)
+    sched = make_controller(gains_from_data(_scheduled(base, G_far, (1.0, 2.0))), insect)
+    seen = set()
+    for n, rd in enumerate(_readings(static, insect.period_s, [0.2, 0.9, 1.3, 1.6, 2.4, 4.0, 0.4])):
+        s = static.deviation(rd)
+        s_hat, _ = static._predict(s, static.last_command - static.u_h, static.prev_command - static.u_h, rd)
+        size = max(np.max(np.abs(s[3:] / static.scale[3:])), np.max(np.abs(s_hat[3:] / static.scale[3:])))
+        phi = min(1.0, max(0.0, (2.0 - size) / 1.0))
+        seen.add("near" if phi == 1 else "far" if phi == 0 else "mix")
+        want = static.u_h - (G_far + phi * (G - G_far)) @ s_hat
+        out = sched.update(rd, n)
+        np.testing.assert_allclose(out.command_unlimited, want, rtol=1e-12, atol=1e-15)
+        assert sched.last_schedule == pytest.approx(phi)
+        static.update(rd, n)                                # the same efference copy in both
+        static.prev_command, static.last_command = sched.prev_command.copy(), sched.last_command.copy()
+    assert seen == {"near", "mix", "far"}
+
+
+def test_the_pd_blend_of_a_scheduled_file_is_measured_in_its_own_scale(insect):
+    """``fallback.state_scale`` sets where the PD comes in: twice the scales, twice the deviation before the PD."""
+    base = yaml.safe_load(LINEAR.read_text())
+    d = _scheduled(base, base["feedback"]["G"])
+    d["fallback"]["state_scale"] = [2.0 * v for v in base["prediction"]["state_scale"]]
+    wide = make_controller(gains_from_data(d), insect)
+    plain = make_controller(gains_from_data(copy.deepcopy(base)), insect)
+    fb = base["fallback"]
+    mid = 0.5 * (fb["blend_from"] + fb["blend_to"])
+    rd, = _readings(plain, insect.period_s, [mid])
+    plain.update(rd, 0)
+    wide.update(rd, 0)
+    assert 0.0 < plain.last_blend < 1.0 and wide.last_blend == 1.0
+
+
+def test_on_a_frozen_reading_the_shipped_scheduled_law_stays_bounded(insect):
+    """The shipped file's near feedback does not contract on a frozen reading (its recursion radius is above 1): the
+    commands grow until the prediction they feed leaves the near range, where the contractive far feedback takes
+    over; they stay bounded (no settling: they cycle between the two). The far file alone settles (the test above)."""
+    g = load_gains(SHIPPED)
+    assert g.feedback.structure == "scheduled" and g.recursion_spectral_radius() > 1.0
+    assert g.recursion_spectral_radius("far") < 1.0
+    ctrl = make_controller(g, insect)
+    s = np.zeros(12)
+    s[2], s[4], s[8] = 0.01, 2e-3, 1e-3
+    rd = _reading(s, ctrl, insect.period_s)
+    u, phis = [], []
+    for n in range(1000):
+        out = ctrl.update(rd, n)
+        u.append(out.command_unlimited)
+        phis.append(ctrl.last_schedule)
+    u = np.array(u)
+    assert np.all(np.isfinite(u)) and np.degrees(np.abs(u).max()) < 90.0
+    assert min(phis) < 1.0 and phis[0] == 1.0           # near first, the far feedback reached

@@ -20,7 +20,7 @@ from flap_ros.core.laws import gains_from_data
 from flap_ros.core.predictive import PredictiveGains
 
 REPO = Path(__file__).resolve().parents[2]
-START = yaml.safe_load((REPO / "config" / "controller_gains_predictive.yaml").read_text())
+START = yaml.safe_load((REPO / "config" / "controller_gains_predictive_contractive.yaml").read_text())
 PD = yaml.safe_load((REPO / "config" / "controller_gains.yaml").read_text())
 
 
@@ -76,7 +76,9 @@ def test_bad_scales_are_rejected(start, z, msg):
     (dict(dofs=()), "dofs must be distinct names"),
     (dict(max_recursion_radius=0.0), "max_recursion_radius must be a positive finite number"),
     (dict(max_recursion_radius=float("nan")), "max_recursion_radius must be a positive finite number"),
-], ids=["objective", "kick", "evaluations", "dof", "no_dofs", "radius_zero", "radius_nan"])
+    (dict(position_target=0.0), "position_target must be a positive finite"),
+    (dict(position_target=float("inf")), "position_target must be a positive finite"),
+], ids=["objective", "kick", "evaluations", "dof", "no_dofs", "radius_zero", "radius_nan", "target_zero", "target_inf"])
 def test_bad_arguments_are_rejected(kw, msg):
     with pytest.raises(ValueError, match=msg):
         pt.tune_predictive_flown(START, **kw)
@@ -92,6 +94,13 @@ def test_a_small_search_is_seeded_never_worse_and_reports_what_it_flew():
     again = flown_restoring(a.gains, ("kick_wx",), hover_strokes=30, after_strokes=60)
     assert again == a.restoring                                                 # what its gains fly
     assert a.start_restoring == flown_restoring(START, ("kick_wx",), hover_strokes=30, after_strokes=60)
+    # the position target is the objective's x/y penalty threshold: a target below the flown y time adds it
+    from flap_ros.control.sampled_loop import restoring_score
+
+    t = pt.tune_predictive_flown(START, **dict(kw, evaluations=1, popsize=2, position_target=10.0))
+    assert t.settings["position_target"] == 10.0 and a.settings["position_target"] == 100.0
+    assert t.start_objective == pytest.approx(restoring_score([a.start_restoring], 60, slow_target=10.0))
+    assert t.start_objective > a.start_objective + 10.0
     c = pt.tune_predictive_flown(START, **dict(kw, evaluations=2, popsize=2, dofs=("roll",)))
     moved = {pt.active_groups(START)[i][1] for i in np.flatnonzero(c.log_scale)}
     assert moved <= {"roll"} and c.settings["dofs"] == ["roll"]                # only the DoFs searched
@@ -123,14 +132,19 @@ def test_recursion_radius_is_the_growth_rate_of_the_recursion_it_names():
         efference_recursion_radius(np.ones((5, 12)), np.ones((12, 4)), np.ones((12, 4)))
 
 
-def test_the_shipped_file_keeps_the_recursion_contractive():
-    """The shipped tuned file: its recursion radius is within the tuning's default bound, and its provenance says
-    the bound it was tuned under."""
+def test_the_shipped_file_keeps_a_contractive_far_feedback():
+    """The shipped file is scheduled: away from hover its feedback is the contractive tuned file's (recursion radius
+    within the tuning's default bound, the bound named in that file's source), near hover the unbounded design's,
+    whose radius its source states."""
     from flap_ros.core.laws import load_gains
 
     g = load_gains(REPO / "config" / "controller_gains_predictive.yaml")
-    assert g.recursion_spectral_radius() <= pt.MAX_RECURSION_RADIUS
-    assert "recursion's spectral radius kept <=" in g.source
+    c = load_gains(REPO / "config" / "controller_gains_predictive_contractive.yaml")
+    assert g.feedback.structure == "scheduled" and c.feedback.structure == "static"
+    assert np.array_equal(np.array(g.feedback.far.G), np.array(c.feedback.G))
+    assert c.recursion_spectral_radius() <= pt.MAX_RECURSION_RADIUS and "recursion's spectral radius kept <=" in c.source
+    assert g.recursion_spectral_radius("far") == pytest.approx(c.recursion_spectral_radius())
+    assert f"{g.recursion_spectral_radius():.3f}" in g.source
 
 
 def test_a_bounded_search_never_leaves_the_bound():
@@ -150,7 +164,8 @@ def test_a_bounded_search_never_leaves_the_bound():
 def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     out = tmp_path / "tuned.yaml"
     exe = [sys.executable, "-m", "flap_ros.cli.main", "design", "tune", "--law", "predictive"]
-    p = subprocess.run(exe + ["--kicks", "kick_wx", "--evaluations", "1", "--popsize", "2", "--workers", "1",
+    p = subprocess.run(exe + ["--gains", "config/controller_gains_predictive_contractive.yaml", "--kicks", "kick_wx",
+                              "--evaluations", "1", "--popsize", "2", "--workers", "1",
                               "--out", str(out), "--json"], capture_output=True, text=True, timeout=900, cwd=REPO)
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout)
@@ -165,8 +180,8 @@ def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
                                "amplitude_rl.yaw", "mean_feathering_rl.y", "mean_feathering_rl.roll",
                                "mean_feathering_rl.yaw"}
     text = out.read_text()
-    cmd = ("flap-ros design tune --law predictive --objective all --evaluations 1 --seed 1 --popsize 2 "
-           "--kicks kick_wx")
+    cmd = ("flap-ros design tune --law predictive --gains config/controller_gains_predictive_contractive.yaml "
+           "--objective all --evaluations 1 --seed 1 --popsize 2 --kicks kick_wx")
     assert cmd in text
     from flap_ros.core.laws import load_gains
 
@@ -182,3 +197,13 @@ def test_cli_writes_tuned_predictive_gains_the_controller_accepts(tmp_path):
     p = subprocess.run(exe + ["--max-recursion-radius", "0", "--evaluations", "1"], capture_output=True, text=True,
                        timeout=120, cwd=REPO)
     assert p.returncode == 2 and "--max-recursion-radius must be > 0" in p.stderr
+
+
+def test_cli_refuses_a_bad_position_target_and_the_predictive_options_for_the_pd():
+    exe = [sys.executable, "-m", "flap_ros.cli.main", "design", "tune"]
+    p = subprocess.run(exe + ["--law", "predictive", "--position-target", "0", "--evaluations", "1"],
+                       capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert p.returncode == 2 and "--position-target must be a positive number" in p.stderr
+    for extra in (["--position-target", "60"], ["--as-shipped"]):
+        p = subprocess.run(exe + extra + ["--evaluations", "1"], capture_output=True, text=True, timeout=120, cwd=REPO)
+        assert p.returncode == 2 and "options of --law predictive" in p.stderr, extra
