@@ -64,6 +64,13 @@ def test_the_law_file_is_chosen_by_its_law_key(data, insect):
     (lambda d: d["hover"].__setitem__("stiffness", 1.0), "hover.stiffness"),
     (lambda d: d["fallback"].__setitem__("blend_to", d["fallback"]["blend_from"]), "fallback.blend_to"),
     (lambda d: d["fallback"]["thesis_pd"]["direct"].__setitem__("K_rate", [[1.0]]), "fallback.thesis_pd"),
+    # the shipped file's scheduled feedback (feedback.far) and the PD blend's own scales
+    (lambda d: d["feedback"].pop("far"), "feedback.far"),
+    (lambda d: d["feedback"]["far"].__setitem__("G", [r[:11] for r in d["feedback"]["far"]["G"]]), "feedback.far.G"),
+    (lambda d: d["feedback"]["far"]["G"][1].__setitem__(2, float("nan")), "feedback.far.G"),
+    (lambda d: d["feedback"]["far"].__setitem__("blend_to", 0.5), "feedback.far.blend_to"),
+    (lambda d: d["feedback"].__setitem__("structure", "static"), "feedback.far"),
+    (lambda d: d["fallback"].__setitem__("state_scale", [1.0] * 11), "fallback.state_scale"),
 ])
 def test_a_malformed_predictive_gains_file_is_refused_naming_the_key(data, tmp_path, mutate, key):
     d = copy.deepcopy(data)
@@ -212,26 +219,6 @@ def _scheduled(base: dict, G_far, blend=(1.0, 2.0)) -> dict:
                      "far": {"G": [list(map(float, r)) for r in np.asarray(G_far, float)],
                              "blend_from": blend[0], "blend_to": blend[1]}}
     return d
-
-
-@pytest.mark.parametrize("mutate, key", [
-    (lambda d: d["feedback"].pop("far"), "feedback.far"),
-    (lambda d: d["feedback"]["far"].__setitem__("G", [r[:11] for r in d["feedback"]["far"]["G"]]), "feedback.far.G"),
-    (lambda d: d["feedback"]["far"]["G"][1].__setitem__(2, float("nan")), "feedback.far.G"),
-    (lambda d: d["feedback"]["far"].__setitem__("blend_to", 0.5), "feedback.far.blend_to"),
-    (lambda d: d["feedback"].__setitem__("structure", "static"), "feedback.far"),
-    (lambda d: d["fallback"].__setitem__("state_scale", [1.0] * 11), "fallback.state_scale"),
-])
-def test_a_malformed_scheduled_feedback_is_refused_naming_the_key(tmp_path, mutate, key):
-    d = _scheduled(yaml.safe_load(LINEAR.read_text()), np.zeros((5, 12)))
-    load_gains_data = gains_from_data(copy.deepcopy(d))            # the well-formed one loads
-    assert load_gains_data.feedback.far.blend_to == 2.0
-    mutate(d)
-    f = tmp_path / "g.yaml"
-    f.write_text(yaml.safe_dump(d))
-    with pytest.raises(ConfigError) as err:
-        load_gains(f)
-    assert err.value.key.startswith(key) and str(f) in str(err.value)
 
 
 def _readings(ctrl, T, sizes):
