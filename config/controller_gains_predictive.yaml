@@ -6,7 +6,7 @@
 law: predictive
 units: thesis_nondimensional
 source: 'flap-ros design schedule --near config/controller_gains_predictive_near.yaml --far config/controller_gains_predictive_contractive.yaml
-  --from 1 --to 1.5 --out config/controller_gains_predictive.yaml (2026-12-21T15:03:10+00:00): near hover the feedback
+  --from 1 --to 1.5 --out config/controller_gains_predictive.yaml (2026-12-21T15:30:36+00:00): near hover the feedback
   of [flap-ros design tune --law predictive --gains /tmp/s15/chain/tuned1.yaml --objective all --evaluations 90
   --seed 1 --dofs z pitch --max-recursion-radius inf --position-target 60 --as-shipped (2026-12-21T15:02:29+00:00):
   the predicted-state feedback G of [flap-ros design tune --law predictive --gains /tmp/s15/chain/spliced.yaml --objective
@@ -28,7 +28,7 @@ source: 'flap-ros design schedule --near config/controller_gains_predictive_near
   of the nodes'' loop flown in one process (control/predictive_tuning.py); flown worst restoring time z/roll/pitch/yaw
   9.6 strokes, x/y 46.9 strokes; the efference-copy recursion unconstrained: 2.111 (start 1.881)] (efference-copy
   recursion radius 2.111); beyond 1.5 of its state scales that of [flap-ros design pd --law predictive --forward-model
-  physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml:
+  physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive_contractive.yaml:
   feedback of the present state predicted by the insect''s physics run one stroke ahead (its linearisation, the
   identified stroke map, for the design) from the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500
   evaluations x 2 runs per block, objective ''all'', longitudinal commands amplitude, mean_positional, mean_feathering,
@@ -39,7 +39,7 @@ source: 'flap-ros design schedule --near config/controller_gains_predictive_near
   PD the far file''s'
 provenance: {command: flap-ros design schedule --near config/controller_gains_predictive_near.yaml --far config/controller_gains_predictive_contractive.yaml
     --from 1 --to 1.5 --out config/controller_gains_predictive.yaml, plant: identified stroke map of the nodes'
-    physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T15:03:10+00:00'}
+    physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T15:30:36+00:00'}
 hover:
   frequency_hz: 139.0
   phi_amplitude_rad: 2.3555534760503134

@@ -1,13 +1,13 @@
 # Controller gains of the predictive law (flap_ros/core/predictive.py) written by `flap-ros design
 # pd --law predictive`; loaded by the controller node. Regenerate, do not edit.
-# `flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml`
+# `flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive_contractive.yaml`
 # Forward model: the insect's physics one stroke ahead (designed on its linearisation); feedback of
 # the predicted present state. On that linear loop, six small kicks: worst restoring time of
 # z/roll/pitch/yaw 9.1 strokes, x/y 57.2 strokes (flown: docs/validation.md).
 law: predictive
 units: thesis_nondimensional
 source: 'flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts 2 --command-fraction
-  1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml: feedback of the present state predicted
+  1.0 --objective all --seed 1 --out config/controller_gains_predictive_contractive.yaml: feedback of the present state predicted
   by the insect''s physics run one stroke ahead (its linearisation, the identified stroke map, for the design) from
   the stroke-old reading and the efference copy; CMA-ES (seed 1, 1500 evaluations x 2 runs per block, objective
   ''all'', longitudinal commands amplitude, mean_positional, mean_feathering, small-kick commands within 1 of the
@@ -16,7 +16,7 @@ source: 'flap-ros design pd --law predictive --forward-model physics --evaluatio
   0.95: 0.949; beyond 2 small-kick state scales of deviation the command blends into the thesis PD''s (the start
   gains), entirely at 4'
 provenance: {command: flap-ros design pd --law predictive --forward-model physics --evaluations 1500 --restarts
-    2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive.yaml, plant: identified
+    2 --command-fraction 1.0 --objective all --seed 1 --out config/controller_gains_predictive_contractive.yaml, plant: identified
     stroke map of the nodes' physics at stroke 60 of the controlled hover (finite-difference change 2.1e-07), date: '2026-12-21T03:19:14+00:00'}
 hover:
   frequency_hz: 139.0

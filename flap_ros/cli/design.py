@@ -139,7 +139,9 @@ def register(subparsers) -> None:
                    help="thesis_pd (default): the twelve modal and indirect numbers of the PD; predictive: scale "
                         "factors of the predicted-state feedback G, one per command row and DoF it feeds back "
                         "(control/predictive_tuning.py)")
-    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones of the law)")
+    t.add_argument("--gains", metavar="FILE", help="start gains, modal (default: the shipped ones of the law; "
+                                                   "--law predictive: config/controller_gains_predictive_contractive.yaml, "
+                                                   "a static feedback)")
     t.add_argument("--config", metavar="FILE", help="insect YAML (default config/bumblebee.yaml)")
     t.add_argument("--objective", choices=("all", "kicked"), default="all",
                    help="worst z/roll/pitch/yaw over every DoF of the six small kicks (default) or over the DoF "
@@ -624,14 +626,22 @@ def _schedule(args) -> int:
     for key in ("A", "B0", "B1"):
         if not np.allclose(np.array(getattr(gn.model, key)), np.array(getattr(gf.model, key)), rtol=1e-9, atol=1e-12):
             return fail(f"model.{key} differs between --near and --far: they must share the forward model")
-    if gn.model.kind != gf.model.kind or gn.hover != gf.hover:
-        return fail("model.kind or hover differs between --near and --far: they must be designed on the same hover")
+    for key in ("kind", "insect", "rate_delay_strokes"):
+        if getattr(gn.model, key) != getattr(gf.model, key):
+            return fail(f"model.{key} differs between --near and --far: they must share the forward model")
+    if gn.hover != gf.hover:
+        return fail("hover differs between --near and --far: they must be designed on the same hover")
+    if gn.limits != gf.limits:
+        return fail("limits differ between --near and --far: one file flies one set of wing-command limits")
     out = copy.deepcopy(near)
     rn, rf = gn.recursion_spectral_radius(), gf.recursion_spectral_radius()
     out["feedback"] = {"structure": "scheduled", "G": near["feedback"]["G"],
                        "far": {"G": far["feedback"]["G"], "blend_from": float(args.blend_from),
                                "blend_to": float(args.blend_to)}}
-    out["fallback"] = dict(far["fallback"], state_scale=list(far["prediction"]["state_scale"]))
+    out["fallback"] = dict(far["fallback"], state_scale=list(far["fallback"].get("state_scale")
+                                                            or far["prediction"]["state_scale"]))
+    if gn.model.insect:                     # (as loaded: absolute) relative to the written file's folder
+        out["model"] = dict(out["model"], insect=_relative_to_out(gn.model.insect, args.out))
     stamp = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     cmd = (f"flap-ros design schedule --near {args.near} --far {args.far} --from {args.blend_from:g} "
            f"--to {args.blend_to:g} --out {args.out}")
@@ -818,11 +828,14 @@ def _tune_predictive(args) -> int:
     from flap_ros.cli.progress import Progress
 
     bar = Progress("design tune", "eval", as_json=args.json)
-    start_path = args.gains or str(default_gains_path().with_name("controller_gains_predictive.yaml"))
+    start_path = args.gains or str(default_gains_path().with_name("controller_gains_predictive_contractive.yaml"))
     try:
         loaded = load_gains(start_path)
         if not isinstance(loaded, PredictiveGains):   # strict: a file the controller takes
             return fail(f"{start_path}: --law predictive tunes predictive gains (law: predictive)")
+        if loaded.feedback.structure != "static":
+            return fail(f"{start_path}: a scheduled feedback; tune its near or far file (e.g. "
+                        f"config/controller_gains_predictive_near.yaml) and put them together with `design schedule`")
         with open(start_path) as fh:
             start = yaml.safe_load(fh)
         if loaded.model.insect:                 # as loaded (absolute): the batch's workers resolve nothing relative

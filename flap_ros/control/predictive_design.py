@@ -335,16 +335,20 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
     fmt = lambda v: "-" if v is None else f"{v:.1f}"          # noqa: E731
     predictor = ("the insect's physics run one stroke ahead (its linearisation, the identified stroke map, for the "
                  "design)" if forward_model == "physics_one_stroke" else "the identified stroke map")
+    if search:
+        how = (f"CMA-ES (seed {seed}, {evaluations} evaluations x {restarts} runs per block, blocks searched "
+               f"{', '.join(search)}{start_note}, objective {objective!r}, longitudinal commands "
+               f"{', '.join(longitudinal_commands)}, small-kick commands within {command_fraction:g} of the ranges "
+               f"of section 5.3.3)")
+        bound = ("kept <= " + f"{max_recursion_radius:g}" if max_recursion_radius is not None else "unconstrained")
+    else:                                   # the start itself (blocks put together): nothing searched or bounded
+        how = f"no search: the start itself{start_note}"
+        bound = "not searched"
     source = (f"{command}: feedback of the present state predicted by {predictor} from the "
-              f"stroke-old reading and the efference copy; CMA-ES (seed {seed}, {evaluations} evaluations x "
-              f"{restarts} runs per block, blocks searched {', '.join(search) or 'none'}{start_note}, objective {objective!r}, longitudinal commands "
-              f"{', '.join(longitudinal_commands)}, small-kick commands within "
-              f"{command_fraction:g} of the ranges of section 5.3.3) on the linear loop: worst restoring time "
+              f"stroke-old reading and the efference copy; {how} on the linear loop: worst restoring time "
               f"z/roll/pitch/yaw {fmt(res['worst_fast_strokes'])} strokes, x/y {fmt(res['worst_slow_strokes'])} "
               f"strokes; correction bounded at {max_correction:g} x the small-kick state scale; the efference-copy "
-              f"recursion's spectral radius "
-              + (f"kept <= {max_recursion_radius:g}" if max_recursion_radius is not None else "unconstrained")
-              + f": {res['recursion_spectral_radius']:.3f}")
+              f"recursion's spectral radius {bound}: {res['recursion_spectral_radius']:.3f}")
     if blend is not None:
         source += (f"; beyond {blend[0]:g} small-kick state scales of deviation the command blends into the thesis "
                    f"PD's (the start gains), entirely at {blend[1]:g}")

@@ -23,7 +23,8 @@ The forward model, the prediction bound and the blend into the PD are kept as th
 What it minimises
 -----------------
 :func:`flap_ros.control.sampled_loop.restoring_score` (worst z/roll/pitch/yaw restoring time over the
-small kicks against 10 strokes, x/y against 100) of the restoring times flown in one process
+small kicks against 10 strokes, x/y against ``position_target``, 100 by default: the tie-break divisor, the
+penalty threshold and the count of an unrestored DoF) of the restoring times flown in one process
 (:func:`flap_ros.control.flown_tuning.flown_restoring_many`: :func:`flap_ros.core.closed_loop.
 run_closed_loop`, bit-identical to the ROS runs, each kick against the hover of the same gains). A
 run that diverges scores 1000.

@@ -199,13 +199,15 @@ class PredictiveFeedback:
     far: Any = None                 # FarFeedback (structure: scheduled only)
 
     def __post_init__(self):
+        if self.structure == "static" and self.far is not None:
+            raise ConfigError("", "feedback.far", "only for structure: scheduled")
         if isinstance(self.far, dict):
             object.__setattr__(self, "far", from_mapping(FarFeedback, self.far, source="", prefix="feedback.far"))
+        elif self.far is not None:
+            raise ConfigError("", "feedback.far", f"expected a mapping (G, blend_from, blend_to), got {self.far!r}")
         if self.structure == "scheduled" and self.far is None:
             raise ConfigError("", "feedback.far", "missing required key (structure: scheduled needs the far "
                                                   "feedback: G, blend_from, blend_to)")
-        if self.structure == "static" and self.far is not None:
-            raise ConfigError("", "feedback.far", "only for structure: scheduled")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -525,11 +527,12 @@ class PredictiveController:
         return s + beta * c, beta
 
     def steady_command(self, reading) -> np.ndarray:
-        """The command a constant reading settles to (``u_n = u_{n-1} = u_{n-2}``; unlimited), rad: solves
+        """The command a constant reading settles to (``u_n = u_{n-1} = u_{n-2}``; unlimited), rad (a scheduled file:
+        with the gain :meth:`feedback_gain` gives for the reading's deviation taken as its prediction too): solves
         ``du = -G (A s + (B0 + B1) du)`` (the periodic-hover solver's law at a fixed point); with the physics
         model ``du = -G s_hat(s, du, du)``, its prediction of the stroke with ``du`` held."""
         s = self.deviation(reading)
-        G = self.feedback_gain(s, s)
+        G = self.feedback_gain(s, s)            # (a scheduled file: the gain of the reading's own size)
         M = np.eye(N_COMMAND) + G @ (self.B0 + self.B1)
         du = np.linalg.solve(M, -G @ (self.A @ s))
         if self.internal_model is not None:        # the same fixed point with the physics' prediction (Newton,

@@ -361,7 +361,8 @@ def test_design_pd_start_feedback_puts_blocks_together_and_search_none_keeps_the
     G_con = np.array(yaml.safe_load(con.read_text())["feedback"]["G"])
     (rl, cl, _), (ra, ca, _) = feedback_blocks()
     assert np.array_equal(G[np.ix_(rl, cl)], G_lin[np.ix_(rl, cl)]) and np.array_equal(G[np.ix_(ra, ca)], G_con[np.ix_(ra, ca)])
-    assert "blocks searched none" in yaml.safe_load(f.read_text())["source"]
+    src = yaml.safe_load(f.read_text())["source"]
+    assert "no search: the start itself, started with the longitudinal from" in src and "not searched" in src
     f2 = tmp_path / "lat.yaml"
     code, out, err = _run(capsys, ["design", "pd", "--law", "predictive", "--evaluations", "3", "--restarts", "1",
                                    "--start-feedback", f"all={f}", "--search-blocks", "lateral", "--out", str(f2), "--json"])
@@ -379,29 +380,38 @@ def test_design_schedule_writes_a_scheduled_file_from_a_near_and_a_far_one(capsy
     from flap_ros.core.params import load_insect
 
     cfg = Path(__file__).resolve().parents[2] / "config"
-    near, far = cfg / "controller_gains_predictive_linear.yaml", cfg / "controller_gains_predictive_contractive.yaml"
+    near, far = cfg / "controller_gains_predictive_near.yaml", cfg / "controller_gains_predictive_contractive.yaml"
     f = tmp_path / "sched.yaml"
-    code, out, err = _run(capsys, ["design", "schedule", "--near", str(far), "--far", str(far), "--from", "1",
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(near), "--far", str(far), "--from", "1",
                                    "--to", "1.5", "--out", str(f), "--json"])
     assert code == 0, err
     g = load_gains(f)
-    d_far = yaml.safe_load(far.read_text())
+    d_far, d_near = yaml.safe_load(far.read_text()), yaml.safe_load(near.read_text())
     assert g.feedback.structure == "scheduled" and g.feedback.far.blend_to == 1.5
+    assert np.array_equal(np.array(g.feedback.G), np.array(d_near["feedback"]["G"]))
     assert np.array_equal(np.array(g.feedback.far.G), np.array(d_far["feedback"]["G"]))
     assert list(g.fallback.state_scale) == d_far["prediction"]["state_scale"]
+    assert list(g.prediction.state_scale) == d_near["prediction"]["state_scale"]
     assert "design schedule" in g.provenance.command and make_controller(g, load_insect(None)) is not None
+    shipped = yaml.safe_load((cfg / "controller_gains_predictive.yaml").read_text())   # the shipped file is this
+    mine = yaml.safe_load(f.read_text())
+    for key in ("hover", "model", "feedback", "prediction", "fallback", "limits"):
+        assert mine[key] == shipped[key], key
     r = json.loads(out)
-    assert r["recursion_spectral_radius"] == pytest.approx(r["far_recursion_spectral_radius"])
-    code, out, err = _run(capsys, ["design", "schedule", "--near", str(near), "--far", str(far), "--out",
-                                   str(tmp_path / "x.yaml")])
+    assert r["recursion_spectral_radius"] > 1.0 > r["far_recursion_spectral_radius"]
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(cfg / "controller_gains_predictive_linear.yaml"),
+                                   "--far", str(far), "--out", str(tmp_path / "x.yaml")])
     assert code == 2 and ("must share the forward model" in err or "same hover" in err)   # another model
     d = copy.deepcopy(d_far)
     d.pop("fallback")
     nofb = tmp_path / "nofb.yaml"
     nofb.write_text(yaml.safe_dump(d))
-    code, out, err = _run(capsys, ["design", "schedule", "--near", str(far), "--far", str(nofb), "--out",
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(near), "--far", str(nofb), "--out",
                                    str(tmp_path / "y.yaml")])
     assert code == 2 and "no fallback" in err
+    code, out, err = _run(capsys, ["design", "schedule", "--near", str(f), "--far", str(far), "--out",
+                                   str(tmp_path / "w.yaml")])
+    assert code == 2 and "already 'scheduled'" in err
     code, out, err = _run(capsys, ["design", "schedule", "--near", str(far), "--far", str(far), "--from", "2",
                                    "--to", "1", "--out", str(tmp_path / "z.yaml")])
     assert code == 2 and "--from" in err

@@ -70,6 +70,7 @@ def test_the_law_file_is_chosen_by_its_law_key(data, insect):
     (lambda d: d["feedback"]["far"]["G"][1].__setitem__(2, float("nan")), "feedback.far.G"),
     (lambda d: d["feedback"]["far"].__setitem__("blend_to", 0.5), "feedback.far.blend_to"),
     (lambda d: d["feedback"].__setitem__("structure", "static"), "feedback.far"),
+    (lambda d: d["feedback"].__setitem__("far", [1, 2]), "feedback.far"),
     (lambda d: d["fallback"].__setitem__("state_scale", [1.0] * 11), "fallback.state_scale"),
 ])
 def test_a_malformed_predictive_gains_file_is_refused_naming_the_key(data, tmp_path, mutate, key):
@@ -136,7 +137,7 @@ def test_far_from_hover_the_command_is_the_thesis_pds_and_near_it_the_laws(insec
     fb = g.fallback
     assert fb is not None and fb.blend_to > fb.blend_from
     T = insect.period_s
-    scale = np.array(g.prediction.state_scale)
+    scale = np.array(fb.state_scale)                         # the shipped file measures the blend in the far scales
     for size, w in ((0.5 * fb.blend_from, 1.0), (2.0 * fb.blend_to, 0.0)):
         ctrl = make_controller(g, insect)
         pd = HierarchicalPD.from_insect(fb.thesis_pd, insect)
@@ -157,7 +158,7 @@ def test_a_position_error_alone_does_not_blend_into_the_pd(insect):
     error of the same size in scales gets the PD's."""
     g = load_gains(SHIPPED)
     fb = g.fallback
-    scale = np.array(g.prediction.state_scale)
+    scale = np.array(fb.state_scale)                         # the blend's own scales (the far file's)
     for i, w in ((0, 1.0), (1, 1.0), (2, 1.0), (4, 0.0)):     # x, y, z; pitch
         ctrl = make_controller(g, insect)
         s = np.zeros(12)
@@ -243,7 +244,8 @@ def test_the_scheduled_gain_is_near_g_near_hover_far_g_away_and_their_mix_betwee
     """Against a static controller of the same file (the same prediction) and the schedule computed here: the
     gain ``G_far + phi (G - G_far)``, ``phi`` linear in the larger of the reading's and the prediction's size."""
     base = yaml.safe_load(LINEAR.read_text())
-    base.pop("fallback")                                    # the PD blend apart: the gain alone
+    # the PD blend out of reach, measured in scales of its own: the schedule must use prediction.state_scale
+    base["fallback"]["state_scale"] = [1e6 * v for v in base["prediction"]["state_scale"]]
     G = np.array(base["feedback"]["G"], float)
     G_far = 0.5 * G
     static = make_controller(gains_from_data(copy.deepcopy(base)), insect)
@@ -296,5 +298,5 @@ def test_on_a_frozen_reading_the_shipped_scheduled_law_stays_bounded(insect):
         u.append(out.command_unlimited)
         phis.append(ctrl.last_schedule)
     u = np.array(u)
-    assert np.all(np.isfinite(u)) and np.degrees(np.abs(u).max()) < 90.0
+    assert np.all(np.isfinite(u)) and np.degrees(np.abs(u).max()) < 60.0
     assert min(phis) < 1.0 and phis[0] == 1.0           # near first, the far feedback reached

@@ -119,10 +119,11 @@ def test_the_physics_law_needs_its_model_and_settles_on_the_periodic_hover(insec
 
 
 def test_the_physics_correction_is_bounded_like_the_linear_one(insect):
-    """The correction the physics predicts is used in full within the bound and scaled to it beyond."""
+    """The correction the physics predicts is used in full within the bound and scaled to it beyond (the contractive
+    file: one static feedback at every size; the shipped file schedules it, tests/control/test_predictive.py)."""
     from tests.control.test_predictive import _reading
 
-    g = load_gains(SHIPPED)
+    g = load_gains(SHIPPED.with_name("controller_gains_predictive_contractive.yaml"))
     assert g.model.kind == "physics_one_stroke"
     _, _, _, G = g.arrays()
     scale = np.array(g.prediction.state_scale)
