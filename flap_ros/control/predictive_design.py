@@ -340,7 +340,7 @@ def design_predictive(insect=None, start_gains=None, *, evaluations: int = 2000,
                f"{', '.join(search)}{start_note}, objective {objective!r}, longitudinal commands "
                f"{', '.join(longitudinal_commands)}, small-kick commands within {command_fraction:g} of the ranges "
                f"of section 5.3.3)")
-        bound = ("kept <= " + f"{max_recursion_radius:g}" if max_recursion_radius is not None else "unconstrained")
+        bound = f"kept <= {max_recursion_radius:g}" if max_recursion_radius is not None else "unconstrained"
     else:                                   # the start itself (blocks put together): nothing searched or bounded
         how = f"no search: the start itself{start_note}"
         bound = "not searched"

@@ -385,6 +385,16 @@ def model_insect(gains: PredictiveGains):
     return load_insect(gains.model.insect)
 
 
+def _size(s: np.ndarray, scale: np.ndarray) -> float:
+    """``|s / scale|_inf`` of the attitude, velocity and rate states (not the position: module docstring, "Blend")."""
+    return float(np.max(np.abs(s[3:] / scale[3:])))
+
+
+def _ramp(size: float, lo: float, hi: float) -> float:
+    """1 up to ``lo``, 0 from ``hi``, linear in between: the weight of the near-hover law in a blend."""
+    return min(1.0, max(0.0, (hi - size) / (hi - lo)))
+
+
 def reduced_deviation(p_W_m, q_WB, v_W_m_s, w_B_rad_s, p_ref_W_m, hover: PredictiveHover) -> np.ndarray:
     """Deviation state ``s`` (12,) of a reading from the hover (module docstring), nondimensional."""
     L, U = hover.mean_chord_m, hover.reference_velocity_m_s
@@ -532,7 +542,7 @@ class PredictiveController:
         ``du = -G (A s + (B0 + B1) du)`` (the periodic-hover solver's law at a fixed point); with the physics
         model ``du = -G s_hat(s, du, du)``, its prediction of the stroke with ``du`` held."""
         s = self.deviation(reading)
-        G = self.feedback_gain(s, s)            # (a scheduled file: the gain of the reading's own size)
+        G, _ = self.feedback_gain(s, s)         # (a scheduled file: the gain of the reading's own size)
         M = np.eye(N_COMMAND) + G @ (self.B0 + self.B1)
         du = np.linalg.solve(M, -G @ (self.A @ s))
         if self.internal_model is not None:        # the same fixed point with the physics' prediction (Newton,
@@ -543,23 +553,19 @@ class PredictiveController:
                 du = du - np.linalg.solve(M, r)
         return self.u_h + du
 
-    def feedback_gain(self, s: np.ndarray, s_hat: np.ndarray) -> np.ndarray:
-        """The feedback ``G`` for the reading's deviation ``s`` and its prediction ``s_hat``: ``feedback.G`` for a
-        static file; for a scheduled one ``feedback.G`` up to ``far.blend_from`` of the larger of the two
-        deviations' sizes (attitude, velocity and rate, in ``prediction.state_scale``), ``far.G`` beyond
-        ``far.blend_to``, linear in between (module docstring); the weight of ``feedback.G`` in
-        :attr:`last_schedule`."""
+    def feedback_gain(self, s: np.ndarray, s_hat: np.ndarray) -> tuple[np.ndarray, float]:
+        """``(G, phi)``: the feedback for the reading's deviation ``s`` and its prediction ``s_hat``, and the weight
+        ``phi`` of ``feedback.G`` in it. A static file: ``feedback.G``, 1. A scheduled one: ``feedback.G`` up to
+        ``far.blend_from`` of the larger of the two deviations' sizes (attitude, velocity and rate, in
+        ``prediction.state_scale``), ``far.G`` beyond ``far.blend_to``, linear in between (module docstring)."""
         if self.schedule is None:
-            return self.G
-        a, b = self.schedule
-        size = max(float(np.max(np.abs(s[3:] / self.scale[3:]))), float(np.max(np.abs(s_hat[3:] / self.scale[3:]))))
-        phi = min(1.0, max(0.0, (b - size) / (b - a)))
-        self.last_schedule = phi
+            return self.G, 1.0
+        phi = _ramp(max(_size(s, self.scale), _size(s_hat, self.scale)), *self.schedule)
         if phi == 1.0:
-            return self.G
+            return self.G, phi
         if phi == 0.0:
-            return self.G_far
-        return self.G_far + phi * (self.G - self.G_far)
+            return self.G_far, phi
+        return self.G_far + phi * (self.G - self.G_far), phi
 
     def _hold(self, reason: str, stroke) -> ControllerOutput:
         nan = np.full(6, np.nan)
@@ -582,11 +588,11 @@ class PredictiveController:
         s = self.deviation(reading)
         s_hat, beta = self._predict(s, self.last_command - self.u_h, self.prev_command - self.u_h, reading)
         self.last_correction_scale = beta
-        u = self.u_h - self.feedback_gain(s, s_hat) @ s_hat
+        G, self.last_schedule = self.feedback_gain(s, s_hat)
+        u = self.u_h - G @ s_hat
         if self.fallback is not None:
             fb = self.gains.fallback
-            size = float(np.max(np.abs(s[3:] / self.fallback_scale[3:])))      # not the position (module docstring)
-            w = min(1.0, max(0.0, (fb.blend_to - size) / (fb.blend_to - fb.blend_from)))
+            w = _ramp(_size(s, self.fallback_scale), fb.blend_from, fb.blend_to)
             u_pd = self.fallback.update(reading, stroke).command_unlimited
             self.last_blend = w
             if w < 1.0:
