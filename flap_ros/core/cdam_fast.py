@@ -155,10 +155,13 @@ def element_factors(dr, c, fl, ft, co, rho, K):
 
 
 @fast_njit
-def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw):
+def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw, fN):
     """CDAM loads of one wing at one sample (wing frame): fills Fw (3,), Mw (3,) about the hinge.
 
-    ``K``: the wing's per-element factors (:func:`element_factors` of the same ``dr, c, fl, ft, co, rho``).
+    ``K``: the wing's per-element factors (:func:`element_factors` of the same ``dr, c, fl, ft, co, rho``);
+    ``fN``: work array (n,), left holding each element's normal force. The element forces are computed in a
+    loop of their own (independent elements: the compiler vectorises it) and summed in element order after,
+    so every sum is the same sequence of additions as one loop doing both.
     """
     extended = co[10] > 0.5
     Fx = 0.0
@@ -169,28 +172,39 @@ def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw):
     wy = w[1]
     wdy = wd[1]
     awy = abs(wy)
-    g_rd = 0.0     # sum (f_l^4 + f_t^4) dr and sum c^2 (c^2/32 + x_m^2) dr (cdam.feathering_moment_factors)
-    g_am = 0.0
-    for j in range(r.shape[0]):
+    n = r.shape[0]
+    for j in range(n):
         rj = r[j]
         vx = v[0] - w[2] * rj
         vz = v[2] + w[0] * rj
         sp = math.sqrt(vx * vx + vz * vz)
         az = a[2] + (wd[0] + w[1] * w[2]) * rj
         inv = 1.0 / sp if sp > 0.0 else 0.0
-        fN = (K[0, j] * vx * vx * vz * inv
-              - K[1, j] * wy * vx
-              - K[2, j] * vz * vz * vz * inv
-              + K[3, j] * awy * wy
-              - K[4, j] * az
-              + K[5, j] * wdy)
-        Fz += fN
-        Mx += rj * fN
-        if extended:
+        fN[j] = (K[0, j] * vx * vx * vz * inv
+                 - K[1, j] * wy * vx
+                 - K[2, j] * vz * vz * vz * inv
+                 + K[3, j] * awy * wy
+                 - K[4, j] * az
+                 + K[5, j] * wdy)
+    if not extended:
+        for j in range(n):
+            Fz += fN[j]
+            Mx += r[j] * fN[j]
+    else:
+        g_rd = 0.0     # sum (f_l^4 + f_t^4) dr and sum c^2 (c^2/32 + x_m^2) dr (cdam.feathering_moment_factors)
+        g_am = 0.0
+        for j in range(n):
+            rj = r[j]
+            fNj = fN[j]
+            Fz += fNj
+            Mx += rj * fNj
+            vx = v[0] - w[2] * rj
+            vz = v[2] + w[0] * rj
+            sp = math.sqrt(vx * vx + vz * vz)
             cj = c[j]
             drj = dr[j]
             xcp = centre_of_pressure(vx, sp, fl[j], ft[j], cj, co[6], co[7])
-            My -= xcp * fN
+            My -= xcp * fNj
             sgn = 1.0 if vx > 0.0 else (-1.0 if vx < 0.0 else 0.0)
             fX = co[8] * (-0.5 * rho * cj * drj * sp * vx) + co[9] * (-rho * cj * cj * cj * drj * wy * wy * sgn)
             Fx += fX
@@ -198,7 +212,6 @@ def wing_sample_loads(r, dr, c, fl, ft, K, co, rho, v, a, w, wd, Fw, Mw):
             xm = 0.5 * (fl[j] + ft[j])
             g_rd += (fl[j] ** 4 + ft[j] ** 4) * drj
             g_am += cj * cj * (cj * cj / 32.0 + xm * xm) * drj
-    if extended:
         My += co[11] * (-(rho / 8.0) * g_rd) * abs(wy) * wy + co[12] * (-(math.pi * rho / 4.0) * g_am) * wdy
     Fw[0] = Fx
     Fw[1] = 0.0
@@ -246,6 +259,7 @@ def insect_loads_kernel(r, dr, c, fl, ft, co, rho, bc, L, R_BS, hinge_left, angl
     n = angles.shape[2]
     K = np.empty((N_ELEMENT_FACTORS, c.shape[0]))
     element_factors(dr, c, fl, ft, co, rho, K)
+    fN = np.empty(c.shape[0])
     RSW = np.empty((3, 3))
     RBW = np.empty((3, 3))
     wr = np.empty(3)
@@ -299,7 +313,7 @@ def insect_loads_kernel(r, dr, c, fl, ft, co, rho, bc, L, R_BS, hinge_left, angl
             for k in range(3):
                 wdW[k] += wdr[k] - tmp[k]
                 wW[k] += wr[k]
-            wing_sample_loads(r, dr, c, fl, ft, K, co, rho, vW, aW, wW, wdW, Fw, Mw)
+            wing_sample_loads(r, dr, c, fl, ft, K, co, rho, vW, aW, wW, wdW, Fw, Mw, fN)
             P[side, i] = -(Mw[0] * wr[0] + Mw[1] * wr[1] + Mw[2] * wr[2])
             for p in range(3):
                 fb = RBW[p, 0] * Fw[0] + RBW[p, 1] * Fw[1] + RBW[p, 2] * Fw[2]

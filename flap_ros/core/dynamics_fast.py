@@ -372,7 +372,8 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
                 vW[a] = R[0, a] * tmp2[0] + R[1, a] * tmp2[1] + R[2, a] * tmp2[2]
                 oW[a] = R[0, a] * Om[0] + R[1, a] * Om[1] + R[2, a] * Om[2]
             cow = co[wing]
-            _wing_sample_loads(r, dr, ch, fl, ft, ek[wing], cow, rho, vW, wk.zero3, oW, wk.zero3, wk.Fw, wk.Mw)
+            _wing_sample_loads(r, dr, ch, fl, ft, ek[wing], cow, rho, vW, wk.zero3, oW, wk.zero3, wk.Fw, wk.Mw,
+                               wk.fN)
             # affine part (eq. 2.17): dF_N,j = ... + amA_j (a_z + wdot_x r_j) + amB_j wdot_y
             AW = wk.AW
             for a in range(6):
@@ -651,11 +652,12 @@ _WORK_BOOL = {"known": (12,)}
 
 import collections as _collections  # noqa: E402
 
-Work = _collections.namedtuple("Work", list(_WORK_SHAPES) + list(_WORK_INT) + list(_WORK_BOOL))
+Work = _collections.namedtuple("Work", list(_WORK_SHAPES) + ["fN"] + list(_WORK_INT) + list(_WORK_BOOL))
 
 
-def _make_work() -> Work:
-    arrs = [np.zeros(s) for s in _WORK_SHAPES.values()]
+def _make_work(n_elements: int) -> Work:
+    """The kernel's work arrays; ``fN`` holds one wing's blade-element normal forces (cdam_fast.wing_sample_loads)."""
+    arrs = [np.zeros(s) for s in _WORK_SHAPES.values()] + [np.zeros(max(1, int(n_elements)))]
     arrs += [np.zeros(s, dtype=np.int64) for s in _WORK_INT.values()]
     arrs += [np.zeros(s, dtype=np.bool_) for s in _WORK_BOOL.values()]
     return Work(*arrs)
@@ -887,7 +889,7 @@ class FastDynamics:
             amB=np.ascontiguousarray(amB), amS=_added_mass_sums(geom_arrays[0], amA, amB), rho=rho, bc=bc, Lb=Lb, tethered=bool(params.tethered),
         )
         self._hov_cache = {}
-        self._work = _make_work()
+        self._work = _make_work(geom_arrays[0].size)
 
     def hover_table(self, t0: float) -> np.ndarray:
         """Hover angles, rates, accelerations at the 2N stage phases ``t0 + j h/2``, shape (2N, 2, 3, 3)."""
