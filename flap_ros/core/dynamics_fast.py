@@ -204,6 +204,172 @@ def _cross(a, b, out):
 
 
 @_fast_njit
+def _same_bits(a, b):
+    """a and b the same double (a signed zero told from the other; NaN never the same)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+@_fast_njit
+def _added_mass_W(amS, wing, AW):
+    """The wing's added-mass matrix in wing components (eq. 2.17: dF_N,j = ... + amA_j (a_z + wdot_x r_j) +
+    amB_j wdot_y), rows and columns (F, M) x (F, M); the extended variant's M_y row is set by the caller."""
+    for a in range(6):
+        for b in range(6):
+            AW[a, b] = 0.0
+    sA = amS[wing, 0]
+    sAr = amS[wing, 1]
+    sAr2 = amS[wing, 2]
+    sB = amS[wing, 3]
+    sBr = amS[wing, 4]
+    AW[2, 2] = sA
+    AW[2, 3] = sAr
+    AW[2, 4] = sB
+    AW[3, 2] = sAr
+    AW[3, 3] = sAr2
+    AW[3, 4] = sBr
+
+
+@_fast_njit
+def _added_mass_B(AW, R, wk, A):
+    """A = R6 AW R6^T (body components; R6 = diag(R, R)) over AW's nonzero columns 2-4."""
+    R6 = wk.R6
+    for a in range(6):
+        for b in range(6):
+            R6[a, b] = 0.0
+    for a in range(3):
+        for b in range(3):
+            R6[a, b] = R[a, b]
+            R6[3 + a, 3 + b] = R[a, b]
+    T6 = wk.T6
+    for a in range(6):
+        for b in range(6):
+            acc = 0.0
+            for kk in range(2, 5):
+                acc += AW[a, kk] * R6[b, kk]      # (AW R6^T)[a, b]
+            T6[a, b] = acc
+    for a in range(6):
+        for b in range(6):
+            acc = 0.0
+            for kk in range(2, 5):
+                acc += R6[a, kk] * T6[kk, b]
+            A[a, b] = acc
+
+
+@_fast_njit
+def _assemble_wing(wing, M6, A, h, RG, wk, M):
+    """Adds the wing's effective inertia M6 - A, mapped by the wing's Jacobian J, into the mass matrix M."""
+    Me = wk.Me
+    for a in range(6):
+        for b in range(6):
+            Me[a, b] = M6[a, b] - A[a, b]
+    # MJ = Me @ J over the nonzero columns of J: cols 0-2 (I), 3-5 (-[h]x ; I), joint (0 ; RG)
+    MJ = wk.MJ      # (6, 9): cols 0-2 v, 3-5 w, 6-8 joint
+    for a in range(6):
+        for b in range(3):
+            MJ[a, b] = Me[a, b]
+        # Me[:, 0:3] @ (-[h]x) + Me[:, 3:6]
+        m0, m1, m2 = Me[a, 0], Me[a, 1], Me[a, 2]
+        # -[h]x = [[0, h2, -h1], [-h2, 0, h0], [h1, -h0, 0]]
+        MJ[a, 3] = m1 * -h[2] + m2 * h[1] + Me[a, 3]
+        MJ[a, 4] = m0 * h[2] + m2 * -h[0] + Me[a, 4]
+        MJ[a, 5] = m0 * -h[1] + m1 * h[0] + Me[a, 5]
+        for b in range(3):
+            MJ[a, 6 + b] = Me[a, 3] * RG[0, b] + Me[a, 4] * RG[1, b] + Me[a, 5] * RG[2, b]
+    # J^T MJ ; J^T rows: 0-2: rows 0-2 ; 3-5: [h]x rows 0-2 + rows 3-5 ; joint: RG^T rows 3-5
+    jc = 6 + 3 * wing
+    cols = wk.cols
+    for b in range(9):
+        cols[b] = b if b < 6 else jc + b - 6
+    for b in range(9):
+        cb_ = cols[b]
+        x0_, x1_, x2_ = MJ[0, b], MJ[1, b], MJ[2, b]
+        y0_, y1_, y2_ = MJ[3, b], MJ[4, b], MJ[5, b]
+        M[0, cb_] += x0_
+        M[1, cb_] += x1_
+        M[2, cb_] += x2_
+        # [h]x applied to (x0, x1, x2) = h x X
+        M[3, cb_] += h[1] * x2_ - h[2] * x1_ + y0_
+        M[4, cb_] += h[2] * x0_ - h[0] * x2_ + y1_
+        M[5, cb_] += h[0] * x1_ - h[1] * x0_ + y2_
+        for i in range(3):
+            M[jc + i, cb_] += RG[0, i] * y0_ + RG[1, i] * y1_ + RG[2, i] * y2_
+
+
+@_fast_njit
+def _geometry(q6, qd6, mb, Ib, mw, IW, cW, hB, RBS, aero_on, amS, assemble, wk):
+    """What the right-hand side needs of the hinge angles and rates alone, per wing: R (body from wing),
+    R G (the joint Jacobian), the relative angular velocity and its bias in body components, the centre of
+    mass and inertia about the hinge (the spatial inertia M6), and wk.Mg: the body's mass matrix plus, if
+    ``assemble`` (the added mass does not depend on the air speed), each wing's M6 - A mapped by its Jacobian."""
+    Mg = wk.Mg
+    for i in range(12):
+        for j in range(12):
+            Mg[i, j] = 0.0
+    for i in range(3):
+        Mg[i, i] = mb
+        for j in range(3):
+            Mg[3 + i, 3 + j] = Ib[i, j]
+    for wing in range(2):
+        s = 1.0 if wing == 0 else -1.0
+        R = wk.R[wing]
+        G = wk.G
+        RG = wk.RG[wing]
+        ca, sa, cb, sb, ceta, seta = _wing_trig(s, q6[3 * wing], q6[3 * wing + 1], q6[3 * wing + 2])
+        _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, wk.RSW)
+        for a in range(3):
+            for b in range(3):
+                R[a, b] = RBS[a, 0] * wk.RSW[0, b] + RBS[a, 1] * wk.RSW[1, b] + RBS[a, 2] * wk.RSW[2, b]
+        qdw = qd6[3 * wing:3 * wing + 3]
+        _joint_G(s, cb, sb, ceta, seta, G)
+        _omega_rel_trig(s, cb, sb, ceta, seta, qdw, wk.zero3, wk.wrelW, wk.biasW2[wing])
+        for a in range(3):
+            for b in range(3):
+                RG[a, b] = R[a, 0] * G[0, b] + R[a, 1] * G[1, b] + R[a, 2] * G[2, b]
+        wrel = wk.wrel[wing]
+        c = wk.c2[wing]
+        for a in range(3):
+            wrel[a] = R[a, 0] * wk.wrelW[0] + R[a, 1] * wk.wrelW[1] + R[a, 2] * wk.wrelW[2]
+            c[a] = R[a, 0] * cW[wing, 0] + R[a, 1] * cW[wing, 1] + R[a, 2] * cW[wing, 2]
+        # I_H in body frame: R IW R^T
+        IH = wk.IH2[wing]
+        RI = wk.RI
+        for a in range(3):
+            for b in range(3):
+                RI[a, b] = R[a, 0] * IW[wing, 0, b] + R[a, 1] * IW[wing, 1, b] + R[a, 2] * IW[wing, 2, b]
+        for a in range(3):
+            for b in range(3):
+                IH[a, b] = RI[a, 0] * R[b, 0] + RI[a, 1] * R[b, 1] + RI[a, 2] * R[b, 2]
+        # spatial inertia M6 about H (body comps)
+        M6 = wk.M6[wing]
+        for a in range(6):
+            for b in range(6):
+                M6[a, b] = 0.0
+        for a in range(3):
+            M6[a, a] = mw
+            for b in range(3):
+                M6[3 + a, 3 + b] = IH[a, b]
+        # -m [c]x in the upper right, m [c]x in the lower left
+        M6[0, 4] = -mw * -c[2]
+        M6[0, 5] = -mw * c[1]
+        M6[1, 3] = -mw * c[2]
+        M6[1, 5] = -mw * -c[0]
+        M6[2, 3] = -mw * -c[1]
+        M6[2, 4] = -mw * c[0]
+        for a in range(3):
+            for b in range(3):
+                M6[3 + a, b] = -M6[a, 3 + b]
+        if assemble:
+            A = wk.A6[wing]
+            for a in range(6):
+                for b in range(6):
+                    A[a, b] = 0.0
+            if aero_on:
+                _added_mass_W(amS, wing, wk.AW)
+                _added_mass_B(wk.AW, R, wk, A)
+            _assemble_wing(wing, M6, A, hB[wing], RG, wk, Mg)
+
+
+@_fast_njit
 def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia, T,
          aero_on, r, dr, ch, fl, ft, co, ek, amA, amB, amS, rho, bc, Lb, tethered, xdot, diag, want_diag, wk):
     """Right-hand side at (t, x); see dynamics.evaluate. Fills xdot (25,) and, if want_diag, diag (72,).
@@ -252,14 +418,29 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
                     q6[3 * wing + i] = wk.cq[i]
                     qd6[3 * wing + i] = wk.cqd[i]
                     qdd6[3 * wing + i] = wk.cqdd[i]
+    # the mass matrix's wing parts depend on the hinge angles and rates alone (and the wing's added mass,
+    # unless the extended variant's centre of pressure moves it with the air speed): computed again only
+    # when those differ from the last call's (the RK4 stages at t + h/2, and at t + h and the next step's t,
+    # share them whenever the hinges are prescribed), else taken as they are in wk
+    extended = co[0, 10] > 0.5 or co[1, 10] > 0.5
+    geo = wk.geo
+    same = geo[0] == 1.0
+    if same:
+        for k in range(6):
+            if not (_same_bits(q6[k], geo[1 + k]) and _same_bits(qd6[k], geo[7 + k])):
+                same = False
+                break
+    if not same:
+        _geometry(q6, qd6, mb, Ib, mw, IW, cW, hB, RBS, aero_on, amS, not extended, wk)
+        for k in range(6):
+            geo[1 + k] = q6[k]
+            geo[7 + k] = qd6[k]
+        geo[0] = 0.0 if extended else 1.0
+    Mg = wk.Mg
     for i in range(12):
         Q[i] = 0.0
         for j in range(12):
-            M[i, j] = 0.0
-    for i in range(3):
-        M[i, i] = mb
-        for j in range(3):
-            M[3 + i, 3 + j] = Ib[i, j]
+            M[i, j] = Mg[i, j]
     # body loads
     tmp = wk.t3a
     tmp2 = wk.t3b
@@ -285,39 +466,17 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
         Q[3 + i] += Mb[i] - tmp[i] + ext[3 + i]
     # wings
     for wing in range(2):
-        s = 1.0 if wing == 0 else -1.0
         R = wk.R[wing]
-        G = wk.G
         RG = wk.RG[wing]
-        ca, sa, cb, sb, ceta, seta = _wing_trig(s, q6[3 * wing], q6[3 * wing + 1], q6[3 * wing + 2])
-        _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, wk.RSW)
-        for a in range(3):
-            for b in range(3):
-                R[a, b] = RBS[a, 0] * wk.RSW[0, b] + RBS[a, 1] * wk.RSW[1, b] + RBS[a, 2] * wk.RSW[2, b]
-        qdw = qd6[3 * wing:3 * wing + 3]
-        _joint_G(s, cb, sb, ceta, seta, G)
-        _omega_rel_trig(s, cb, sb, ceta, seta, qdw, wk.zero3, wk.wrelW, wk.biasW)
-        for a in range(3):
-            for b in range(3):
-                RG[a, b] = R[a, 0] * G[0, b] + R[a, 1] * G[1, b] + R[a, 2] * G[2, b]
         h = hB[wing]
         wrel = wk.wrel[wing]
-        c = wk.cB
+        c = wk.c2[wing]
+        IH = wk.IH2[wing]
         Om = wk.Om
         bias = wk.b6[wing]
+        M6 = wk.M6[wing]
         for a in range(3):
-            wrel[a] = R[a, 0] * wk.wrelW[0] + R[a, 1] * wk.wrelW[1] + R[a, 2] * wk.wrelW[2]
-            c[a] = R[a, 0] * cW[wing, 0] + R[a, 1] * cW[wing, 1] + R[a, 2] * cW[wing, 2]
             Om[a] = w[a] + wrel[a]
-        # I_H in body frame: R IW R^T
-        IH = wk.IH
-        RI = wk.RI
-        for a in range(3):
-            for b in range(3):
-                RI[a, b] = R[a, 0] * IW[wing, 0, b] + R[a, 1] * IW[wing, 1, b] + R[a, 2] * IW[wing, 2, b]
-        for a in range(3):
-            for b in range(3):
-                IH[a, b] = RI[a, 0] * R[b, 0] + RI[a, 1] * R[b, 1] + RI[a, 2] * R[b, 2]
         # bias b = [w x v + w x (w x h); R bias_W + w x w_rel]
         _cross(w, v, tmp)
         _cross(w, h, tmp2)
@@ -325,27 +484,10 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
         for a in range(3):
             bias[a] = tmp[a] + wk.t3c[a]
         _cross(w, wrel, tmp)
+        biasW = wk.biasW2[wing]
         for a in range(3):
-            bias[3 + a] = R[a, 0] * wk.biasW[0] + R[a, 1] * wk.biasW[1] + R[a, 2] * wk.biasW[2] + tmp[a]
-        # spatial inertia M6 about H (body comps) and gyroscopic g6
-        M6 = wk.M6[wing]
-        for a in range(6):
-            for b in range(6):
-                M6[a, b] = 0.0
-        for a in range(3):
-            M6[a, a] = mw
-            for b in range(3):
-                M6[3 + a, 3 + b] = IH[a, b]
-        # -m [c]x in the upper right, m [c]x in the lower left
-        M6[0, 4] = -mw * -c[2]
-        M6[0, 5] = -mw * c[1]
-        M6[1, 3] = -mw * c[2]
-        M6[1, 5] = -mw * -c[0]
-        M6[2, 3] = -mw * -c[1]
-        M6[2, 4] = -mw * c[0]
-        for a in range(3):
-            for b in range(3):
-                M6[3 + a, b] = -M6[a, 3 + b]
+            bias[3 + a] = R[a, 0] * biasW[0] + R[a, 1] * biasW[1] + R[a, 2] * biasW[2] + tmp[a]
+        # gyroscopic g6
         g6 = wk.g6[wing]
         _cross(Om, c, tmp)
         _cross(Om, tmp, tmp2)
@@ -355,13 +497,15 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
         _cross(Om, tmp, tmp2)
         for a in range(3):
             g6[3 + a] = tmp2[a]
-        # aerodynamics of the wing at zero acceleration, and the added-mass matrix
+        # aerodynamics of the wing at zero acceleration (and, extended, its added-mass matrix)
         A = wk.A6[wing]
         W0 = wk.W0[wing]
         for a in range(6):
             W0[a] = 0.0
-            for b in range(6):
-                A[a, b] = 0.0
+        if extended:
+            for a in range(6):
+                for b in range(6):
+                    A[a, b] = 0.0
         if aero_on:
             _cross(w, h, tmp)
             for a in range(3):
@@ -374,67 +518,35 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
             cow = co[wing]
             _wing_sample_loads(r, dr, ch, fl, ft, ek[wing], cow, rho, vW, wk.zero3, oW, wk.zero3, wk.Fw, wk.Mw,
                                wk.fN)
-            # affine part (eq. 2.17): dF_N,j = ... + amA_j (a_z + wdot_x r_j) + amB_j wdot_y
-            AW = wk.AW
-            for a in range(6):
-                for b in range(6):
-                    AW[a, b] = 0.0
-            sA = amS[wing, 0]
-            sAr = amS[wing, 1]
-            sAr2 = amS[wing, 2]
-            sB = amS[wing, 3]
-            sBr = amS[wing, 4]
-            AW[2, 2] = sA
-            AW[2, 3] = sAr
-            AW[2, 4] = sB
-            AW[3, 2] = sAr
-            AW[3, 3] = sAr2
-            AW[3, 4] = sBr
-            if cow[10] > 0.5:
-                # extended: M_y = -sum x_cp,j dF_N,j with the centre of pressure of cdam
-                myA = 0.0
-                myAr = 0.0
-                myB = 0.0
-                g_am = 0.0
-                for j in range(r.shape[0]):
-                    vx = vW[0] - oW[2] * r[j]
-                    vz = vW[2] + oW[0] * r[j]
-                    sp = math.sqrt(vx * vx + vz * vz)
-                    xcp = _centre_of_pressure(vx, sp, fl[j], ft[j], ch[j], cow[6], cow[7])
-                    myA -= xcp * amA[wing, j]
-                    myAr -= xcp * amA[wing, j] * r[j]
-                    myB -= xcp * amB[wing, j]
-                    xm = 0.5 * (fl[j] + ft[j])
-                    g_am += ch[j] * ch[j] * (ch[j] * ch[j] / 32.0 + xm * xm) * dr[j]
-                AW[4, 2] = myA
-                AW[4, 3] = myAr
-                # the added inertia about the feathering axis (cdam: C_m_am term)
-                AW[4, 4] = myB + cow[12] * (-(math.pi * rho / 4.0) * g_am)
-            # to body components: A = R6 AW R6^T, W0 = R6 [Fw; Mw]
-            R6 = wk.R6
-            for a in range(6):
-                for b in range(6):
-                    R6[a, b] = 0.0
-            for a in range(3):
-                for b in range(3):
-                    R6[a, b] = R[a, b]
-                    R6[3 + a, 3 + b] = R[a, b]
             for a in range(3):
                 W0[a] = R[a, 0] * wk.Fw[0] + R[a, 1] * wk.Fw[1] + R[a, 2] * wk.Fw[2]
                 W0[3 + a] = R[a, 0] * wk.Mw[0] + R[a, 1] * wk.Mw[1] + R[a, 2] * wk.Mw[2]
-            T6 = wk.T6
-            for a in range(6):
-                for b in range(6):
-                    acc = 0.0
-                    for kk in range(2, 5):
-                        acc += AW[a, kk] * R6[b, kk]      # (AW R6^T)[a, b]
-                    T6[a, b] = acc
-            for a in range(6):
-                for b in range(6):
-                    acc = 0.0
-                    for kk in range(2, 5):
-                        acc += R6[a, kk] * T6[kk, b]
-                    A[a, b] = acc
+            if extended:
+                AW = wk.AW
+                _added_mass_W(amS, wing, AW)
+                if cow[10] > 0.5:
+                    # extended: M_y = -sum x_cp,j dF_N,j with the centre of pressure of cdam
+                    myA = 0.0
+                    myAr = 0.0
+                    myB = 0.0
+                    g_am = 0.0
+                    for j in range(r.shape[0]):
+                        vx = vW[0] - oW[2] * r[j]
+                        vz = vW[2] + oW[0] * r[j]
+                        sp = math.sqrt(vx * vx + vz * vz)
+                        xcp = _centre_of_pressure(vx, sp, fl[j], ft[j], ch[j], cow[6], cow[7])
+                        myA -= xcp * amA[wing, j]
+                        myAr -= xcp * amA[wing, j] * r[j]
+                        myB -= xcp * amB[wing, j]
+                        xm = 0.5 * (fl[j] + ft[j])
+                        g_am += ch[j] * ch[j] * (ch[j] * ch[j] / 32.0 + xm * xm) * dr[j]
+                    AW[4, 2] = myA
+                    AW[4, 3] = myAr
+                    # the added inertia about the feathering axis (cdam: C_m_am term)
+                    AW[4, 4] = myB + cow[12] * (-(math.pi * rho / 4.0) * g_am)
+                _added_mass_B(AW, R, wk, A)
+        if extended:
+            _assemble_wing(wing, M6, A, h, RG, wk, M)
         # applied wrench at zero acceleration: r6 = W0 + W_grav + A b - g6 - M6 b ; M6eff = M6 - A
         r6 = wk.r6
         _cross(c, gB, tmp)
@@ -446,41 +558,7 @@ def _rhs(t, x, jph, u, wind_B_world, ext, mb, Ib, mw, IW, cW, hB, RBS, g, hinges
             for b in range(6):
                 acc += (A[a, b] - M6[a, b]) * bias[b]
             r6[a] += acc
-        Me = wk.Me
-        for a in range(6):
-            for b in range(6):
-                Me[a, b] = M6[a, b] - A[a, b]
-        # MJ = Me @ J over the nonzero columns of J: cols 0-2 (I), 3-5 (-[h]x ; I), joint (0 ; RG)
-        MJ = wk.MJ      # (6, 9): cols 0-2 v, 3-5 w, 6-8 joint
-        for a in range(6):
-            for b in range(3):
-                MJ[a, b] = Me[a, b]
-            # Me[:, 0:3] @ (-[h]x) + Me[:, 3:6]
-            m0, m1, m2 = Me[a, 0], Me[a, 1], Me[a, 2]
-            # -[h]x = [[0, h2, -h1], [-h2, 0, h0], [h1, -h0, 0]]
-            MJ[a, 3] = m1 * -h[2] + m2 * h[1] + Me[a, 3]
-            MJ[a, 4] = m0 * h[2] + m2 * -h[0] + Me[a, 4]
-            MJ[a, 5] = m0 * -h[1] + m1 * h[0] + Me[a, 5]
-            for b in range(3):
-                MJ[a, 6 + b] = Me[a, 3] * RG[0, b] + Me[a, 4] * RG[1, b] + Me[a, 5] * RG[2, b]
-        # J^T MJ and J^T r6 ; J^T rows: 0-2: rows 0-2 ; 3-5: [h]x rows 0-2 + rows 3-5 ; joint: RG^T rows 3-5
         jc = 6 + 3 * wing
-        cols = wk.cols
-        for b in range(9):
-            cols[b] = b if b < 6 else jc + b - 6
-        for b in range(9):
-            cb_ = cols[b]
-            x0_, x1_, x2_ = MJ[0, b], MJ[1, b], MJ[2, b]
-            y0_, y1_, y2_ = MJ[3, b], MJ[4, b], MJ[5, b]
-            M[0, cb_] += x0_
-            M[1, cb_] += x1_
-            M[2, cb_] += x2_
-            # [h]x applied to (x0, x1, x2) = h x X
-            M[3, cb_] += h[1] * x2_ - h[2] * x1_ + y0_
-            M[4, cb_] += h[2] * x0_ - h[0] * x2_ + y1_
-            M[5, cb_] += h[0] * x1_ - h[1] * x0_ + y2_
-            for i in range(3):
-                M[jc + i, cb_] += RG[0, i] * y0_ + RG[1, i] * y1_ + RG[2, i] * y2_
         Q[0] += r6[0]
         Q[1] += r6[1]
         Q[2] += r6[2]
@@ -639,11 +717,13 @@ _WORK_SHAPES = {
     "M": (12, 12), "Q": (12,), "nud": (12,), "q6": (6,), "qd6": (6,), "qdd6": (6,), "RWB": (3, 3),
     "gB": (3,), "windB": (3,), "cq": (3,), "cqd": (3,), "cqdd": (3,), "cq0": (3,), "cqd0": (3,), "cqdd0": (3,),
     "t3a": (3,), "t3b": (3,), "t3c": (3,), "Fb": (3,), "Mb": (3,), "R": (2, 3, 3), "G": (3, 3), "RG": (2, 3, 3),
-    "RSW": (3, 3), "zero3": (3,), "wrelW": (3,), "biasW": (3,), "wrel": (2, 3), "cB": (3,), "Om": (3,),
-    "b6": (2, 6), "IH": (3, 3), "RI": (3, 3), "M6": (2, 6, 6), "g6": (2, 6), "A6": (2, 6, 6), "W0": (2, 6),
+    "RSW": (3, 3), "zero3": (3,), "wrelW": (3,), "wrel": (2, 3), "cB": (3,), "Om": (3,),
+    "b6": (2, 6), "RI": (3, 3), "M6": (2, 6, 6), "g6": (2, 6), "A6": (2, 6, 6), "W0": (2, 6),
     "vW": (3,), "oW": (3,), "Fw": (3,), "Mw": (3,), "AW": (6, 6), "R6": (6, 6), "T6": (6, 6), "r6": (6,),
     "Me": (6, 6), "MJ": (6, 9), "tau": (6,), "tel": (6,), "tdm": (6,), "tac": (6,), "Af": (12, 12),
     "bf": (12,), "res": (12,), "acc6": (6,), "Wa": (6,), "Wr": (6,),
+    # _geometry's: the mass matrix of the last hinge angles and rates, its key (valid flag, q6, qd6), per wing
+    "Mg": (12, 12), "geo": (13,), "c2": (2, 3), "IH2": (2, 3, 3), "biasW2": (2, 3),
     # the RK4 loop's own (_integrate_kernel): state, stage state, stage derivatives, commands, wind, wrench
     "kx": (25,), "kxs": (25,), "kK": (4, 25), "ku": (10,), "kwind": (3,), "kext": (6,), "kdiag": (72,),
 }
@@ -713,6 +793,7 @@ def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_con
     for i in range(6):
         ext[i] = 0.0
     dummy = wk.kdiag
+    wk.geo[0] = 0.0     # the mass matrix of _geometry: computed afresh at the first stage
     twoN = 2 * n_per
     status[0] = 0
     status[1] = -1

@@ -108,6 +108,33 @@ def test_bit_identical_repetition():
     assert np.array_equal(r1.x, r2.x) and np.array_equal(r1.tau, r2.tau)
 
 
+@pytest.mark.parametrize("kind", ["prescribed", "passive_feathering", "extended"])
+def test_mass_matrix_memory_gives_the_fresh_bits(kind):
+    """The right-hand side keeps the mass matrix of the last hinge angles and rates and uses it again when they
+    are the same (dynamics_fast._geometry). An instance that has just evaluated another body state (the same
+    hinge angles: same time and commands) or another trajectory gives, to the bit, what a fresh instance gives;
+    so do the extended variant (whose added mass moves with the air speed: never kept) and free hinges (whose
+    angles are state)."""
+    kw = {"prescribed": {}, "passive_feathering": {"hinges": WingHinges(eta=HingeJoint.spring(2.61e-6, 5e-10,
+                                                                                              math.pi / 2))},
+          "extended": {"variant": "extended", "wind": [0.3, -0.2, 0.1]}}[kind]
+    par = params_from_insect(n_elements=12, **kw)
+    rng = np.random.default_rng(11)
+    used = FastDynamics(par)
+    for _ in range(3):
+        t = float(rng.uniform(0, 0.02))
+        u = np.concatenate([rng.normal(size=5) * 0.05, rng.normal(size=5) * 0.05])
+        x1, x2 = (initial_state(par, t, v_B=rng.normal(size=3) * 0.3, w_WB_B=rng.normal(size=3) * 5)
+                  for _ in range(2))
+        used.f(t, x1, u)
+        assert np.array_equal(used.f(t, x2, u), FastDynamics(par).f(t, x2, u))
+    x0 = initial_state(par, v_B=(0.1, 0.0, 0.0))
+    cmds = [[0.1, 0.0, 0.05, 0.0, 0.0], [0.0, 0.1, 0.0, 0.05, 0.0]]
+    used.integrate(initial_state(par, w_WB_B=(0.0, 2.0, 0.0)), 0.003, 40, cmds[::-1])
+    a, b = used.integrate(x0, 0.0, 150, cmds), FastDynamics(par).integrate(x0, 0.0, 150, cmds)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.tau, b.tau) and np.array_equal(a.nudot, b.nudot)
+
+
 def test_stroke_by_stroke_equals_one_call():
     """Integrating one stroke per call (as the lockstep physics node does) gives the same trajectory."""
     par = params_from_insect(n_elements=12, aerodynamics=False)
@@ -191,7 +218,8 @@ def test_hot_loop_runs_without_reference_counting():
     if not cdam_fast._HAS_NRT_FLAG:
         pytest.skip("this numba has no _nrt option")
     hot = [df._integrate_kernel, df._rhs, df._rhs_once, df._check, df._u_pair, df._joint_G, df._commanded,
-           df._hinge, df._solve_inplace, cdam_fast.wing_trig, cdam_fast._R_SW_trig, cdam_fast._omega_rel_trig,
+           df._hinge, df._solve_inplace, df._geometry, df._assemble_wing, df._added_mass_W, df._added_mass_B,
+           df._same_bits, cdam_fast.wing_trig, cdam_fast._R_SW_trig, cdam_fast._omega_rel_trig,
            cdam_fast.element_factors, cdam_fast.wing_sample_loads, cdam_fast.body_sample_loads]
     assert [f.py_func.__name__ for f in hot if f.targetoptions.get("_nrt") is not False] == []
 
