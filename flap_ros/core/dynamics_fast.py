@@ -18,6 +18,14 @@ integrate`, or an error says why):
 - external wrench (``external_wrench_B``): None, a constant (6,) vector or a callable of time, sampled
   at every RK4 stage time before the loop.
 
+What depends on the hinge angles and rates alone (each wing's frame and joint Jacobian, its inertia about the
+hinge, its added mass, and so the wings' part of the mass matrix) is computed by :func:`_geometry` and used
+again while those angles and rates are the same to the bit: with prescribed hinges the two half-step stages of
+RK4 share them, and so do a step's end and the next step's start. The extended CDAM variant, whose added mass
+moves with the air speed, computes it at every stage. The blade elements' normal forces are computed in a loop
+of their own (which the compiler vectorises) and summed in element order after. Neither changes a bit of the
+result.
+
 Hover kinematics are tabulated before the loop at the 2N stage phases ``t0 + j h / 2`` of one period
 (exact: the kinematics are T-periodic and h = T / N), so any kinematics object works at full speed.
 
