@@ -377,8 +377,10 @@ class DynamicsParams:
     max_speed_m_s: float = 100.0
     limits: CommandLimits = CommandLimits()
     check_contracts: bool = True
+    #: (:meth:`replace`) the aerodynamic model is the checked one of the params it replaces: not checked again
+    _aero_checked: dataclasses.InitVar[bool] = False
 
-    def __post_init__(self):
+    def __post_init__(self, _aero_checked: bool = False):
         kin = self.kinematics
         if not isinstance(kin, (tuple, list)):
             kin = (kin, kin)
@@ -422,7 +424,8 @@ class DynamicsParams:
         if self.check_contracts:
             check_wind(self.wind)
             check_external_wrench(self.external_wrench_B)
-            check_aero_model(self.aero)
+            if not _aero_checked:
+                check_aero_model(self.aero)
         refs = tuple(hover_reference(k, T) for k in self.kinematics)
         object.__setattr__(self, "hover", refs)
 
@@ -437,7 +440,13 @@ class DynamicsParams:
         return np.concatenate([h.prescribed_mask for h in self.hinges])
 
     def replace(self, **changes) -> "DynamicsParams":
-        return dataclasses.replace(self, **changes)
+        """A copy with ``changes`` (``dataclasses.replace``), checked as a new one is, except that the aerodynamic
+        model, when it is this one's and was checked here, is not evaluated again (every stepper of a run replaces
+        the wind and the wrench)."""
+        if "_aero_checked" in changes:
+            raise TypeError("replace() got an unexpected keyword argument '_aero_checked'")
+        same_aero = "aero" not in changes or changes["aero"] is self.aero
+        return dataclasses.replace(self, **changes, _aero_checked=same_aero and self.check_contracts)
 
 
 class Evaluation(NamedTuple):

@@ -111,15 +111,14 @@ class OrbitSettled:
         run's :class:`RunPoses`, so that a test converts only the samples added since the last one (the same
         numbers)."""
         S, n = int(samples_per_stroke), int(strokes_flown)
-        P = (poses if poses is not None else RunPoses()).update(t_ns, x)
+        runp = poses if poses is not None else RunPoses()
+        P = runp.update(t_ns, x)
         if P.shape[0] != 1 + n * S:
             raise ValueError(f"OrbitSettled: {P.shape[0]} states for {n} strokes of {S} samples")
-        pose = P[1:].reshape(n, S, 6)
-        d = pose[self.perturbation_stroke:] - pose[0]
-        d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
-        a = np.abs(d).max(axis=1)                     # (strokes after the perturbation, 6): per-stroke peaks
+        # (strokes after the perturbation, 6): per-stroke peaks, and each stroke's mean, of the deviation
+        a, means = runp.stroke_deviations(P, n, S, self.perturbation_stroke)
         # the peak of each stroke's mean: never above the metrics' peak of the one-stroke moving mean
-        peak_mean = np.abs(d.mean(axis=1)).max(axis=0)
+        peak_mean = np.abs(means).max(axis=0)
         w = int(self.window_strokes)
         old, new = a[-w:-w // 2].max(axis=0), a[-w // 2:].max(axis=0)
         last = np.maximum(old, new)
@@ -143,6 +142,28 @@ class RunPoses:
     def __init__(self):
         self._chunks: list[np.ndarray] = []     # (k, 6) poses of the samples that are final
         self._done = 0                          # samples taken for good (all but the newest of the last update)
+        self._dev: tuple | None = None          # (S, first stroke, per-stroke peaks, per-stroke means) so far
+
+    def stroke_deviations(self, P, strokes: int, samples_per_stroke: int, first_stroke: int):
+        """``(peaks, means)``, each (strokes - first_stroke, 6): per stroke from ``first_stroke`` on, the largest
+        magnitude and the mean of the deviation of its samples from stroke 0's (angles wrapped to (-pi, pi]), for the
+        poses ``P`` of :meth:`update` (the initial state, then ``strokes`` strokes of ``samples_per_stroke``). A
+        stroke's figures are kept once a newer stroke follows it (its samples final: only the newest stroke's last
+        sample may still become a kick's pre-kick one); the newest stroke's are computed at every call."""
+        S, n, k0 = int(samples_per_stroke), int(strokes), int(first_stroke)
+        if self._dev is None or self._dev[:2] != (S, k0):
+            self._dev = (S, k0, np.zeros((0, 6)), np.zeros((0, 6)))
+        _, _, peaks, means = self._dev
+        have = k0 + peaks.shape[0]               # strokes k0 .. have - 1 kept
+        if n <= have:
+            return peaks[:max(0, n - k0)], means[:max(0, n - k0)]
+        pose = P[1:].reshape(n, S, 6)
+        d = pose[have:] - pose[0]
+        d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
+        peaks = np.concatenate([peaks, np.abs(d).max(axis=1)])
+        means = np.concatenate([means, d.mean(axis=1)])
+        self._dev = (S, k0, peaks[:n - 1 - k0], means[:n - 1 - k0]) if n - 1 > k0 else self._dev
+        return peaks, means
 
     def update(self, t_ns, x) -> np.ndarray:
         """All poses (M', 6) of the samples ``(t_ns, x)`` (a run's lists or arrays, grown since the last call)."""

@@ -247,3 +247,27 @@ def test_every_kick_run_of_one_gains_has_the_same_orbit_so_each_is_measured_wher
             pose, T, _ = ft._pose(r)
             met = dof_metrics(pose, t_perturbation_s=ft.PERIODIC_HOVER_STROKES * T, stroke_period_s=T, baseline=orbits[0])
             assert got[k] == {q: v["t_restore_strokes"] for q, v in met.items()}, (k, workers, settle)
+
+
+def test_orbit_restoring_reads_the_orbit_only_as_far_as_the_run_went():
+    """A run stopped once settled is measured against the orbit of its own length: the same restoring times, to the
+    bit, as against the orbit of the full run's length (the metrics read the baseline at the run's stamps only)."""
+    from flap_ros.bags.metrics import DOF_RESOLUTION, DOFS, dof_metrics
+    from flap_ros.core.closed_loop import run_closed_loop
+    from flap_ros.core.insect_model import params_from_insect
+    from flap_ros.core.params import load_insect
+    from flap_ros.core.settle import OrbitSettled
+
+    p = params_from_insect(load_insect(None))
+    n = ft.PERIODIC_HOVER_STROKES + 150
+    rule = OrbitSettled(ft.PERIODIC_HOVER_STROKES, n, tuple(DOF_RESOLUTION[d] for d in DOFS))
+    gains = from_mapping(ControllerGains, SHIPPED, source="shipped")
+    r = run_closed_loop(ft._shifted("kick_wx", ft.PERIODIC_HOVER_STROKES, 150), periodic_solver="linearised",
+                        gains=gains, settle=rule)
+    assert r.commands.shape[0] < n                      # stopped early
+    pose, T, _ = ft._pose(r)
+    full = dof_metrics(pose, t_perturbation_s=ft.PERIODIC_HOVER_STROKES * T, stroke_period_s=T,
+                       baseline=ft.orbit_baseline(r, n, p.step_s, p.steps_per_stroke))
+    got = ft.orbit_restoring(r, at_stroke=ft.PERIODIC_HOVER_STROKES, strokes=n, step_s=p.step_s,
+                             steps_per_stroke=p.steps_per_stroke)
+    assert got == {q: v["t_restore_strokes"] for q, v in full.items()}

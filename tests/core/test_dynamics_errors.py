@@ -121,3 +121,40 @@ def test_bad_parameters_are_refused():
 
     with pytest.raises(ValueError, match="not affine"):
         DynamicsParams(MassProperties.bumblebee(), kin, aero=NotAffine())
+
+
+def test_replace_checks_what_it_changes_and_not_the_checked_aero_model_again():
+    """``DynamicsParams.replace`` checks a new wind, wrench or aerodynamic model as a new params does, and does not
+    evaluate the aerodynamic model it already checked again (every stepper replaces the wind and the wrench)."""
+    from flap_ros.core.loads import Vacuum
+    from tests.core.test_dynamics_support import hover_kinematics
+
+    class Counting(Vacuum):
+        calls = 0
+
+        def wing_loads(self, side, t, v, a, w, wd):
+            Counting.calls += 1
+            return super().wing_loads(side, t, v, a, w, wd)
+
+    class NotAffine(Vacuum):
+        def wing_loads(self, side, t, v, a, w, wd):
+            a = np.asarray(a)
+            return a ** 2, np.zeros_like(a)
+
+    kin = hover_kinematics().wing_kinematics()
+    aero = Counting()
+    par = DynamicsParams(MassProperties.bumblebee(), kin, aero=aero)
+    checked = Counting.calls
+    assert checked > 0
+    par2 = par.replace(wind=np.array([0.1, 0.0, 0.0]), external_wrench_B=np.zeros(6), aero=aero)
+    assert Counting.calls == checked and par2.aero is aero and par2.check_contracts
+    assert np.array_equal(par2.wind, [0.1, 0.0, 0.0])
+    with pytest.raises(ValueError, match="non-finite"):
+        par.replace(wind=lambda t, p: np.array([math.nan, 0, 0]))
+    with pytest.raises(ValueError, match="not affine"):
+        par.replace(aero=NotAffine())
+    unchecked = DynamicsParams(MassProperties.bumblebee(), kin, aero=NotAffine(), check_contracts=False)
+    with pytest.raises(ValueError, match="not affine"):          # never checked: checked once contracts are on
+        unchecked.replace(check_contracts=True)
+    with pytest.raises(TypeError, match="_aero_checked"):
+        par.replace(_aero_checked=True)

@@ -90,6 +90,30 @@ def test_run_poses_fed_as_the_run_grows_are_the_poses_of_the_whole_run():
         grown.update(t_ns[:5], x[:5])
 
 
+def test_stroke_deviations_kept_as_the_run_grows_are_those_of_the_whole_run():
+    """The per-stroke peaks and means the test keeps between calls equal, bit for bit, the deviation of the whole
+    run computed at once (the formula written out here), at every stroke, when kicks at later stroke starts turn
+    the newest stroke's last sample into a pre-kick one after it was first seen."""
+    t_ns, x = _run(lambda t: 3e-4 * 0.93 ** (t - 2.0) * math.cos(0.4 * t), 70, dof=4)
+    kicks = (9, 31, 32, 50)                                # more 1 ns pairs, at these stroke starts
+    T = 7_000_000
+    for n in kicks:
+        i = int(np.searchsorted(t_ns, n * T, side="right"))
+        post = x[i - 1].copy()
+        post[:3] += 1e-6
+        t_ns, x = np.insert(t_ns, i, n * T + 1), np.insert(x, i, post, axis=0)
+    grown = RunPoses()
+    for m in range(1, 71):
+        k = int(np.searchsorted(t_ns, m * T, side="right"))
+        P = grown.update(t_ns[:k], x[:k])
+        peaks, means = grown.stroke_deviations(P, m, S, 2)
+        pose = RunPoses().update(t_ns[:k], x[:k])[1:].reshape(m, S, 6)
+        d = pose[2:] - pose[0]
+        d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
+        assert peaks.tobytes() == np.abs(d).max(axis=1).tobytes(), m
+        assert means.tobytes() == d.mean(axis=1).tobytes(), m
+
+
 def test_a_growing_or_oscillating_deviation_never_settles():
     """Nor does a DoF still below the resolution but growing so that it would leave it before the run's end (a
     mode growing from round-off: the full run would see it)."""
