@@ -329,8 +329,11 @@ def flown_restoring_many(gains_list: Sequence[Mapping], kicks: Sequence[str] = S
     if all(orbit) and all(isinstance(m, BatchMember) for m in members) and workers and int(workers) > 1:
         if rule is not None:
             # runs that stop when settled differ in length: a task per candidate (its periodic hover solved
-            # once) handed to whichever worker is free balances them (one candidate: split over the workers)
-            chunk = min(len(scen), math.ceil(len(members) / int(workers)))
+            # once) handed to whichever worker is free, the last `workers` candidates a task per run, so that the
+            # workers finish a generation together (those candidates' hovers are solved by each worker that flies
+            # one of their runs)
+            tail = min(len(gains_list), int(workers))
+            chunk = [len(scen)] * (len(gains_list) - tail) + [1] * (len(scen) * tail)
         else:
             # kick runs of one length: one contiguous part per worker balances them (a candidate's periodic
             # hover is solved once per worker that flies one of its runs)

@@ -26,6 +26,7 @@ import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
+from itertools import accumulate
 
 from flap_ros.core.memo import LastValue, value_key
 
@@ -263,8 +264,9 @@ def run_batch(members, workers: int | None = None, executor=None, chunk_size: in
         Processes (default: the cores this process may use; 1: in this process, one after the other).
     executor : concurrent.futures.Executor, optional
         Use this one instead of the module's pool (its ``map`` gets chunks of members).
-    chunk_size : int, optional
-        Members per task (default: about four tasks per worker).
+    chunk_size : int or sequence of int, optional
+        Members per task (default: about four tasks per worker); a sequence gives each task's size in turn (its sum
+        the number of members), e.g. whole groups first and single members last, so that the workers finish together.
 
     Returns
     -------
@@ -285,8 +287,15 @@ def run_batch(members, workers: int | None = None, executor=None, chunk_size: in
     if executor is None and (n_w == 1 or len(members) == 1):
         return _fly_chunk(members)
     ex = executor if executor is not None else _pool(n_w)
-    cs = int(chunk_size) if chunk_size else max(1, math.ceil(len(members) / (4 * n_w)))
-    chunks = [members[i:i + cs] for i in range(0, len(members), cs)]
+    if chunk_size is not None and not isinstance(chunk_size, int):
+        sizes = [int(c) for c in chunk_size]
+        if any(c < 1 for c in sizes) or sum(sizes) != len(members):
+            raise ValueError(f"chunk sizes must be >= 1 and sum to the {len(members)} members, got {sizes}")
+    else:
+        cs = int(chunk_size) if chunk_size else max(1, math.ceil(len(members) / (4 * n_w)))
+        sizes = [cs] * (len(members) // cs) + ([len(members) % cs] if len(members) % cs else [])
+    bounds = [0, *accumulate(sizes)]
+    chunks = [members[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
     out = []
     for part in ex.map(_fly_chunk, chunks):
         out.extend(part)

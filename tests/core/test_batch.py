@@ -118,3 +118,26 @@ def test_gains_mappings_one_after_another_are_each_their_own():
     assert C == A
     with pytest.raises(ConfigError, match="expected a number, got bool"):
         run_batch([BatchMember("kick_wx", strokes=3, gains=A), BatchMember("kick_wx", strokes=3, gains=C)], workers=1)
+
+
+def test_chunk_sizes_given_one_by_one_keep_the_members_order():
+    """``chunk_size`` as a sequence: tasks of those sizes in turn, the results in the members' order (the tuning
+    hands whole candidates first and single runs last); sizes that do not add up to the members are refused."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    ms = [BatchMember("hover", strokes=2 + k % 3) for k in range(5)]
+    seen = []
+
+    class Recording(ThreadPoolExecutor):
+        def map(self, fn, chunks):
+            chunks = list(chunks)
+            seen.extend(len(c) for c in chunks)
+            return super().map(fn, chunks)
+
+    with Recording(2) as ex:
+        got = run_batch(ms, executor=ex, chunk_size=[3, 1, 1])
+    assert seen == [3, 1, 1]
+    assert [g.commands.shape[0] for g in got] == [m.strokes for m in ms]
+    for bad in ([3, 1], [3, 0, 2], [6]):
+        with pytest.raises(ValueError, match="sum to the 5 members"):
+            run_batch(ms, executor=ThreadPoolExecutor(1), chunk_size=bad)
