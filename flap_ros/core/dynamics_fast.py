@@ -304,19 +304,27 @@ def _assemble_wing(wing, M6, A, h, RG, wk, M):
 
 
 @_fast_njit
+def _inertia_blocks(out, m, I):
+    """``out`` (n, n) zeroed, then ``m`` on the diagonal of its rows and columns 0-2 and ``I`` (3, 3) in 3-5: a
+    rigid body's mass matrix (about its centre of mass; the rest, e.g. the hinges' rows, left zero)."""
+    n = out.shape[0]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.0
+    for i in range(3):
+        out[i, i] = m
+        for j in range(3):
+            out[3 + i, 3 + j] = I[i, j]
+
+
+@_fast_njit
 def _geometry(q6, qd6, mb, Ib, mw, IW, cW, hB, RBS, aero_on, amS, assemble, wk):
     """What the right-hand side needs of the hinge angles and rates alone, per wing: R (body from wing),
     R G (the joint Jacobian), the relative angular velocity and its bias in body components, the centre of
     mass and inertia about the hinge (the spatial inertia M6), and wk.Mg: the body's mass matrix plus, if
     ``assemble`` (the added mass does not depend on the air speed), each wing's M6 - A mapped by its Jacobian."""
     Mg = wk.Mg
-    for i in range(12):
-        for j in range(12):
-            Mg[i, j] = 0.0
-    for i in range(3):
-        Mg[i, i] = mb
-        for j in range(3):
-            Mg[3 + i, 3 + j] = Ib[i, j]
+    _inertia_blocks(Mg, mb, Ib)
     for wing in range(2):
         s = 1.0 if wing == 0 else -1.0
         R = wk.R[wing]
@@ -349,13 +357,7 @@ def _geometry(q6, qd6, mb, Ib, mw, IW, cW, hB, RBS, aero_on, amS, assemble, wk):
                 IH[a, b] = RI[a, 0] * R[b, 0] + RI[a, 1] * R[b, 1] + RI[a, 2] * R[b, 2]
         # spatial inertia M6 about H (body comps)
         M6 = wk.M6[wing]
-        for a in range(6):
-            for b in range(6):
-                M6[a, b] = 0.0
-        for a in range(3):
-            M6[a, a] = mw
-            for b in range(3):
-                M6[3 + a, 3 + b] = IH[a, b]
+        _inertia_blocks(M6, mw, IH)
         # -m [c]x in the upper right, m [c]x in the lower left
         M6[0, 4] = -mw * -c[2]
         M6[0, 5] = -mw * c[1]

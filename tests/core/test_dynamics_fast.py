@@ -219,7 +219,7 @@ def test_hot_loop_runs_without_reference_counting():
         pytest.skip("this numba has no _nrt option")
     hot = [df._integrate_kernel, df._rhs, df._rhs_once, df._check, df._u_pair, df._joint_G, df._commanded,
            df._hinge, df._solve_inplace, df._geometry, df._assemble_wing, df._added_mass_W, df._added_mass_B,
-           df._same_bits, cdam_fast.wing_trig, cdam_fast._R_SW_trig, cdam_fast._omega_rel_trig,
+           df._same_bits, df._inertia_blocks, cdam_fast.wing_trig, cdam_fast._R_SW_trig, cdam_fast._omega_rel_trig,
            cdam_fast.element_factors, cdam_fast.wing_sample_loads, cdam_fast.body_sample_loads]
     assert [f.py_func.__name__ for f in hot if f.targetoptions.get("_nrt") is not False] == []
 
