@@ -24,6 +24,7 @@ import atexit
 import dataclasses
 import math
 import multiprocessing
+import numbers
 import os
 from concurrent.futures import ProcessPoolExecutor
 from itertools import accumulate
@@ -284,16 +285,18 @@ def run_batch(members, workers: int | None = None, executor=None, chunk_size: in
     n_w = default_workers() if workers is None else int(workers)
     if n_w < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
-    if executor is None and (n_w == 1 or len(members) == 1):
-        return _fly_chunk(members)
-    ex = executor if executor is not None else _pool(n_w)
-    if chunk_size is not None and not isinstance(chunk_size, int):
+    if chunk_size is not None and not isinstance(chunk_size, numbers.Integral):
         sizes = [int(c) for c in chunk_size]
         if any(c < 1 for c in sizes) or sum(sizes) != len(members):
             raise ValueError(f"chunk sizes must be >= 1 and sum to the {len(members)} members, got {sizes}")
     else:
         cs = int(chunk_size) if chunk_size else max(1, math.ceil(len(members) / (4 * n_w)))
+        if cs < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
         sizes = [cs] * (len(members) // cs) + ([len(members) % cs] if len(members) % cs else [])
+    if executor is None and (n_w == 1 or len(members) == 1):
+        return _fly_chunk(members)
+    ex = executor if executor is not None else _pool(n_w)
     bounds = [0, *accumulate(sizes)]
     chunks = [members[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
     out = []

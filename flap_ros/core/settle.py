@@ -162,6 +162,8 @@ class RunPoses:
         d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
         peaks = np.concatenate([peaks, np.abs(d).max(axis=1)])
         means = np.concatenate([means, d.mean(axis=1)])
+        peaks.setflags(write=False)                 # (kept: a caller's edit would change the next test)
+        means.setflags(write=False)
         self._dev = (S, k0, peaks[:n - 1 - k0], means[:n - 1 - k0]) if n - 1 > k0 else self._dev
         return peaks, means
 

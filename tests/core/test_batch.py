@@ -141,3 +141,9 @@ def test_chunk_sizes_given_one_by_one_keep_the_members_order():
     for bad in ([3, 1], [3, 0, 2], [6]):
         with pytest.raises(ValueError, match="sum to the 5 members"):
             run_batch(ms, executor=ThreadPoolExecutor(1), chunk_size=bad)
+        with pytest.raises(ValueError, match="sum to the 5 members"):           # in process too
+            run_batch(ms, workers=1, chunk_size=bad)
+    with Recording(2) as ex:                                                   # an integer of numpy's type
+        seen.clear()
+        run_batch(ms, executor=ex, chunk_size=np.int64(2))
+    assert seen == [2, 2, 1]
