@@ -213,7 +213,7 @@ def orbit_restoring(run, *, at_stroke: float, strokes: int, step_s: float, steps
     pose, T, _ = _pose(run)
     # the orbit as far as the run went (a settled run stops early): the metrics read the baseline at the run's
     # stamps only, and its angles are made continuous from its start on, so a longer one changes nothing
-    flown = min(int(strokes), int(np.asarray(run.commands).shape[0]))
+    flown = min(int(strokes), run.commands.shape[0])
     met = dof_metrics(pose, t_perturbation_s=at_stroke * T, stroke_period_s=T,
                       baseline=orbit_baseline(run, flown, step_s, steps_per_stroke))
     return {q: v["t_restore_strokes"] for q, v in met.items()}

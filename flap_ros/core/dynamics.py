@@ -443,8 +443,6 @@ class DynamicsParams:
         """A copy with ``changes`` (``dataclasses.replace``), checked as a new one is, except that the aerodynamic
         model, when it is this one's and was checked here, is not evaluated again (every stepper of a run replaces
         the wind and the wrench)."""
-        if "_aero_checked" in changes:
-            raise TypeError("replace() got an unexpected keyword argument '_aero_checked'")
         same_aero = "aero" not in changes or changes["aero"] is self.aero
         return dataclasses.replace(self, **changes, _aero_checked=same_aero and self.check_contracts)
 

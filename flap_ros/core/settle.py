@@ -154,9 +154,7 @@ class RunPoses:
         if self._dev is None or self._dev[:2] != (S, k0):
             self._dev = (S, k0, np.zeros((0, 6)), np.zeros((0, 6)))
         _, _, peaks, means = self._dev
-        have = k0 + peaks.shape[0]               # strokes k0 .. have - 1 kept
-        if n <= have:
-            return peaks[:max(0, n - k0)], means[:max(0, n - k0)]
+        have = k0 + peaks.shape[0]               # strokes k0 .. have - 1 kept (have < n: the newest never is)
         pose = P[1:].reshape(n, S, 6)
         d = pose[have:] - pose[0]
         d[..., 3:] = (d[..., 3:] + math.pi) % (2.0 * math.pi) - math.pi
@@ -164,7 +162,8 @@ class RunPoses:
         means = np.concatenate([means, d.mean(axis=1)])
         peaks.setflags(write=False)                 # (kept: a caller's edit would change the next test)
         means.setflags(write=False)
-        self._dev = (S, k0, peaks[:n - 1 - k0], means[:n - 1 - k0]) if n - 1 > k0 else self._dev
+        keep = max(0, n - 1 - k0)
+        self._dev = (S, k0, peaks[:keep], means[:keep])
         return peaks, means
 
     def update(self, t_ns, x) -> np.ndarray:
