@@ -197,6 +197,10 @@ class SteadyWind:
     def breakpoints(self) -> list[float]:
         return []
 
+    def varies(self, t0_s: float, t1_s: float) -> bool:
+        """Whether the value may differ anywhere in ``[t0_s, t1_s]`` other than at :meth:`breakpoints`: never."""
+        return False
+
 
 @dataclasses.dataclass(frozen=True)
 class StepWind:
@@ -228,6 +232,10 @@ class StepWind:
 
     def breakpoints(self) -> list[float]:
         return [float(self.t_start_s)] + ([] if self.t_end_s is None else [float(self.t_end_s)])
+
+    def varies(self, t0_s: float, t1_s: float) -> bool:
+        """Whether the value may differ anywhere in ``[t0_s, t1_s]`` other than at :meth:`breakpoints`: never."""
+        return False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -269,6 +277,11 @@ class OneMinusCosineGust:
 
     def breakpoints(self) -> list[float]:
         return [float(self.t_start_s), float(self.t_start_s + self.duration_s)]
+
+    def varies(self, t0_s: float, t1_s: float) -> bool:
+        """Whether the value may differ anywhere in ``[t0_s, t1_s]`` other than at :meth:`breakpoints`: where that
+        overlaps the gust (zero before and after it)."""
+        return t1_s >= self.t_start_s and t0_s <= self.t_start_s + self.duration_s
 
 
 def dryden_autocorrelation(axis: str, tau_s, sigma_m_s: float, length_m: float, airspeed_m_s: float):
@@ -515,6 +528,11 @@ class DrydenTurbulence:
     def breakpoints(self) -> list[float]:
         return [float(self.t_start_s)] + ([] if self.t_end_s is None else [float(self.t_end_s)])
 
+    def varies(self, t0_s: float, t1_s: float) -> bool:
+        """Whether the value may differ anywhere in ``[t0_s, t1_s]`` other than at :meth:`breakpoints`: where that
+        overlaps the turbulence (zero before and after it)."""
+        return t1_s >= self.t_start_s and (self.t_end_s is None or t0_s <= self.t_end_s)
+
 
 # ------------------------------------------------------------------------------------------------
 # kicks and pulses
@@ -594,6 +612,11 @@ class WrenchPulse:
 
     def breakpoints(self) -> list[float]:
         return [float(self.t_start_s), float(self.t_start_s + self.duration_s)]
+
+    def varies(self, t0_s: float, t1_s: float) -> bool:
+        """Whether the value may differ anywhere in ``[t0_s, t1_s]`` other than at :meth:`breakpoints`: where that
+        overlaps the gust (zero before and after it)."""
+        return t1_s >= self.t_start_s and t0_s <= self.t_start_s + self.duration_s
 
 
 #: kind name -> class (names as used in scenarios and by the gust injector)
@@ -734,6 +757,11 @@ class PerturbationTimeline:
         for w in self.winds:
             out += w(t_s, p_W_m)
         return out
+
+    def wind_varies(self, t0_s: float, t1_s: float) -> bool:
+        """Whether the summed wind may differ anywhere in ``[t0_s, t1_s]`` other than at the winds' breakpoints (between
+        them it is then the same, bit for bit)."""
+        return any(w.varies(t0_s, t1_s) for w in self.winds)
 
     def kicks_between(self, t0_s: float, t1_s: float) -> list:
         """Kicks with ``t0_s <= t_s < t1_s`` in time order (each kick falls in exactly one step)."""

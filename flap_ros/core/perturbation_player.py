@@ -150,19 +150,26 @@ class PerturbationPlayer:
 
     # ------------------------------------------------------------------ the stream
     @staticmethod
-    def _cells(h0: int, h1: int, grid_next, breaks) -> list[tuple[int, int]]:
+    def _cells(h0: int, h1: int, grid_next, breaks, at_breaks_only: bool = False) -> list[tuple[int, int]]:
         """Hold intervals ``[a, b)`` (ns) starting in ``[h0, h1)``: cut at ``h0``, at grid points
         (``grid_next(a)`` = the first grid point after ``a``; None: no grid) and at ``breaks``; the
-        last one ends at the next cut after it (possibly beyond ``h1``; 1 s if there is none)."""
+        last one ends at the next cut after it (possibly beyond ``h1``; 1 s if there is none).
+        ``at_breaks_only``: only the cells that start at ``h0`` or at a break (where the value is the same from one
+        break to the next, the grid cells between have the value of the cell before them)."""
         later = sorted({b for b in breaks if b > h0})
         cells = []
         a = h0
         while a < h1:
-            cands = [b for b in later if b > a][:1]
+            nxt = [b for b in later if b > a][:1]
+            cands = list(nxt)
             if grid_next is not None:
                 cands.append(grid_next(a))
             b = min(cands) if cands else a + 1_000_000_000
             cells.append((a, b))
+            if at_breaks_only:
+                if not nxt:
+                    break
+                b = nxt[0]
             a = b
         return cells
 
@@ -180,7 +187,11 @@ class PerturbationPlayer:
         T, W = self.period_s, self.W
         grid_next = lambda a: s_to_ns((math.floor(ns_to_s(a) / T * W + 1e-4) + 1) * T / W)  # noqa: E731
         # (no scenario wind and none injected: every cell is zero, equal to the last value sent; skipped)
-        cells = (self._cells(h0, h1, grid_next, self._wind_breaks + self._user_wind_breaks)
+        # where no scenario wind varies but at its breakpoints (a 1-cos gust before and after itself, steady and step
+        # winds always; the injected wind is held), every cell between two breaks has the value of the first: only
+        # those are evaluated (the same messages: a cell equal to the last value sent sends nothing)
+        held = not self.timeline.wind_varies(ns_to_s(h0), ns_to_s(h1) + T)
+        cells = (self._cells(h0, h1, grid_next, self._wind_breaks + self._user_wind_breaks, at_breaks_only=held)
                  if self.timeline.winds or self._user_wind_breaks or np.any(self._last_wind) else [])
         for a, b in cells:
             v = self.wind_W(0.5 * (ns_to_s(a) + ns_to_s(b)))

@@ -78,6 +78,31 @@ def test_stream_does_not_depend_on_how_the_horizon_advances():
     assert times == sorted(times)
 
 
+def test_held_wind_is_evaluated_only_at_its_breaks_and_sends_the_same_stream(monkeypatch):
+    """Where no wind varies but at its breakpoints the player evaluates only the cells at the breaks: the stream is
+    the one of every grid cell evaluated, bit for bit, with every wind kind and injected winds, stroke by stroke."""
+    def make():
+        tl = _timeline(gusts.OneMinusCosineGust(0.5, (-1.0, 0.0, 0.0), 10 * T, 10 * T),
+                       gusts.OneMinusCosineGust(0.3, (0.0, 1.0, 0.0), 60.2 * T, 3 * T),
+                       gusts.StepWind((0.0, 0.2, 0.0), 3.3 * T, 37.7 * T), gusts.SteadyWind((0.05, 0.0, 0.01)),
+                       gusts.DrydenTurbulence(t_start_s=80 * T, t_end_s=95.5 * T, seed=4))
+        p = PerturbationPlayer(tl, T, 20)
+        assert p.inject_wind(6.5 * T, (0.0, 0.0, 0.1)) is None
+        assert p.inject_wind(44.25 * T, (0.1, 0.0, 0.0)) is None
+        return p
+    horizons = [stroke_stamp_ns(n, T) for n in range(1, 121)]
+    fast = make()
+    evaluated = []
+    wind_W = fast.wind_W
+    monkeypatch.setattr(fast, "wind_W", lambda t: (evaluated.append(t), wind_W(t))[1])
+    got = _stream(fast, horizons)
+    every = make()
+    monkeypatch.setattr(every.timeline, "wind_varies", lambda t0, t1: True)      # every grid cell evaluated
+    assert got == _stream(every, horizons)
+    assert sum(k == "wind" for k, *_ in got) > 60
+    assert len(evaluated) < 0.5 * 20 * 120              # the held strokes cost one evaluation per break, not 20
+
+
 def test_wind_samples_midpoint_rule_and_exact_steps():
     A, dur, t0 = 0.5, 10 * T, 10 * T
     g = gusts.OneMinusCosineGust(A, (-1.0, 0.0, 0.0), t0, dur)
