@@ -15,6 +15,7 @@ NODE_EXECUTABLES: dict[str, str] = {
     "gust_injector": "flap_ros.nodes.gust_injector:main",
     "recorder": "flap_ros.nodes.recorder:main",
     "visualizer": "flap_ros.nodes.visualizer:main",
+    "flight": "flap_ros.nodes.flight:main",
 }
 
 

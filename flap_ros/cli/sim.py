@@ -3,7 +3,7 @@
 ::
 
     flap-ros sim [--scenario NAME|FILE] [--strokes N] [--bag DIR] [--seed S] [--gains FILE] [--insect FILE]
-                 [--start periodic|rest] [--no-view] [--json]
+                 [--start periodic|rest] [--no-view] [--fused] [--json]
 
 The run itself is :func:`flap_ros.ros.sim.run_simulation`; this module parses the arguments and prints
 the summary (a table, or with ``--json`` one object with the keys ``dofs`` (as ``flap-ros analyze``),
@@ -89,6 +89,9 @@ def register(subparsers) -> None:
                         "lockstep timeouts) instead of stopping the run")
     p.add_argument("--no-view", action="store_true",
                    help="leave the visualizer out (no flap/markers in the bag)")
+    p.add_argument("--fused", action="store_true",
+                   help="one flight process plays physics, haltere, controller and gust injector (the same topics "
+                        "and bag, several times faster; no node of your own can take one of their places)")
     p.add_argument("--view-every", type=int, default=1, metavar="N",
                    help="the visualizer draws every N-th state sample (default 1: all; the markers are most of "
                         "the bag's size)")
@@ -127,7 +130,7 @@ def _main(args) -> int:
         res = run_simulation(args.scenario, strokes=args.strokes, bag=args.bag, seed=args.seed,
                              samples_per_stroke=args.samples_per_stroke, command_timeout_s=args.timeout,
                              domain_id=args.domain_id, keep_going=args.keep_going, gains_file=args.gains,
-                             insect=args.insect, start=args.start, view=not args.no_view,
+                             insect=args.insect, start=args.start, view=not args.no_view, fused=args.fused,
                              on_stroke=on_stroke if bar.enabled else None,
                              node_params={"visualizer": {"publish_every": int(args.view_every)}},
                              say=lambda m: sys.stderr.write(f"flap-ros sim: {m}\n"))

@@ -370,12 +370,15 @@ class LoopRun:
 
     Parameters are those of :func:`run_closed_loop` (``scenario`` a loaded Scenario, ``insect`` an
     InsectParams), and ``initial``: ``(state, command)`` at t = 0 (default the physics' start at rest; the
-    periodic hover's for a periodic start, :mod:`flap_ros.core.periodic_hover`).
+    periodic hover's for a periodic start, :mod:`flap_ros.core.periodic_hover`); ``wing_wrenches``: each stroke's
+    result also carries each wing's wrench (the physics node publishes them; the in-process loop has no use for
+    them, default off).
     """
 
     def __init__(self, scenario, insect, *, samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                  lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, max_position_deviation_m: float = 1.0,
-                 max_attitude_deviation_rad: float = 2.0, reference: bool = False, initial=None):
+                 max_attitude_deviation_rad: float = 2.0, reference: bool = False, initial=None,
+                 wing_wrenches: bool = False):
         from flap_ros.core.perturbation_player import PerturbationPlayer
         from flap_ros.core.physics_stepper import PhysicsStepper
 
@@ -383,7 +386,7 @@ class LoopRun:
         self.stepper = PhysicsStepper.from_insect(insect, samples_per_stroke=samples_per_stroke,
                                                   max_position_deviation_m=max_position_deviation_m,
                                                   max_attitude_deviation_rad=max_attitude_deviation_rad,
-                                                  wing_wrenches=False)      # no consumer here (the node publishes them)
+                                                  wing_wrenches=wing_wrenches)
         if initial is not None:             # (state, command) at t = 0, e.g. the periodic hover's
             x0, u0 = initial
             self.stepper.x, self.stepper.x0 = np.array(x0, float), np.array(x0, float)
@@ -402,18 +405,23 @@ class LoopRun:
         self.last: object = None           # the StrokeResult of the last stroke flown
         self.delivered: list = []          # every injector message handed to the physics, in order
 
-    def deliver(self) -> None:
-        """The injector's messages up to ``(n + 1 + L) T`` to the physics (on ``/clock`` ``n T``)."""
+    def deliver(self) -> list:
+        """The injector's messages up to ``(n + 1 + L) T`` to the physics (on ``/clock`` ``n T``); returns
+        ``[(message, (reason, late))]``: each :class:`~flap_ros.core.perturbation_player.Outgoing` in the order the
+        injector publishes it, with what the physics answered (``PhysicsStepper.add_kick`` and its twins: a rejection
+        reason or None, and whether it came after its time was integrated)."""
         T = self.period_s
         outs = self.player.advance(stroke_stamp_ns(self.n + 1 + self.lookahead_strokes, T))
         self.delivered.extend(outs)
+        answers = []
         for o in outs:
             if o.kind == "velocity_kick":
-                self.stepper.add_kick(ns_to_s(o.t_ns), o.a, o.b, o.frame)
+                answers.append((o, self.stepper.add_kick(ns_to_s(o.t_ns), o.a, o.b, o.frame)))
             elif o.kind == "wind":
-                self.stepper.set_wind(ns_to_s(o.t_ns), o.a)
+                answers.append((o, self.stepper.set_wind(ns_to_s(o.t_ns), o.a)))
             else:
-                self.stepper.set_wrench(ns_to_s(o.t_ns), o.a, o.b)
+                answers.append((o, self.stepper.set_wrench(ns_to_s(o.t_ns), o.a, o.b)))
+        return answers
 
     def fly(self, command) -> bool:
         """Stroke ``n`` with ``command`` (5,) through the gate; False when it diverged (:attr:`divergence`

@@ -81,6 +81,12 @@ NODE_TOPICS = {
                            "applied_wrench", "diagnostics"]},
     "recorder": {"pub": [], "sub": [k for k in TOPICS]},
 }
+#: the flight node (:mod:`flap_ros.nodes.flight`): physics, haltere, controller and gust injector in one loop, their
+#: writers and the injector's ``flap/inject/*`` readers (the links between the four are function calls)
+NODE_TOPICS["flight"] = {
+    "pub": list(dict.fromkeys(k for n in ("physics", "haltere", "controller", "gust_injector")
+                              for k in NODE_TOPICS[n]["pub"])),
+    "sub": ["inject_velocity_kick", "inject_wind", "inject_wrench"]}
 
 
 def absolute(key: str, namespace: str = "") -> str:

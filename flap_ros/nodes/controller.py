@@ -36,6 +36,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from flap_ros.core.closed_loop import LoopController  # noqa: E402
 from flap_ros.core.lockstep import StrokePairer, ns_to_s  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
+from flap_ros.ros.lockstep_roles import CommandDiagnostics  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, wait_matched  # noqa: E402
 
 
@@ -66,7 +67,7 @@ class ControllerNode(Node):
         self.pairer = StrokePairer(self.T, ("haltere", "vision"))
         self.diag = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.pairer.last_stroke,
                                                                   "t_s": repr(ns_to_s(t_ns))})
-        self.saturated = False
+        self.said = CommandDiagnostics(self.diag, self.core)
         # raw: the readings' few fields are read from the CDR bytes (cv.wire_from_cdr), no message objects
         self.create_subscription(Imu, TOPICS["haltere"], self.on_imu, QOS["haltere"], raw=True)
         self.create_subscription(Odometry, TOPICS["vision"], self.on_vision, QOS["vision"], raw=True)
@@ -77,8 +78,7 @@ class ControllerNode(Node):
         for st in cv.diagnostic_from_msg(msg):
             if st["name"] == "flap_ros/haltere/sensor":
                 self.core.declare_sensor(st["values"])
-                for note in self.core.new_notes():
-                    self.diag(st["t_ns"], "config", "warn", note)
+                self.said.notes(st["t_ns"])
 
     def on_imu(self, data: bytes) -> None:
         self._offer("haltere", data)
@@ -104,20 +104,7 @@ class ControllerNode(Node):
         if first and t_ns != 0:
             self.diag(t_ns, "config", "warn", f"reference attitude and position taken from the reading at "
                       f"{t_ns / 1e9:.6g} s, not t = 0 (the controller started late)")
-        for note in self.core.new_notes():
-            self.diag(t_ns, "config", "warn", note)
-        if not out.valid:
-            self.diag(t_ns, "reading", "warn", f"unusable reading, last command held: {out.reason}",
-                      reason=out.reason)
-        if out.saturated != self.saturated:
-            s = out.saturation
-            flags = [k for k, v in (("amplitude_left", s.amplitude_left), ("amplitude_right", s.amplitude_right),
-                                    ("mean_positional", s.mean_positional), ("mean_feathering", s.mean_feathering))
-                     if v] or (["desired_attitude"] if out.saturated else [])
-            self.diag(t_ns, "saturation", "warn" if out.saturated else "ok",
-                      "command limit active: " + ", ".join(flags) if out.saturated else "command limits released",
-                      flags=",".join(flags), consecutive=out.consecutive_saturated)
-            self.saturated = out.saturated
+        self.said.after(t_ns, out)
 
 
 def main(args=None) -> int:

@@ -36,20 +36,17 @@ import sys
 
 from flap_ros.ros.node_common import run_node
 
-from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES  # noqa: E402
-from flap_ros.core.lockstep import ns_to_s, stroke_stamp_ns  # noqa: E402
+from flap_ros.core.lockstep import stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, reliable  # noqa: E402
-
-
-#: the injector's queue of injected requests: a burst this long waits in its reader (beyond it, the oldest are
-#: overwritten by the middleware)
-BURST_DEPTH = 10000
+from flap_ros.ros.lockstep_roles import (  # noqa: E402
+    BURST_DEPTH, InjectRequests, perturbation_publishers, publish_perturbations,
+)
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
 
 
 class GustInjectorNode(Node):
@@ -73,35 +70,11 @@ class GustInjectorNode(Node):
             raise ValueError(f"lookahead_strokes must be >= 1, got {self.lookahead}")
         self.player = PerturbationPlayer(sc.timeline(self.T), self.T, int(g("wind_samples_per_stroke")))
         # no QoS-event handlers on its own lockstep endpoints (module docstring)
-        quiet = {"event_callbacks": PublisherEventCallbacks(use_default_callbacks=False)}
-        self.pub = {
-            "velocity_kick": self.create_publisher(TwistStamped, TOPICS["perturbation_velocity_kick"],
-                                                   QOS["perturbation_velocity_kick"], **quiet),
-            "wind": self.create_publisher(Vector3Stamped, TOPICS["perturbation_wind"], QOS["perturbation_wind"], **quiet),
-            "wrench": self.create_publisher(WrenchStamped, TOPICS["perturbation_wrench"], QOS["perturbation_wrench"],
-                                            **quiet),
-        }
-        self.pub_horizon = self.create_publisher(Clock, TOPICS["perturbation_horizon"], QOS["perturbation_horizon"],
-                                                 **quiet)
+        self.pub = perturbation_publishers(self, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
         self.diag = Diagnostics(self, "gust_injector", depth=BURST_DEPTH)   # a burst's verdicts go out at once
         self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"],
                                  event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        self.totals = {"requests": 0, "accepted": 0, "rejected": 0}
-        self.requests = [self.create_subscription(cls, TOPICS[key], cb, reliable(BURST_DEPTH))
-                         for key, cls, cb in (("inject_velocity_kick", TwistStamped, self.on_inject_kick),
-                                              ("inject_wind", Vector3Stamped, self.on_inject_wind),
-                                              ("inject_wrench", WrenchStamped, self.on_inject_wrench))]
-
-    def _judge_queued_requests(self) -> None:
-        """Take and judge every request already in the readers, before the horizon moves: a request that came
-        in before a tick is judged against the horizon it was sent for, however long the queue."""
-        for sub in self.requests:
-            while True:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, sub.raw)
-                if got is None:
-                    break
-                sub.callback(got[0])
+        self.requests = InjectRequests(self, self.player, self.diag, self.T)
 
     # ------------------------------------------------------------------ the timeline
     def on_clock(self, msg: Clock) -> None:
@@ -110,48 +83,8 @@ class GustInjectorNode(Node):
         h = stroke_stamp_ns(n + 1 + self.lookahead, self.T)
         if h <= self.player.horizon_ns:
             return
-        self._judge_queued_requests()
-        for o in self.player.advance(h):
-            if o.kind == "velocity_kick":
-                self.pub["velocity_kick"].publish(cv.fill_twist(TwistStamped(), o.t_ns, o.frame, o.a, o.b))
-            elif o.kind == "wind":
-                self.pub["wind"].publish(cv.fill_vector3(Vector3Stamped(), o.t_ns, o.frame, o.a))
-            else:
-                self.pub["wrench"].publish(cv.fill_wrench(WrenchStamped(), o.t_ns, list(o.a) + list(o.b), o.frame))
-        self.pub_horizon.publish(cv.clock_msg(h))
-
-    # ------------------------------------------------------------------ injected requests
-    def _counts(self) -> dict:
-        return {f"{k}_total" if k != "requests" else k: v for k, v in self.totals.items()}
-
-    def _result(self, topic: str, t_ns: int, reason: str | None) -> None:
-        now = self.player.horizon_ns
-        self.totals["requests"] += 1
-        self.totals["rejected" if reason is not None else "accepted"] += 1
-        at = {"stroke": int(round(now / 1e9 / self.T)), "t_s": repr(ns_to_s(now)), "topic": topic,
-              "stamp_s": repr(ns_to_s(t_ns)), **self._counts()}
-        if reason is not None:
-            self.diag(now, "perturbation", "warn", f"rejected perturbation on {topic}: {reason}", **at, reason=reason)
-        else:
-            eff = max(t_ns, now)
-            self.diag(now, "perturbation", "ok", f"accepted perturbation on {topic}",
-                      **at, applies_from_s=repr(ns_to_s(eff)))
-
-    def on_inject_kick(self, msg: TwistStamped) -> None:
-        t_ns, frame, lin, ang = cv.twist_from_msg(msg)
-        bad = cv.stamp_problem(msg.header.stamp)
-        self._result(TOPICS["inject_velocity_kick"], t_ns,
-                     bad or self.player.inject_kick(ns_to_s(t_ns), lin, ang, frame))
-
-    def on_inject_wind(self, msg: Vector3Stamped) -> None:
-        t_ns, frame, v = cv.vector3_from_msg(msg)
-        bad = cv.stamp_problem(msg.header.stamp)
-        self._result(TOPICS["inject_wind"], t_ns, bad or self.player.inject_wind(ns_to_s(t_ns), v, frame))
-
-    def on_inject_wrench(self, msg: WrenchStamped) -> None:
-        t_ns, frame, f, m = cv.wrench_from_msg(msg)
-        bad = cv.stamp_problem(msg.header.stamp)
-        self._result(TOPICS["inject_wrench"], t_ns, bad or self.player.inject_wrench(ns_to_s(t_ns), f, m, frame))
+        self.requests.take_queued()
+        publish_perturbations(self.pub, self.player.advance(h), h)
 
 
 def main(args=None) -> int:

@@ -37,6 +37,7 @@ from flap_ros.core.closed_loop import LoopSensor  # noqa: E402
 from flap_ros.core.dynamics import SL  # noqa: E402
 from flap_ros.core.lockstep import stroke_of_stamp  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
+from flap_ros.ros.lockstep_roles import declare_sensor  # noqa: E402
 from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, wait_matched  # noqa: E402
 
 
@@ -107,9 +108,7 @@ class HaltereNode(Node):
 
     def _declare(self, t_ns: int) -> None:
         if not self.declared:           # the delays it applies, before its first reading (the controller checks them)
-            d = self.core.declaration()
-            self.diag(t_ns, "sensor", "ok", f"rate delay {d['rate_delay_strokes']:.6g} strokes, position delay "
-                      f"{d['position_delay_strokes']:.6g} strokes", **{k: repr(v) for k, v in d.items()})
+            declare_sensor(self.diag, self.core, t_ns)
             self.declared = True
 
     def _publish(self, wire) -> None:

@@ -16,6 +16,9 @@ from flap_ros.core.topics import TOPICS
 
 __all__ = ["KINDS", "InjectError", "inject"]
 
+#: the nodes that judge requests: the gust injector, or the flight node that plays it (:mod:`flap_ros.nodes.flight`)
+INJECTOR_NODES = ("gust_injector", "flight")
+
 #: request kind -> contract topic key
 KINDS = {"wind": "inject_wind", "kick": "inject_velocity_kick", "wrench": "inject_wrench"}
 
@@ -67,7 +70,7 @@ def inject(kind: str, *, values: dict, frame: str, at_s: float | None = None, na
             # (another reader, e.g. the recorder's, matched first while the injector's is not yet: the request
             # would be acknowledged by the recorder alone and never reach the injector)
             infos = node.get_subscriptions_info_by_topic(topic)
-            return (any(i.node_name == "gust_injector" for i in infos)
+            return (any(i.node_name in INJECTOR_NODES for i in infos)
                     and pub.get_subscription_count() >= max(1, len(infos)))
 
         while not injector_matched() or (at_s is None and clock_ns[0] is None):

@@ -271,9 +271,11 @@ class Diagnostics:
 
     ``defaults`` is called at each publication for values every status of this node carries (e.g. the
     stroke); the caller's values win. ``depth`` replaces the topic's history depth for a node that may publish
-    more statuses at once than the reader acknowledges (the gust injector's verdicts on a burst)."""
+    more statuses at once than the reader acknowledges (the gust injector's verdicts on a burst). ``publisher``: a
+    ``flap/diagnostics`` writer of the node to publish on instead of a writer of its own (the flight node's four
+    roles share one)."""
 
-    def __init__(self, node, name: str, defaults=None, depth: int | None = None):
+    def __init__(self, node, name: str, defaults=None, depth: int | None = None, publisher=None):
         from diagnostic_msgs.msg import DiagnosticArray
 
         from flap_ros.ros.conversions import diagnostic_array
@@ -282,8 +284,11 @@ class Diagnostics:
         self.node = node
         self.name = name
         self.defaults = defaults
-        qos = QOS["diagnostics"] if depth is None else latched(int(depth))
-        self.pub = node.create_publisher(DiagnosticArray, TOPICS["diagnostics"], qos)
+        if publisher is not None:
+            self.pub = publisher
+        else:
+            qos = QOS["diagnostics"] if depth is None else latched(int(depth))
+            self.pub = node.create_publisher(DiagnosticArray, TOPICS["diagnostics"], qos)
 
     def __call__(self, t_ns: int, what: str, level: str, message: str, **values) -> None:
         if self.defaults is not None:

@@ -25,6 +25,9 @@ The report (:attr:`SimResult.report`) has the keys ``dofs`` (as ``flap-ros analy
 ``reason``, ``startup_s``, ``wall_s``, ``processes``; the exit code is one of
 :mod:`flap_ros.core.exit_codes` (0 done, 3 the state diverged, 1 a process failed).
 
+With ``fused=True`` (``flap-ros sim --fused``) one ``flight`` process (:mod:`flap_ros.nodes.flight`) plays
+physics, haltere, controller and gust injector: the same topics, messages and bag, without the four links on DDS.
+
 No rclpy import here: it only starts processes and reads the bag.
 """
 from __future__ import annotations
@@ -45,6 +48,8 @@ __all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
 
 #: start order (physics last: it owns the start barrier)
 NODES = ("recorder", "visualizer", "haltere", "controller", "gust_injector", "physics")
+#: ``fused=True`` (``flap-ros sim --fused``): the flight node plays physics, haltere, controller and gust injector
+FUSED_NODES = ("recorder", "visualizer", "flight")
 
 
 def barrier_entries(nodes=None) -> list[str]:
@@ -55,7 +60,7 @@ def barrier_entries(nodes=None) -> list[str]:
     pubs: dict[str, int] = {}
     subs: dict[str, int] = {}
     for node, ends in NODE_TOPICS.items():
-        if nodes is not None and node not in nodes:
+        if node not in (NODES if nodes is None else nodes):
             continue
         for k in ends["pub"]:
             pubs[k] = pubs.get(k, 0) + 1
@@ -127,7 +132,7 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                    domain_id: int | None = None, keep_going: bool = False,
                    say: Callable[[str], None] | None = None, gains_file: str | os.PathLike | None = None,
                    insect: str | os.PathLike | None = None, start: str | None = None, view: bool = False,
-                   on_stroke: Callable[[int, int, float], None] | None = None) -> SimResult:
+                   on_stroke: Callable[[int, int, float], None] | None = None, fused: bool = False) -> SimResult:
     """Run one scenario through the node processes (module docstring).
 
     Parameters
@@ -147,6 +152,10 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         Insect YAML instead of the scenario's ``insect:`` (default the shipped bumblebee); loaded first too.
     start : {'periodic', 'rest'}, optional
         Instead of the scenario's ``start:`` (:mod:`flap_ros.core.periodic_hover`).
+    fused : bool
+        One ``flight`` process (:mod:`flap_ros.nodes.flight`) plays physics, haltere, controller and gust injector
+        instead of their four processes (``flap-ros sim --fused``): the same topics, messages and bag, several times
+        faster; the four links between them are not on DDS. ``node_params`` and ``node_env`` then name ``flight``.
     view : bool
         Start the ``visualizer`` (markers on ``flap/markers``, recorded). ``flap-ros sim`` does unless
         ``--no-view``; this library default is off (the tests of the other nodes run without it).
@@ -222,7 +231,7 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     if insect_path is not None:
         common["insect"] = str(Path(insect_path).resolve())
     run_inputs = {"start": start, **({"gains_file": str(Path(gains_path).resolve())} if gains_path is not None else {})}
-    nodes = tuple(n for n in NODES if view or n != "visualizer")
+    nodes = tuple(n for n in (FUSED_NODES if fused else NODES) if view or n != "visualizer")
     params: dict[str, dict[str, Any]] = {
         "recorder": dict(common, bag=str(bag_path.resolve())),
         "visualizer": {},
@@ -234,11 +243,14 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                         command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(nodes),
                         start_timeout_s=float(start_timeout_s)),
     }
+    if fused:       # the four roles' parameters on one node (flap_ros.nodes.flight.PARAMETERS); no lockstep to time out
+        params["flight"] = {k: v for k, v in params["physics"].items() if k != "command_timeout_s"}
     for node, extra in (node_params or {}).items():
         params.setdefault(node, {}).update(extra)
     if timeout_s is None:
         timeout_s = start_timeout_s + 60.0 + n_strokes * (float(command_timeout_s) + 0.5)
     report: dict[str, Any] = {"scenario": sc.name, "scenario_file": sc.file, "strokes": n_strokes, "seed": sc.seed,
+                              "fused": bool(fused),
                               "bag": str(bag_path), "logs": str(logs), "start": start,
                               "gains_file": None if gains_path is None else str(gains_path),
                               "insect": None if insect_path is None else str(insect_path)}
@@ -306,16 +318,18 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
     reason = ""
     with Launcher(logs, env=env, domain_id=domain_id) as launch:
         procs = {}
-        for name in nodes:
+        for name in nodes:      # the flight node keeps wall time: it flies the lockstep without waiting for anyone
             procs[name] = launch.start(NodeSpec(name, namespace=namespace, params=params[name],
-                                                env=dict((node_env or {}).get(name, {}))))
-        phys = procs["physics"]
+                                                env=dict((node_env or {}).get(name, {})),
+                                                use_sim_time=None if name == "flight" else True))
+        driver = "flight" if "flight" in procs else "physics"
+        phys = procs[driver]
         deadline = time.monotonic() + timeout_s
         cpu: dict[str, float] = {}
         exited: dict[str, tuple[str, str]] = {}      # node -> (how it ended, its last stderr line)
         interrupted = False
         try:
-            _watch(procs, phys, deadline, launch, t_launch, on_poll, cpu, exited, logs, keep_going, say)
+            _watch(procs, driver, deadline, launch, t_launch, on_poll, cpu, exited, logs, keep_going, say)
         except KeyboardInterrupt:                    # Ctrl-C: stop, close the bag, say what it keeps
             interrupted = True
             if phys.running:
@@ -343,7 +357,7 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
         exit_code = EXIT_DIVERGED
     elif phys_rc not in (0, None) and not exit_code:
         exit_code = EXIT_FAILED
-        reason = f"physics exited with {phys_rc}: " + _tail(logs / "physics.stderr.log")
+        reason = f"{driver} exited with {phys_rc}: " + _tail(logs / f"{driver}.stderr.log")
     rec_summary = _last_json_line(logs / "recorder.stdout.log")
     if rec_summary is None and not reason:
         reason = "the recorder did not report (see " + str(logs / "recorder.stderr.log") + ")"
@@ -416,10 +430,11 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
     return SimResult(report, exit_code, bag_path, codes)
 
 
-def _watch(procs, phys, deadline, launch, t_launch, on_poll, cpu, exited, logs, keep_going, say) -> None:
-    """Poll the processes until physics ends (or the deadline): CPU times into ``cpu``; a node other than
-    physics that exits non-zero or by a signal into ``exited``, said at once, and (unless ``keep_going``)
-    the run stopped: physics interrupted, the recorder then stopped, which closes the bag."""
+def _watch(procs, driver, deadline, launch, t_launch, on_poll, cpu, exited, logs, keep_going, say) -> None:
+    """Poll the processes until ``driver`` (physics, or the flight node) ends (or the deadline): CPU times into
+    ``cpu``; another node that exits non-zero or by a signal into ``exited``, said at once, and (unless
+    ``keep_going``) the run stopped: the driver interrupted, the recorder then stopped, which closes the bag."""
+    phys = procs[driver]
     while phys.running and time.monotonic() < deadline:
         if on_poll is not None:
             on_poll(launch, procs, time.monotonic() - t_launch)
@@ -427,7 +442,7 @@ def _watch(procs, phys, deadline, launch, t_launch, on_poll, cpu, exited, logs, 
             c = _cpu_s(p.pid)
             if c is not None:
                 cpu[name] = c
-            if name != "physics" and name not in exited and not p.running and p.returncode != 0:
+            if name != driver and name not in exited and not p.running and p.returncode != 0:
                 # (an exit 0 is a node's normal end: the recorder's after physics' finish)
                 exited[name] = _exit_description(p, logs / f"{name}.stderr.log")
                 if say is not None:

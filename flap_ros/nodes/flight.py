@@ -1,0 +1,271 @@
+"""flight: the whole lockstep in one node: the physics, haltere, controller and gust injector of the five-process
+pipeline, played in one loop, with every topic of the four published as they publish it.
+
+``ros2 run flap_ros flight --ros-args -p scenario:=kick_wx`` (``flap-ros sim --fused`` starts it with the
+recorder, and the visualizer unless ``--no-view``)
+
+Why. In the five-process pipeline each of a stroke's 59 messages costs the middleware and a reader's Python in
+another process, and the lockstep's links (physics -> haltere -> controller -> physics) wait for each other across
+processes: on two cores it flies at about a tenth of the compiled dynamics' speed alone (``docs/speed.md``). This
+node runs the four cores in one loop, as :func:`flap_ros.core.closed_loop.run_closed_loop` does
+(:class:`~flap_ros.core.closed_loop.LoopRun` and :class:`~flap_ros.core.closed_loop.LoopController`, the objects the
+four nodes delegate to), and only publishes. Whoever listens (the recorder, the visualizer, Foxglove, a subscriber of
+your own) gets the same topics, messages and diagnostics as from the four nodes; the diagnostics carry the four roles'
+names (``flap_ros/physics/run``, ``flap_ros/haltere/sensor``, ...), so the bag tools read its bags unchanged. Its bag
+equals the five-process run's topic by topic and message by message (``tests/ros/test_flight_node.py``).
+
+What it does not do: take a node's place. Nothing between the four roles goes over DDS, so a controller of your
+own on ``flap/haltere`` and ``flap/vision`` is not flown (run the five processes for that), and there is no
+lockstep to time out. ``flap/inject/*`` requests are taken and judged as the gust injector does.
+
+Stroke ``n`` (the order of the nodes' lockstep):
+
+1. the ``flap/inject/*`` requests queued so far are judged (the injector's verdicts);
+2. the injector's messages up to ``(n + 1 + lookahead_strokes) T`` go to the physics and out on
+   ``flap/perturbation/*``, then the horizon;
+3. the controller's command for stroke ``n`` from the reading at ``n T`` goes out on ``flap/wing_command`` and
+   ``flap/wing_command/unlimited``;
+4. the physics integrates stroke ``n`` and publishes as the physics node does
+   (:class:`flap_ros.ros.physics_outputs.PhysicsOutputs`: the samples, ``/clock`` ``(n + 1) T``, the rest);
+5. the haltere's reading at ``(n + 1) T`` goes out on ``flap/haltere`` and ``flap/vision``.
+
+Before stroke 0: the start barrier (as the physics node's), ``/clock`` 0 and the initial sample, the ``run`` and
+``sensor`` statuses, the reading at t = 0. At the end, or on divergence, as the physics node: the ``run`` status
+(its ``wall_wait_s`` is 0: nothing is waited for), every reliable message acknowledged, exit 0 (3 after a
+divergence; 1 when another run's physics shares the domain).
+
+Parameters
+----------
+The physics node's (``scenario``, ``strokes``, ``seed``, ``insect``, ``gains_file``, ``start``,
+``samples_per_stroke``, ``start_barrier``, ``start_timeout_s``, ``start_settle_s``, ``max_position_deviation_m``,
+``max_attitude_deviation_rad``) and the gust injector's (``lookahead_strokes``, ``wind_samples_per_stroke``), with
+their defaults.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from flap_ros.ros.node_common import run_node
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES  # noqa: E402
+from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
+from flap_ros.core.lockstep import ns_to_s, s_to_ns, stroke_stamp_ns  # noqa: E402
+from flap_ros.ros import conversions as cv  # noqa: E402
+from flap_ros.ros.lockstep_roles import (  # noqa: E402
+    BURST_DEPTH, CommandDiagnostics, InjectRequests, declare_sensor, perturbation_publishers, publish_perturbations,
+)
+from flap_ros.ros.node_common import (  # noqa: E402
+    QOS, TOPICS, Diagnostics, latched, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
+)
+from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
+
+#: the node's parameters and their defaults (module docstring)
+PARAMETERS = {"scenario": "hover", "strokes": 0, "seed": -1, "insect": "", "gains_file": "", "start": "",
+              "samples_per_stroke": 10, "start_barrier": [""], "start_timeout_s": 30.0, "start_settle_s": 0.5,
+              "max_position_deviation_m": 1.0, "max_attitude_deviation_rad": 2.0,
+              "lookahead_strokes": DEFAULT_LOOKAHEAD_STROKES, "wind_samples_per_stroke": 20}
+
+
+class FlightNode(Node):
+    """The flight node (module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("flight", **kwargs)
+        from flap_ros.core.closed_loop import LoopController, LoopRun, loop_start
+        from flap_ros.core.controller import default_gains_path
+        from flap_ros.core.laws import load_gains
+        from flap_ros.core.periodic_hover import resolve_start
+
+        for name, default in PARAMETERS.items():
+            self.declare_parameter(name, default)
+        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.scenario, insect = load_node_inputs(g("scenario"), g("insect"), int(g("seed")))
+        sc = self.scenario
+        sps = int(g("samples_per_stroke"))
+        lookahead = int(g("lookahead_strokes"))
+        if lookahead < 1:
+            raise ValueError(f"lookahead_strokes must be >= 1, got {lookahead}")
+        gains = load_gains(g("gains_file") or sc.gains_path() or default_gains_path())
+        self.start = resolve_start(sc, g("start"))
+        initial, pose = loop_start(self.start, insect, gains, sps, sc.controller.enabled)
+        self.run_core = LoopRun(sc, insect, samples_per_stroke=sps,
+                                wind_samples_per_stroke=int(g("wind_samples_per_stroke")), lookahead_strokes=lookahead,
+                                max_position_deviation_m=float(g("max_position_deviation_m")),
+                                max_attitude_deviation_rad=float(g("max_attitude_deviation_rad")), initial=initial,
+                                wing_wrenches=True)
+        self.ctrl = LoopController(gains, insect, sc.controller.enabled, reference_pose=pose)
+        self.T = self.run_core.period_s
+        self.n_strokes = int(g("strokes")) or sc.strokes
+        self.barrier = parse_barrier([e for e in (g("start_barrier") or []) if e])
+        self.start_timeout_s = float(g("start_timeout_s"))
+        self.start_settle_s = float(g("start_settle_s"))
+        # the four roles' writers: the physics' (PhysicsOutputs), the haltere's, the controller's, the injector's;
+        # one diagnostics writer, each role's statuses under its own name
+        self.out = PhysicsOutputs(self, self.T)
+        self.pub_imu = self.create_publisher(Imu, TOPICS["haltere"], QOS["haltere"])
+        self.pub_vision = self.create_publisher(Odometry, TOPICS["vision"], QOS["vision"])
+        cfg = sc.sensor
+        self.enc_imu = cv.imu_template(cfg.rate_noise_sigma_rad_s)
+        self.enc_vision = cv.vision_template(cfg.position_noise_sigma_m, cfg.velocity_noise_sigma_m_s)
+        self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
+        self.pub_unlimited = self.create_publisher(JointState, TOPICS["wing_command_unlimited"],
+                                                   QOS["wing_command_unlimited"])
+        self.m_cmd, self.m_unlimited = JointState(), JointState()
+        self.pub_pert = perturbation_publishers(self)
+        diag_pub = self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], latched(BURST_DEPTH))
+        # the stroke each role's statuses carry: the physics' strokes integrated, the controller's stroke commanded
+        self.diag = Diagnostics(self, "physics", lambda t_ns: {"stroke": self.run_core.stepper.stroke,
+                                                               "t_s": repr(ns_to_s(t_ns))}, publisher=diag_pub)
+        self.diag_haltere = Diagnostics(self, "haltere", publisher=diag_pub)
+        self.diag_controller = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.run_core.n,
+                                                                             "t_s": repr(ns_to_s(t_ns))},
+                                           publisher=diag_pub)
+        self.diag_injector = Diagnostics(self, "gust_injector", publisher=diag_pub)
+        self.requests = InjectRequests(self, self.run_core.player, self.diag_injector, self.T)
+        self.said = CommandDiagnostics(self.diag_controller, self.ctrl)
+        self.rejected = 0
+        self.wall_start: float | None = None
+        self.wall_integrate = self.wall_publish = 0.0
+        self.exit_code = 0
+        sp = self.run_core.stepper
+        self.loads0 = sp.initial_loads()        # also compiles / loads the compiled kernels
+        sp.warm_up()
+        self.run_core.sensor.warm_up()
+
+    def reliable(self) -> list:
+        """Every writer whose messages must be acknowledged before the process exits (all but /clock)."""
+        return self.out.reliable() + [self.pub_imu, self.pub_vision, self.pub_cmd, self.pub_unlimited,
+                                      *self.pub_pert.values(), self.diag.pub]
+
+    def now_ns(self) -> int:
+        return stroke_stamp_ns(self.run_core.stepper.stroke, self.T)
+
+    def another_physics(self) -> bool:
+        """A second /clock publisher on this domain (another run's physics): stop with the reason, as the physics
+        node does."""
+        clock = self.resolve_topic_name(TOPICS["clock"])
+        n = self.count_publishers(clock)
+        if n > 1:
+            self.diag(self.now_ns(), "run", "error", f"another physics publishes {clock} on this ROS_DOMAIN_ID "
+                      f"({n} publishers): two runs would mix their messages; stopping (give each run its own "
+                      f"--domain-id or namespace)", clock_publishers=n)
+        return n > 1
+
+    # ------------------------------------------------------------------ the run
+    def wait_start(self, executor) -> None:
+        """The start barrier (as the physics node's); wall time, before the loop."""
+        own = {p.topic_name: p for p in self.reliable()}
+        wait_for_graph(self, executor, self.barrier, own, self.start_timeout_s, self.start_settle_s)
+
+    def _reading(self) -> None:
+        w = self.run_core.wire
+        if w is not None:
+            self.pub_imu.publish(cv.encode_imu(self.enc_imu, w))
+            self.pub_vision.publish(cv.encode_vision(self.enc_vision, w))
+
+    def _answers(self, answers) -> None:
+        """The physics' statuses on what the injector sent (as its node's: a rejection, or a late arrival)."""
+        for o, (reason, late) in answers:
+            topic = TOPICS[f"perturbation_{o.kind}"]
+            if reason is not None:
+                self.rejected += 1
+                self.diag(self.now_ns(), "perturbation", "warn", f"rejected perturbation on {topic}: {reason}",
+                          topic=topic, reason=reason, stamp_s=repr(ns_to_s(o.t_ns)))
+            elif late:
+                self.diag(self.now_ns(), "perturbation", "warn",
+                          f"perturbation on {topic} stamped {ns_to_s(o.t_ns):.6g} s arrived after that time was "
+                          f"integrated; applied from {ns_to_s(self.now_ns()):.6g} s",
+                          topic=topic, stamp_s=repr(ns_to_s(o.t_ns)), applied_at_s=repr(ns_to_s(self.now_ns())))
+
+    def run(self, executor) -> int:
+        """The loop of the module docstring; returns the exit code."""
+        run, ctrl, T = self.run_core, self.ctrl, self.T
+        sp = run.stepper
+        self.wall_start = time.monotonic()
+        self.out.start(sp.x, *self.loads0, wing0=sp.initial_wing_wrench_B())
+        self.diag(0, "run", "ok", "started", strokes=self.n_strokes, samples_per_stroke=sp.samples_per_stroke,
+                  steps_per_stroke=sp.steps_per_stroke, scenario=self.scenario.name, seed=self.scenario.seed,
+                  period_s=repr(T), played_by="flight")
+        ctrl.declare_sensor(declare_sensor(self.diag_haltere, run.sensor, 0))
+        self.said.notes(0)
+        self._reading()
+        for n in range(self.n_strokes):
+            if not rclpy.ok():
+                break
+            if n % 10 == 0 and self.another_physics():
+                self.exit_code = EXIT_FAILED
+                break
+            t_p = time.monotonic()
+            self.requests.take_queued()
+            h = stroke_stamp_ns(n + 1 + run.lookahead_strokes, T)
+            answers = run.deliver()
+            publish_perturbations(self.pub_pert, [o for o, _ in answers], h)
+            self._answers(answers)
+            t_ns = stroke_stamp_ns(n, T)
+            out = ctrl.on_reading(n, run.wire)
+            self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
+            self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
+                                                                      out.command_unlimited))
+            self.said.after(t_ns, out)
+            t_i = time.monotonic()
+            self.wall_publish += t_i - t_p
+            flown = run.fly(out.command)
+            t_p = time.monotonic()
+            self.wall_integrate += t_p - t_i
+            if not flown:
+                exc = run.divergence
+                if exc.partial is not None and len(exc.partial.t_s):
+                    p = exc.partial
+                    self.out.samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
+                                     stamps=[s_to_ns(t) for t in p.t_s], wing=p.wing_wrench_B)
+                self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
+                          quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
+                self.exit_code = EXIT_DIVERGED
+                break
+            self.out.stroke(n, run.last)
+            self._reading()
+            self.wall_publish += time.monotonic() - t_p
+        if self.exit_code == 0 and sp.stroke == self.n_strokes:     # the last /clock's tick, the last reading's command
+            self.requests.take_queued()
+            answers = run.deliver()
+            publish_perturbations(self.pub_pert, [o for o, _ in answers], stroke_stamp_ns(sp.stroke + 1 + run.lookahead_strokes, T))
+            self._answers(answers)
+            t_ns = stroke_stamp_ns(sp.stroke, T)
+            out = ctrl.on_reading(sp.stroke, run.wire)
+            self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
+            self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
+                                                                      out.command_unlimited))
+            self.said.after(t_ns, out)
+        wall = time.monotonic() - self.wall_start
+        done = sp.stroke
+        self.diag(self.now_ns(), "run", "ok" if self.exit_code == 0 else "error",
+                  "finished" if self.exit_code == 0 else ("stopped after divergence" if self.exit_code == EXIT_DIVERGED
+                                                          else "stopped: another run on this domain"),
+                  strokes=done, wall_s=repr(wall), real_time_factor=repr(done * T / wall if wall > 0 else math.inf),
+                  timeouts=0, rejected=self.rejected, late_commands=0, wall_wait_s=repr(0.0),
+                  wall_integrate_s=repr(self.wall_integrate), wall_publish_s=repr(self.wall_publish),
+                  published=json.dumps(self.out.published()))
+        wait_all_acked(self.reliable(), timeout_s=12.0)
+        return self.exit_code
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run flap_ros flight``."""
+    def body(node, ex):
+        node.wait_start(ex)
+        return node.run(ex)
+
+    return run_node("flight", FlightNode, args, body=body, on_interrupt=lambda node: node.exit_code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
