@@ -372,13 +372,14 @@ class LoopRun:
     InsectParams), and ``initial``: ``(state, command)`` at t = 0 (default the physics' start at rest; the
     periodic hover's for a periodic start, :mod:`flap_ros.core.periodic_hover`); ``wing_wrenches``: each stroke's
     result also carries each wing's wrench (the physics node publishes them; the in-process loop has no use for
-    them, default off).
+    them, default off). ``keep=False``: :attr:`t_ns`, :attr:`x` and :attr:`delivered` keep nothing of the run (a
+    consumer that takes each stroke as it comes, the flight node: a long run's memory stays flat).
     """
 
     def __init__(self, scenario, insect, *, samples_per_stroke: int = 10, wind_samples_per_stroke: int = 20,
                  lookahead_strokes: int = DEFAULT_LOOKAHEAD_STROKES, max_position_deviation_m: float = 1.0,
                  max_attitude_deviation_rad: float = 2.0, reference: bool = False, initial=None,
-                 wing_wrenches: bool = False):
+                 wing_wrenches: bool = False, keep: bool = True):
         from flap_ros.core.perturbation_player import PerturbationPlayer
         from flap_ros.core.physics_stepper import PhysicsStepper
 
@@ -404,6 +405,7 @@ class LoopRun:
         self.divergence = None
         self.last: object = None           # the StrokeResult of the last stroke flown
         self.delivered: list = []          # every injector message handed to the physics, in order
+        self.keep = bool(keep)
 
     def deliver(self) -> list:
         """The injector's messages up to ``(n + 1 + L) T`` to the physics (on ``/clock`` ``n T``); returns
@@ -412,7 +414,8 @@ class LoopRun:
         reason or None, and whether it came after its time was integrated)."""
         T = self.period_s
         outs = self.player.advance(stroke_stamp_ns(self.n + 1 + self.lookahead_strokes, T))
-        self.delivered.extend(outs)
+        if self.keep:
+            self.delivered.extend(outs)
         answers = []
         for o in outs:
             if o.kind == "velocity_kick":
@@ -443,8 +446,9 @@ class LoopRun:
             self.wire = None
             return False
         stamps = sample_stamps_ns(res.t_s, n, T)
-        self.t_ns.extend(stamps.tolist())
-        self.x.extend(res.x)
+        if self.keep:
+            self.t_ns.extend(stamps.tolist())
+            self.x.extend(res.x)
         pub = self.sensor.on_states(stamps, res.x)
         self.wire = pub[-1][1] if pub else None
         self.last = res

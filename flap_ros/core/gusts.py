@@ -613,11 +613,6 @@ class WrenchPulse:
     def breakpoints(self) -> list[float]:
         return [float(self.t_start_s), float(self.t_start_s + self.duration_s)]
 
-    def varies(self, t0_s: float, t1_s: float) -> bool:
-        """Whether the value may differ anywhere in ``[t0_s, t1_s]`` other than at :meth:`breakpoints`: where that
-        overlaps the gust (zero before and after it)."""
-        return t1_s >= self.t_start_s and t0_s <= self.t_start_s + self.duration_s
-
 
 #: kind name -> class (names as used in scenarios and by the gust injector)
 KINDS: dict[str, type] = {c.kind: c for c in (SteadyWind, StepWind, OneMinusCosineGust, DrydenTurbulence,

@@ -62,8 +62,7 @@ class ControllerNode(Node):
         self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
         self.pub_unlimited = self.create_publisher(JointState, TOPICS["wing_command_unlimited"],
                                                    QOS["wing_command_unlimited"])
-        self.m_unlimited = JointState()
-        self.m_cmd = JointState()
+        self.enc_cmd = cv.wing_command_template()      # both commands pre-serialised
         self.pairer = StrokePairer(self.T, ("haltere", "vision"))
         self.diag = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.pairer.last_stroke,
                                                                   "t_s": repr(ns_to_s(t_ns))})
@@ -98,9 +97,9 @@ class ControllerNode(Node):
         out = self.core.on_reading(n, cv.wire_from_cdr(imu, vision))
         if first:                       # the first command: not into a reader the writer has not matched yet
             wait_matched(self, {self.pub_cmd: 1, self.pub_unlimited: 0})   # the physics
-        self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
-        self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
-                                                                  out.command_unlimited))
+        self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
+        self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
+                                                                    out.command_unlimited))
         if first and t_ns != 0:
             self.diag(t_ns, "config", "warn", f"reference attitude and position taken from the reading at "
                       f"{t_ns / 1e9:.6g} s, not t = 0 (the controller started late)")

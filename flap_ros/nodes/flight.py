@@ -16,7 +16,10 @@ equals the five-process run's topic by topic and message by message (``tests/ros
 
 What it does not do: take a node's place. Nothing between the four roles goes over DDS, so a controller of your
 own on ``flap/haltere`` and ``flap/vision`` is not flown (run the five processes for that), and there is no
-lockstep to time out. ``flap/inject/*`` requests are taken and judged as the gust injector does.
+lockstep to time out. ``flap/inject/*`` requests are taken and judged as the gust injector does, before each stroke;
+the loop does not spin its executor, so requests after the last stroke get no verdict, the injector's QoS-event
+warnings are not logged and the node's parameter services do not answer during the run. The haltere's
+``publish_every_sample`` is not offered.
 
 Stroke ``n`` (the order of the nodes' lockstep):
 
@@ -29,7 +32,8 @@ Stroke ``n`` (the order of the nodes' lockstep):
    (:class:`flap_ros.ros.physics_outputs.PhysicsOutputs`: the samples, ``/clock`` ``(n + 1) T``, the rest);
 5. the haltere's reading at ``(n + 1) T`` goes out on ``flap/haltere`` and ``flap/vision``.
 
-Before stroke 0: the start barrier (as the physics node's), ``/clock`` 0 and the initial sample, the ``run`` and
+Before stroke 0: the start barrier (as the physics node's; started by hand, without one, start it last, after the
+recorder and the other readers, as the physics node), ``/clock`` 0 and the initial sample, the ``run`` and
 ``sensor`` statuses, the reading at t = 0. At the end, or on divergence, as the physics node: the ``run`` status
 (its ``wall_wait_s`` is 0: nothing is waited for), every reliable message acknowledged, exit 0 (3 after a
 divergence; 1 when another run's physics shares the domain).
@@ -43,6 +47,7 @@ their defaults.
 """
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -101,7 +106,7 @@ class FlightNode(Node):
                                 wind_samples_per_stroke=int(g("wind_samples_per_stroke")), lookahead_strokes=lookahead,
                                 max_position_deviation_m=float(g("max_position_deviation_m")),
                                 max_attitude_deviation_rad=float(g("max_attitude_deviation_rad")), initial=initial,
-                                wing_wrenches=True)
+                                wing_wrenches=True, keep=False)
         self.ctrl = LoopController(gains, insect, sc.controller.enabled, reference_pose=pose)
         self.T = self.run_core.period_s
         self.n_strokes = int(g("strokes")) or sc.strokes
@@ -119,14 +124,15 @@ class FlightNode(Node):
         self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
         self.pub_unlimited = self.create_publisher(JointState, TOPICS["wing_command_unlimited"],
                                                    QOS["wing_command_unlimited"])
-        self.m_cmd, self.m_unlimited = JointState(), JointState()
+        self.enc_cmd = cv.wing_command_template()      # both commands pre-serialised
         self.pub_pert = perturbation_publishers(self)
         diag_pub = self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], latched(BURST_DEPTH))
         # the stroke each role's statuses carry: the physics' strokes integrated, the controller's stroke commanded
         self.diag = Diagnostics(self, "physics", lambda t_ns: {"stroke": self.run_core.stepper.stroke,
                                                                "t_s": repr(ns_to_s(t_ns))}, publisher=diag_pub)
         self.diag_haltere = Diagnostics(self, "haltere", publisher=diag_pub)
-        self.diag_controller = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.run_core.n,
+        self.commanded = -1             # the controller's last stroke commanded (its node's StrokePairer.last_stroke)
+        self.diag_controller = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.commanded,
                                                                              "t_s": repr(ns_to_s(t_ns))},
                                            publisher=diag_pub)
         self.diag_injector = Diagnostics(self, "gust_injector", publisher=diag_pub)
@@ -138,8 +144,7 @@ class FlightNode(Node):
         self.exit_code = 0
         sp = self.run_core.stepper
         self.loads0 = sp.initial_loads()        # also compiles / loads the compiled kernels
-        sp.warm_up()
-        self.run_core.sensor.warm_up()
+        sp.warm_up()                            # (the sensor's kernel: loaded by LoopRun's reading at t = 0)
 
     def reliable(self) -> list:
         """Every writer whose messages must be acknowledged before the process exits (all but /clock)."""
@@ -190,11 +195,14 @@ class FlightNode(Node):
         """The loop of the module docstring; returns the exit code."""
         run, ctrl, T = self.run_core, self.ctrl, self.T
         sp = run.stepper
+        # what the start-up made (rclpy, numba, numpy, the kernels' tables) is never collected: Python's full
+        # collections during the run then walk only the run's own objects
+        gc.freeze()
         self.wall_start = time.monotonic()
         self.out.start(sp.x, *self.loads0, wing0=sp.initial_wing_wrench_B())
         self.diag(0, "run", "ok", "started", strokes=self.n_strokes, samples_per_stroke=sp.samples_per_stroke,
                   steps_per_stroke=sp.steps_per_stroke, scenario=self.scenario.name, seed=self.scenario.seed,
-                  period_s=repr(T), played_by="flight")
+                  period_s=repr(T))
         ctrl.declare_sensor(declare_sensor(self.diag_haltere, run.sensor, 0))
         self.said.notes(0)
         self._reading()
@@ -211,10 +219,11 @@ class FlightNode(Node):
             publish_perturbations(self.pub_pert, [o for o, _ in answers], h)
             self._answers(answers)
             t_ns = stroke_stamp_ns(n, T)
+            self.commanded = n
             out = ctrl.on_reading(n, run.wire)
-            self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
-            self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
-                                                                      out.command_unlimited))
+            self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
+            self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
+                                                                        out.command_unlimited))
             self.said.after(t_ns, out)
             t_i = time.monotonic()
             self.wall_publish += t_i - t_p
@@ -234,16 +243,18 @@ class FlightNode(Node):
             self.out.stroke(n, run.last)
             self._reading()
             self.wall_publish += time.monotonic() - t_p
-        if self.exit_code == 0 and sp.stroke == self.n_strokes:     # the last /clock's tick, the last reading's command
+        if self.exit_code == 0 and sp.stroke == self.n_strokes:
+            # the injector's and the controller's answers to the last /clock and reading (the physics, done, takes
+            # no more perturbations: no statuses of its own on them)
             self.requests.take_queued()
-            answers = run.deliver()
-            publish_perturbations(self.pub_pert, [o for o, _ in answers], stroke_stamp_ns(sp.stroke + 1 + run.lookahead_strokes, T))
-            self._answers(answers)
+            h = stroke_stamp_ns(sp.stroke + 1 + run.lookahead_strokes, T)
+            publish_perturbations(self.pub_pert, [o for o, _ in run.deliver()], h)
             t_ns = stroke_stamp_ns(sp.stroke, T)
+            self.commanded = sp.stroke
             out = ctrl.on_reading(sp.stroke, run.wire)
-            self.pub_cmd.publish(cv.fill_wing_command(self.m_cmd, t_ns, out.command, out.command_unlimited))
-            self.pub_unlimited.publish(cv.fill_wing_command_unlimited(self.m_unlimited, t_ns, out.command,
-                                                                      out.command_unlimited))
+            self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
+            self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
+                                                                        out.command_unlimited))
             self.said.after(t_ns, out)
         wall = time.monotonic() - self.wall_start
         done = sp.stroke

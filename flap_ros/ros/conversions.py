@@ -29,6 +29,8 @@ __all__ = [
     "fill_wing_command", "fill_wing_command_unlimited", "wing_command_from_msg", "fill_imu", "fill_vision", "wire_from_msgs", "imu_template", "vision_template",
     "encode_imu", "encode_vision", "cdr_stamp_ns", "imu_from_cdr", "vision_from_cdr", "wire_from_cdr", "fill_twist",
     "twist_from_msg", "fill_vector3", "vector3_from_msg", "diagnostic_array", "diagnostic_from_msg",
+    "clock_template", "stroke_power_template", "encode_stroke_power", "wing_command_template", "encode_wing_command",
+    "encode_wing_command_unlimited",
 ]
 
 WORLD = "world"
@@ -239,16 +241,24 @@ class CdrTemplate:
         A stamped message with every string and sequence as it will always be.
     slots : sequence of callables ``slot(msg, value)``
         One per double, in the order of :meth:`encode`'s ``values``.
+    stamp : callable, optional
+        ``stamp(msg)``: the message's first field, a ``builtin_interfaces/Time`` (default ``msg.header.stamp``;
+        ``rosgraph_msgs/Clock``: ``msg.clock``).
+    ends_with_last_slot : bool
+        The message ends with the last slot's double: the bytes after it are cut (``serialize_message`` may return
+        a longer buffer than the message, e.g. for a JointState with an empty sequence; its publisher sends the
+        message's own length).
     """
 
-    def __init__(self, msg, slots):
+    def __init__(self, msg, slots, stamp=None, ends_with_last_slot: bool = False):
         from rclpy.serialization import serialize_message
 
         n = len(slots)
         markers = [float((i + 1) * 2.0 ** 900) for i in range(n)]
         for slot, m in zip(slots, markers):
             slot(msg, m)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = 0x12345678, 0x0ABCDEF0
+        st = msg.header.stamp if stamp is None else stamp(msg)
+        st.sec, st.nanosec = 0x12345678, 0x0ABCDEF0
         data = bytes(serialize_message(msg))
         if data[1] != 0x01 or _STAMP.unpack_from(data, 4) != (0x12345678, 0x0ABCDEF0):
             raise ValueError("unexpected CDR layout (little-endian CDR with the stamp first expected)")
@@ -259,6 +269,10 @@ class CdrTemplate:
             if i < 0 or data.find(pat, i + 1) >= 0:
                 raise ValueError("a double slot was not found exactly once in the serialized template")
             offsets.append(i)
+        if ends_with_last_slot:
+            if not offsets or offsets[-1] != max(offsets):
+                raise ValueError("ends_with_last_slot: the last slot must be the message's last double")
+            data = data[:offsets[-1] + 8]
         self.template = data
         runs = []                     # contiguous runs of slots: (offset, first index, count)
         for k, off in enumerate(offsets):
@@ -342,7 +356,47 @@ def wrench_template(frame: str = BODY) -> CdrTemplate:
     return CdrTemplate(m, [_attr_slot(f"wrench.{a}.{c}") for a in ("force", "torque") for c in "xyz"])
 
 
+def clock_template() -> CdrTemplate:
+    """``rosgraph_msgs/Clock`` pre-serialised (``/clock``, ``flap/perturbation/horizon``): no values, the time is
+    the stamp."""
+    return CdrTemplate(Clock(), [], stamp=lambda m: m.clock)
+
+
+def stroke_power_template() -> CdrTemplate:
+    """/flap/stroke_power pre-serialised (:func:`fill_stroke_power`'s bytes): values = left, right stroke-mean aero
+    power, mean positive actuator power (W)."""
+    return CdrTemplate(Vector3Stamped(), [_attr_slot(f"vector.{c}") for c in "xyz"])
+
+
+def encode_stroke_power(template: CdrTemplate, t_ns: int, p_aero_LR, p_positive: float) -> bytes:
+    """The bytes of :func:`fill_stroke_power` (``template`` from :func:`stroke_power_template`)."""
+    return template.encode(t_ns, [float(p_aero_LR[0]), float(p_aero_LR[1]), float(p_positive)])
+
+
 # ----------------------------------------------------------------------------- command
+def wing_command_template() -> CdrTemplate:
+    """/flap/wing_command and /unlimited pre-serialised (:func:`fill_wing_command`'s bytes): values = position (5),
+    effort (5)."""
+    m = JointState()
+    m.name = list(COMMAND_NAMES)
+    n = len(COMMAND_NAMES)
+    return CdrTemplate(m, [_seq_slot(f, i, n) for f in ("position", "effort") for i in range(n)],
+                       ends_with_last_slot=True)
+
+
+def encode_wing_command(template: CdrTemplate, t_ns: int, applied, unlimited, position=None) -> bytes:
+    """The bytes of :func:`fill_wing_command` (``position``: instead of ``applied``, e.g. the unlimited command of
+    :func:`fill_wing_command_unlimited`); ``template`` from :func:`wing_command_template`."""
+    a, u = np.asarray(applied, float).tolist(), np.asarray(unlimited, float).tolist()
+    pos = a if position is None else np.asarray(position, float).tolist()
+    return template.encode(t_ns, pos + [1.0 if ai != ui else 0.0 for ai, ui in zip(a, u)])
+
+
+def encode_wing_command_unlimited(template: CdrTemplate, t_ns: int, applied, unlimited) -> bytes:
+    """The bytes of :func:`fill_wing_command_unlimited` (``template`` from :func:`wing_command_template`)."""
+    return encode_wing_command(template, t_ns, applied, unlimited, position=unlimited)
+
+
 def fill_wing_command(msg: JointState, t_ns: int, applied, unlimited) -> JointState:
     """/flap/wing_command: position = applied, velocity empty (it is no rate), effort = 1.0 where the limits
     changed the command (``msg_docs/wing_command.md``)."""

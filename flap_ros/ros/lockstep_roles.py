@@ -14,6 +14,8 @@ The contract is ``msg_docs/``; the statuses are ``msg_docs/diagnostics.md``.
 """
 from __future__ import annotations
 
+import functools
+
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 
@@ -100,9 +102,14 @@ def perturbation_publishers(node, **kwargs) -> dict:
     }
 
 
+@functools.lru_cache(maxsize=1)
+def _clock_template():
+    return cv.clock_template()
+
+
 def publish_perturbations(pubs: dict, outs, horizon_ns: int) -> None:
     """What the injector sends on a tick: every message ``outs`` (``Outgoing``, time-ordered) on its topic, then the
-    horizon ``horizon_ns`` it promised."""
+    horizon ``horizon_ns`` it promised (pre-serialised)."""
     for o in outs:
         if o.kind == "velocity_kick":
             pubs["velocity_kick"].publish(cv.fill_twist(TwistStamped(), o.t_ns, o.frame, o.a, o.b))
@@ -110,7 +117,7 @@ def publish_perturbations(pubs: dict, outs, horizon_ns: int) -> None:
             pubs["wind"].publish(cv.fill_vector3(Vector3Stamped(), o.t_ns, o.frame, o.a))
         else:
             pubs["wrench"].publish(cv.fill_wrench(WrenchStamped(), o.t_ns, list(o.a) + list(o.b), o.frame))
-    pubs["horizon"].publish(cv.clock_msg(horizon_ns))
+    pubs["horizon"].publish(_clock_template().encode(horizon_ns, ()))
 
 
 class CommandDiagnostics:

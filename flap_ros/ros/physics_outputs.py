@@ -1,8 +1,8 @@
 """The physics node's outputs: what a stroke of :class:`flap_ros.core.physics_stepper.PhysicsStepper` produced,
 published as the topic contract says (``msg_docs/``): the state samples first (the haltere, the next link of
 the lockstep, starts on them), then ``/clock``, then the wing joints and aerodynamic wrench, the stroke power and
-what was applied. The per-sample messages are pre-serialised (:class:`flap_ros.ros.conversions.CdrTemplate`):
-this is the node's hot path.
+what was applied. The per-sample messages, ``/clock`` and the stroke power are pre-serialised
+(:class:`flap_ros.ros.conversions.CdrTemplate`): this is the node's hot path.
 """
 from __future__ import annotations
 
@@ -33,11 +33,11 @@ class PhysicsOutputs:
             ("stroke_power", Vector3Stamped),
             ("applied_velocity_kick", TwistStamped), ("applied_wind", Vector3Stamped),
             ("applied_wrench", WrenchStamped))}
-        self.m_clock = Clock()
+        self.enc_clock = cv.clock_template()
+        self.enc_power = cv.stroke_power_template()
         self.enc_state = cv.state_template()
         self.enc_joints = cv.wing_joints_template()
         self.enc_wrench = cv.wrench_template()
-        self.m_power = Vector3Stamped()
         #: messages published per contract topic (the ``published`` value of the final ``run`` diagnostic)
         self.count = {k: 0 for k in self.pub}
         self._names = {k: node.resolve_topic_name(TOPICS[k]) for k in self.pub}
@@ -55,7 +55,7 @@ class PhysicsOutputs:
         return [p for k, p in self.pub.items() if k != "clock"]
 
     def clock(self, t_ns: int) -> None:
-        self._pub("clock", cv.clock_msg(t_ns, self.m_clock))
+        self._pub("clock", self.enc_clock.encode(t_ns, ()))
 
     def start(self, x0, tau0, aero0, wing0=None) -> None:
         """t = 0: /clock 0, the initial sample (so a lone physics node is seen to publish), no wind or wrench."""
@@ -109,8 +109,8 @@ class PhysicsOutputs:
         self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("state",))
         self.clock(stroke_stamp_ns(n + 1, self.T))
         self.samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",), wing=res.wing_wrench_B)
-        self._pub("stroke_power", cv.fill_stroke_power(self.m_power, stroke_stamp_ns(n, self.T),
-                                                              res.power_aero_mean_W, res.power_positive_mean_W))
+        self._pub("stroke_power", cv.encode_stroke_power(self.enc_power, stroke_stamp_ns(n, self.T),
+                                                         res.power_aero_mean_W, res.power_positive_mean_W))
         for k in res.kicks:
             self._pub("applied_velocity_kick", cv.fill_twist(TwistStamped(), s_to_ns(k.t_s), cv.BODY,
                                                                     k.delta_v_B_m_s, k.delta_w_B_rad_s))

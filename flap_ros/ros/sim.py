@@ -154,8 +154,10 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
         Instead of the scenario's ``start:`` (:mod:`flap_ros.core.periodic_hover`).
     fused : bool
         One ``flight`` process (:mod:`flap_ros.nodes.flight`) plays physics, haltere, controller and gust injector
-        instead of their four processes (``flap-ros sim --fused``): the same topics, messages and bag, several times
-        faster; the four links between them are not on DDS. ``node_params`` and ``node_env`` then name ``flight``.
+        instead of their four processes (``flap-ros sim --fused``): the same topics and messages, faster
+        (``docs/speed.md``); the four links between them are not on DDS, so ``command_timeout_s`` and
+        ``keep_going`` have nothing to act on. ``node_params`` and ``node_env`` then name ``flight`` (one of the four
+        is an error).
     view : bool
         Start the ``visualizer`` (markers on ``flap/markers``, recorded). ``flap-ros sim`` does unless
         ``--no-view``; this library default is off (the tests of the other nodes run without it).
@@ -246,6 +248,9 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
     if fused:       # the four roles' parameters on one node (flap_ros.nodes.flight.PARAMETERS); no lockstep to time out
         params["flight"] = {k: v for k, v in params["physics"].items() if k != "command_timeout_s"}
     for node, extra in (node_params or {}).items():
+        if fused and node in ("physics", "haltere", "controller", "gust_injector"):
+            raise ValueError(f"node_params names {node!r}: in a fused run the flight node plays it (its parameters "
+                             f"go to 'flight', flap_ros.nodes.flight.PARAMETERS)")
         params.setdefault(node, {}).update(extra)
     if timeout_s is None:
         timeout_s = start_timeout_s + 60.0 + n_strokes * (float(command_timeout_s) + 0.5)
@@ -339,7 +344,7 @@ def _run(sc, n_strokes, bag_path, logs, params, report, timeout_s, command_timeo
         while stopped_early and phys.running and time.monotonic() < end:    # physics ends on its SIGINT
             time.sleep(0.05)
         if phys.running and not stopped_early:
-            reason = f"physics still running after {timeout_s:.0f} s (wall-clock limit of the run)"
+            reason = f"{driver} still running after {timeout_s:.0f} s (wall-clock limit of the run)"
             exit_code = EXIT_FAILED
         # the recorder closes the bag by itself once it has seen physics' final diagnostic
         rec = procs["recorder"]

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
@@ -110,8 +110,32 @@ def test_templates_hold_exactly_one_message():
                        (cv.wing_joints_template(), "sensor_msgs/msg/JointState"),
                        (cv.wrench_template(), "geometry_msgs/msg/WrenchStamped"),
                        (cv.imu_template((0.1, 0.2, 0.3)), "sensor_msgs/msg/Imu"),
-                       (cv.vision_template((1e-3,) * 3, (2e-3,) * 3), "nav_msgs/msg/Odometry")):
+                       (cv.vision_template((1e-3,) * 3, (2e-3,) * 3), "nav_msgs/msg/Odometry"),
+                       (cv.clock_template(), "rosgraph_msgs/msg/Clock"),
+                       (cv.stroke_power_template(), "geometry_msgs/msg/Vector3Stamped"),
+                       (cv.wing_command_template(), "sensor_msgs/msg/JointState")):
         ts.deserialize_cdr(tmpl.encode(123, RNG.normal(size=tmpl.n)), name)
+
+
+def test_the_per_stroke_templates_are_the_filled_messages():
+    """/clock and the horizon, /flap/stroke_power and the two wing commands pre-serialised read back as the messages
+    the fill functions make (a saturated command's effort flags included)."""
+    from rosgraph_msgs.msg import Clock
+
+    clock, power, cmd = cv.clock_template(), cv.stroke_power_template(), cv.wing_command_template()
+    for t in (0, 7194245, 10**13 + 17):
+        assert deserialize_message(clock.encode(t, []), Clock) == cv.clock_msg(t)
+        p = RNG.normal(size=3)
+        assert (deserialize_message(cv.encode_stroke_power(power, t, p[:2], p[2]), Vector3Stamped)
+                == cv.fill_stroke_power(Vector3Stamped(), t, p[:2], p[2]))
+        applied = RNG.normal(size=5)
+        unlimited = applied.copy()
+        unlimited[[1, 3]] *= 1.5
+        for enc, fill in ((cv.encode_wing_command, cv.fill_wing_command),
+                          (cv.encode_wing_command_unlimited, cv.fill_wing_command_unlimited)):
+            got = deserialize_message(enc(cmd, t, applied, unlimited), JointState)
+            assert got == fill(JointState(), t, applied, unlimited)
+            assert list(got.effort) == [0.0, 1.0, 0.0, 1.0, 0.0] and list(got.velocity) == []
 
 
 @pytest.mark.parametrize("frame", ["body", "", "abcd", "abcde"])

@@ -57,9 +57,16 @@ def messages(bag: Path) -> dict:
     return dict(out)
 
 
+#: the run status' values that measure the wall clock (the lockstep's waits exist in the five processes only)
+WALL_VALUES = {"wall_s", "real_time_factor", "wall_wait_s", "wall_integrate_s", "wall_publish_s"}
+
+
 def statuses(bag: Path) -> list:
+    """Every status of the bag: name, level, text, stamp and values (but the wall clock's), sorted."""
     with br.open_bag(bag) as b:
-        return sorted((d["name"], d["level"], d["message"]) for d in br.diagnostics(b, "/flap/diagnostics"))
+        return sorted((d["name"], d["hardware_id"], d["level"], d["message"], d["t_s"],
+                       tuple(sorted((k, v) for k, v in d["values"].items() if k not in WALL_VALUES)))
+                      for d in br.diagnostics(b, "/flap/diagnostics"))
 
 
 def test_the_fused_run_records_the_same_bag_as_the_five_processes(tmp_path):
@@ -77,8 +84,7 @@ def test_the_fused_run_records_the_same_bag_as_the_five_processes(tmp_path):
     # the injector's answer to the last /clock: the recorder of the five processes may close before it comes
     horizon = "/flap/perturbation/horizon"
     assert len(b[horizon]) == 26 and len(a[horizon]) in (25, 26)
-    a[horizon] = a[horizon][:25]
-    b[horizon] = b[horizon][:25]
+    b[horizon] = b[horizon][:len(a[horizon])]
     for topic in sorted(set(a) - {"/flap/diagnostics"}):
         assert len(a[topic]) == len(b[topic]), f"{topic}: {len(a[topic])} messages, fused {len(b[topic])}"
         assert a[topic] == b[topic], f"{topic}: the fused run's messages differ"
@@ -131,6 +137,12 @@ def test_divergence_stops_the_fused_run_with_exit_3(tmp_path):
     assert s["complete"]
     ref = run_closed_loop(str(sc))
     assert ref.divergence is not None and np.array_equal(s["stamp_ns"], ref.t_ns)
+
+
+def test_parameters_for_a_role_the_flight_node_plays_are_an_error(tmp_path):
+    with pytest.raises(ValueError, match="in a fused run the flight node plays it"):
+        run_simulation("hover", bag=tmp_path / "bag", fused=True, node_params={"haltere": {"publish_every_sample": True}})
+    assert not (tmp_path / "bag").exists()
 
 
 def test_a_bad_parameter_is_refused_with_its_name(tmp_path):
