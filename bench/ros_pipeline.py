@@ -23,7 +23,15 @@ scenario and prints one JSON object:
   processes of issue 18's target), with ``pipeline_over_core_without_visualizer`` (its real-time factor over the
   same ``core_real_time_factor``) and ``publish_fraction_without_visualizer``; and
   ``visualizer_rtf_ratio``: the real-time factor with the visualizer over that without it, the two runs
-  alternated (``--view-pairs`` pairs, default 1) on the same machine, so the ratio survives a noisy one.
+  alternated (``--view-pairs`` pairs, default 1) on the same machine, so the ratio survives a noisy one;
+- ``fused``: the same scenario through the flight node (``flap-ros sim --fused --no-view``: physics, haltere,
+  controller and gust injector in one process, the recorder in another) with ``pipeline_over_core_fused`` (its
+  real-time factor over ``core_real_time_factor``), and ``fused_over_five_processes``: its real-time factor over that of
+  the five processes run right after it (``--no-view``);
+- ``pipeline_over_core_fused_same_moment`` and ``pipeline_over_core_without_visualizer_same_moment``: those two runs'
+  real-time factors each over the mean of the core measured just before and just after it (``core_around_runs``):
+  the machine's own speed moves by up to 2x from one minute to the next, and ``core_real_time_factor`` is the fastest
+  core of the whole bench (every ratio keyed without ``_same_moment`` is over it: the conservative figure).
 
 Usage: ``python bench/ros_pipeline.py [--scenario gust_1cos] [--strokes 220] [--samples 10] [--also 20]
 [--view-pairs 1]``
@@ -38,12 +46,14 @@ import tempfile
 from pathlib import Path
 
 
-def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path, view: bool = True, tag: str = "") -> dict:
+def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path, view: bool = True, tag: str = "",
+            fused: bool = False) -> dict:
     from flap_ros.bags import reader as br
     from flap_ros.ros.sim import run_simulation
 
-    bag = workdir / f"bag_{samples}{'' if view else '_noview'}{tag}"
-    res = run_simulation(scenario, strokes=strokes, bag=bag, samples_per_stroke=samples, summarize=True, view=view)
+    bag = workdir / f"bag_{samples}{'' if view else '_noview'}{'_fused' if fused else ''}{tag}"
+    res = run_simulation(scenario, strokes=strokes, bag=bag, samples_per_stroke=samples, summarize=True, view=view,
+                         fused=fused)
     rep = res.report
     wall = rep.get("sim_wall_s")
     with br.open_bag(bag) as b:
@@ -64,6 +74,8 @@ def one_run(scenario: str, strokes: int | None, samples: int, workdir: Path, vie
         "cpu_s": {k: v.get("cpu_s") for k, v in rep.get("processes", {}).items()},
         "exit": rep.get("exit"),
         "visualizer": view,
+        "fused": fused,
+        "recording_gaps": len((rep.get("recording") or {}).get("gaps") or []),
     }
 
 
@@ -75,6 +87,13 @@ def core_real_time_factor(strokes: int, repeat: int = 3) -> float:
     from flap_ros.core.params import load_insect
 
     return load_insect().period_s / core_stroke_s(strokes, repeat)
+
+
+def run_between_cores(args, work: Path, **kwargs) -> tuple[dict, tuple[float, float]]:
+    """:func:`one_run` with ``kwargs``, and ``core_real_time_factor`` measured just before and just after it."""
+    before = core_real_time_factor(100)
+    r = one_run(args.scenario, args.strokes, args.samples, work, **kwargs)
+    return r, (before, core_real_time_factor(100))
 
 
 def main(argv=None) -> int:
@@ -120,11 +139,30 @@ def main(argv=None) -> int:
         out["visualizer_rtf_ratio"] = (sum(with_v) / len(with_v)) / (sum(without) / len(without)) \
             if len(ok) == len(with_v) + len(without) else None
         out["rtf_with_visualizer"], out["rtf_without_visualizer"] = with_v, without
+        # the flight node (flap-ros sim --fused --no-view): the four lockstep roles in one process, the recorder in
+        # another; and the five processes again right after it, so that the two are compared at the same moment
+        # the core measured just before and just after each of these two runs: the machine's speed changes by up
+        # to 2x from one minute to the next, so each run is also compared with the core of its own moment
+        fu, fu_core = run_between_cores(args, work, view=False, fused=True)
+        again, again_core = run_between_cores(args, work, view=False, tag="_again")
+        core = max(core, *fu_core, *again_core)
+        out["core_real_time_factor"] = core
+        out["fused"] = fu
+        out["pipeline_over_core_fused"] = (fu["real_time_factor"] or 0.0) / core
+        out["fused_over_five_processes"] = ((fu["real_time_factor"] or 0.0) / again["real_time_factor"]
+                                            if again["real_time_factor"] else None)
+        out["pipeline_over_core"] = (out["real_time_factor"] or 0.0) / core
+        out["pipeline_over_core_without_visualizer"] = (nv["real_time_factor"] or 0.0) / core
+        # the same two runs each over the mean of the core just before and after it
+        out["pipeline_over_core_fused_same_moment"] = (fu["real_time_factor"] or 0.0) / (sum(fu_core) / 2)
+        out["pipeline_over_core_without_visualizer_same_moment"] = ((again["real_time_factor"] or 0.0)
+                                                                    / (sum(again_core) / 2))
+        out["core_around_runs"] = {"fused": fu_core, "five_processes": again_core}
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
     sys.stdout.write(json.dumps(out, indent=2) + "\n")
-    return 0 if out["exit"] == 0 else 1
+    return 0 if out["exit"] == 0 and out.get("fused", {}).get("exit", 0) == 0 else 1
 
 
 if __name__ == "__main__":

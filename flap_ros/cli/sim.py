@@ -91,7 +91,7 @@ def register(subparsers) -> None:
                    help="leave the visualizer out (no flap/markers in the bag)")
     p.add_argument("--fused", action="store_true",
                    help="one flight process plays physics, haltere, controller and gust injector (the same topics "
-                        "and messages, about 1.7 times as fast; no node of your own can take one of their places; "
+                        "and messages, 1.3-2.1 times as fast; no node of your own can take one of their places; "
                         "--timeout and --keep-going act on the five processes only)")
     p.add_argument("--view-every", type=int, default=1, metavar="N",
                    help="the visualizer draws every N-th state sample (default 1: all; the markers are most of "
