@@ -48,12 +48,10 @@ their defaults.
 from __future__ import annotations
 
 import gc
-import json
-import math
 import sys
 import time
 
-from flap_ros.ros.node_common import run_node
+from flap_ros.ros.node_common import run_lockstep_driver
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
@@ -63,10 +61,11 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES  # noqa: E402
 from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
-from flap_ros.core.lockstep import ns_to_s, s_to_ns, stroke_stamp_ns  # noqa: E402
+from flap_ros.core.lockstep import ns_to_s, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.lockstep_roles import (  # noqa: E402
-    BURST_DEPTH, CommandDiagnostics, InjectRequests, declare_sensor, perturbation_publishers, publish_perturbations,
+    BURST_DEPTH, CommandDiagnostics, InjectRequests, another_physics, declare_sensor, perturbation_publishers,
+    publish_divergence, publish_perturbations, run_finished,
 )
 from flap_ros.ros.node_common import (  # noqa: E402
     QOS, TOPICS, Diagnostics, latched, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
@@ -155,15 +154,8 @@ class FlightNode(Node):
         return stroke_stamp_ns(self.run_core.stepper.stroke, self.T)
 
     def another_physics(self) -> bool:
-        """A second /clock publisher on this domain (another run's physics): stop with the reason, as the physics
-        node does."""
-        clock = self.resolve_topic_name(TOPICS["clock"])
-        n = self.count_publishers(clock)
-        if n > 1:
-            self.diag(self.now_ns(), "run", "error", f"another physics publishes {clock} on this ROS_DOMAIN_ID "
-                      f"({n} publishers): two runs would mix their messages; stopping (give each run its own "
-                      f"--domain-id or namespace)", clock_publishers=n)
-        return n > 1
+        """A second /clock publisher on this domain: stop, as the physics node does."""
+        return another_physics(self, self.diag, self.now_ns())
 
     # ------------------------------------------------------------------ the run
     def wait_start(self, executor) -> None:
@@ -231,13 +223,7 @@ class FlightNode(Node):
             t_p = time.monotonic()
             self.wall_integrate += t_p - t_i
             if not flown:
-                exc = run.divergence
-                if exc.partial is not None and len(exc.partial.t_s):
-                    p = exc.partial
-                    self.out.samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
-                                     stamps=[s_to_ns(t) for t in p.t_s], wing=p.wing_wrench_B)
-                self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
-                          quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
+                publish_divergence(self.out, self.diag, n, run.divergence)
                 self.exit_code = EXIT_DIVERGED
                 break
             self.out.stroke(n, run.last)
@@ -256,26 +242,17 @@ class FlightNode(Node):
             self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
                                                                         out.command_unlimited))
             self.said.after(t_ns, out)
-        wall = time.monotonic() - self.wall_start
-        done = sp.stroke
-        self.diag(self.now_ns(), "run", "ok" if self.exit_code == 0 else "error",
-                  "finished" if self.exit_code == 0 else ("stopped after divergence" if self.exit_code == EXIT_DIVERGED
-                                                          else "stopped: another run on this domain"),
-                  strokes=done, wall_s=repr(wall), real_time_factor=repr(done * T / wall if wall > 0 else math.inf),
-                  timeouts=0, rejected=self.rejected, late_commands=0, wall_wait_s=repr(0.0),
-                  wall_integrate_s=repr(self.wall_integrate), wall_publish_s=repr(self.wall_publish),
-                  published=json.dumps(self.out.published()))
+        run_finished(self.diag, self.now_ns(), self.exit_code, sp.stroke, T, time.monotonic() - self.wall_start,
+                     timeouts=0, rejected=self.rejected, late_commands=0, wall_wait_s=0.0,
+                     wall_integrate_s=self.wall_integrate, wall_publish_s=self.wall_publish,
+                     published=self.out.published())
         wait_all_acked(self.reliable(), timeout_s=12.0)
         return self.exit_code
 
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run flap_ros flight``."""
-    def body(node, ex):
-        node.wait_start(ex)
-        return node.run(ex)
-
-    return run_node("flight", FlightNode, args, body=body, on_interrupt=lambda node: node.exit_code)
+    return run_lockstep_driver("flight", FlightNode, args)
 
 
 if __name__ == "__main__":

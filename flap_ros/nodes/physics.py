@@ -37,12 +37,10 @@ max_position_deviation_m : float (1.0), max_attitude_deviation_rad : float (2.0)
 """
 from __future__ import annotations
 
-import json
-import math
 import sys
 import time
 
-from flap_ros.ros.node_common import run_node
+from flap_ros.ros.node_common import run_lockstep_driver
 
 import rclpy  # noqa: E402
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped  # noqa: E402
@@ -52,8 +50,9 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from flap_ros.core.commands import N_COMMAND  # noqa: E402
 from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
-from flap_ros.core.lockstep import LockstepGate, ns_to_s, s_to_ns, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
+from flap_ros.core.lockstep import LockstepGate, ns_to_s, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
+from flap_ros.ros.lockstep_roles import another_physics, publish_divergence, run_finished  # noqa: E402
 from flap_ros.ros.node_common import (  # noqa: E402
     QOS, TOPICS, Diagnostics, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
 )
@@ -122,15 +121,8 @@ class PhysicsNode(Node):
 
     # ------------------------------------------------------------------ helpers
     def another_physics(self) -> bool:
-        """A second /clock publisher on this domain is another run's physics: the two runs' lockstep messages
-        would mix, so this one stops with the reason (an ERROR ``run`` diagnostic) instead of flying on."""
-        clock = self.resolve_topic_name(TOPICS["clock"])
-        n = self.count_publishers(clock)
-        if n > 1:
-            self.diag(self.now_ns(), "run", "error", f"another physics publishes {clock} on this ROS_DOMAIN_ID "
-                      f"({n} publishers): two runs would mix their messages; stopping (give each run its own "
-                      f"--domain-id or namespace)", clock_publishers=n)
-        return n > 1
+        """A second /clock publisher on this domain (:func:`flap_ros.ros.lockstep_roles.another_physics`)."""
+        return another_physics(self, self.diag, self.now_ns())
 
     def now_ns(self) -> int:
         return stroke_stamp_ns(self.stepper.stroke, self.T)
@@ -236,12 +228,7 @@ class PhysicsNode(Node):
             try:
                 res = sp.integrate_stroke(u)
             except Divergence as exc:
-                if exc.partial is not None and len(exc.partial.t_s):
-                    p = exc.partial
-                    self.out.samples(n, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B,
-                                         stamps=[s_to_ns(t) for t in p.t_s], wing=p.wing_wrench_B)
-                self.diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
-                          quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=n)
+                publish_divergence(self.out, self.diag, n, exc)
                 self.gate.stop(exc)
                 self.exit_code = EXIT_DIVERGED
                 break
@@ -251,26 +238,17 @@ class PhysicsNode(Node):
             # rest goes out
             self.out.stroke(n, res)
             self.wall_publish += time.monotonic() - t_p
-        wall = time.monotonic() - self.wall_start
-        sim = sp.stroke * self.T
-        self.diag(self.now_ns(), "run", "ok" if self.exit_code == 0 else "error",
-                  "finished" if self.exit_code == 0 else ("stopped after divergence" if self.exit_code == EXIT_DIVERGED
-                                                          else "stopped: another run on this domain"),
-                  strokes=sp.stroke, wall_s=repr(wall), real_time_factor=repr(sim / wall if wall > 0 else math.inf),
-                  timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
-                  wall_wait_s=repr(self.wall_wait), wall_integrate_s=repr(self.wall_integrate),
-                  wall_publish_s=repr(self.wall_publish), published=json.dumps(self.out.published()))
+        run_finished(self.diag, self.now_ns(), self.exit_code, sp.stroke, self.T, time.monotonic() - self.wall_start,
+                     timeouts=self.gate.timeouts, rejected=self.rejected, late_commands=self.gate.late_commands,
+                     wall_wait_s=self.wall_wait, wall_integrate_s=self.wall_integrate, wall_publish_s=self.wall_publish,
+                     published=self.out.published())
         wait_all_acked(self.out.reliable() + [self.diag.pub], timeout_s=12.0)   # covers a resend at the next heartbeat
         return self.exit_code
 
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run flap_ros physics``."""
-    def body(node, ex):
-        node.wait_start(ex)
-        return node.run(ex)
-
-    return run_node("physics", PhysicsNode, args, body=body, on_interrupt=lambda node: node.exit_code)
+    return run_lockstep_driver("physics", PhysicsNode, args)
 
 if __name__ == "__main__":
     sys.exit(main())

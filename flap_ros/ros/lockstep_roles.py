@@ -8,7 +8,9 @@ plays all four roles in one process (:mod:`flap_ros.nodes.flight`).
 - :class:`CommandDiagnostics`: the controller's statuses after each command (its notes, an unusable reading,
   the command limits taking or releasing hold);
 - :func:`declare_sensor`: the haltere's ``sensor`` status, the delays its readings carry (the controller checks
-  them against the gains).
+  them against the gains);
+- :func:`another_physics`, :func:`publish_divergence`, :func:`run_finished`: the physics' check for a second run on
+  its domain, what it publishes when the state diverges, and its final ``run`` status.
 
 The contract is ``msg_docs/``; the statuses are ``msg_docs/diagnostics.md``.
 """
@@ -19,12 +21,16 @@ import functools
 from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 
-from flap_ros.core.lockstep import ns_to_s
+import json
+import math
+
+from flap_ros.core.exit_codes import EXIT_DIVERGED
+from flap_ros.core.lockstep import ns_to_s, s_to_ns
 from flap_ros.ros import conversions as cv
 from flap_ros.ros.node_common import QOS, TOPICS, reliable
 
 __all__ = ["BURST_DEPTH", "InjectRequests", "perturbation_publishers", "publish_perturbations", "CommandDiagnostics",
-           "declare_sensor"]
+           "declare_sensor", "another_physics", "publish_divergence", "run_finished"]
 
 #: the injector's queue of injected requests: a burst this long waits in its reader (beyond it, the oldest are
 #: overwritten by the middleware)
@@ -158,3 +164,42 @@ def declare_sensor(diag, sensor, t_ns: int) -> dict:
     diag(t_ns, "sensor", "ok", f"rate delay {d['rate_delay_strokes']:.6g} strokes, position delay "
          f"{d['position_delay_strokes']:.6g} strokes", **{k: repr(v) for k, v in d.items()})
     return d
+
+
+def another_physics(node, diag, now_ns: int) -> bool:
+    """A second /clock publisher on this domain is another run's physics: the two runs' lockstep messages would mix,
+    so the physics stops with the reason (an ERROR ``run`` status on ``diag``) instead of flying on."""
+    clock = node.resolve_topic_name(TOPICS["clock"])
+    n = node.count_publishers(clock)
+    if n > 1:
+        diag(now_ns, "run", "error", f"another physics publishes {clock} on this ROS_DOMAIN_ID "
+             f"({n} publishers): two runs would mix their messages; stopping (give each run its own "
+             f"--domain-id or namespace)", clock_publishers=n)
+    return n > 1
+
+
+def publish_divergence(out, diag, stroke: int, exc) -> None:
+    """The physics' answer to a diverging state in ``stroke`` (:class:`flap_ros.core.physics_stepper.Divergence`):
+    the valid samples of the cut stroke on ``out`` (:class:`flap_ros.ros.physics_outputs.PhysicsOutputs`), then the
+    ``divergence`` status."""
+    if exc.partial is not None and len(exc.partial.t_s):
+        p = exc.partial
+        out.samples(stroke, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B, stamps=[s_to_ns(t) for t in p.t_s],
+                    wing=p.wing_wrench_B)
+    diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
+         quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=stroke)
+
+
+def run_finished(diag, now_ns: int, exit_code: int, strokes: int, period_s: float, wall_s: float, *, timeouts: int,
+                 rejected: int, late_commands: int, wall_wait_s: float, wall_integrate_s: float, wall_publish_s: float,
+                 published: dict) -> None:
+    """The physics' final ``run`` status (``msg_docs/diagnostics.md``): how the run ended, the strokes flown, the
+    real-time factor and the wall time's split, the lockstep's timeouts and late commands, the rejected
+    perturbations, and ``published`` (``{topic: messages}``, the recording check's reference)."""
+    diag(now_ns, "run", "ok" if exit_code == 0 else "error",
+         "finished" if exit_code == 0 else ("stopped after divergence" if exit_code == EXIT_DIVERGED
+                                            else "stopped: another run on this domain"),
+         strokes=strokes, wall_s=repr(wall_s),
+         real_time_factor=repr(strokes * period_s / wall_s if wall_s > 0 else math.inf),
+         timeouts=timeouts, rejected=rejected, late_commands=late_commands, wall_wait_s=repr(wall_wait_s),
+         wall_integrate_s=repr(wall_integrate_s), wall_publish_s=repr(wall_publish_s), published=json.dumps(published))

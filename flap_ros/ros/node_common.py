@@ -32,7 +32,7 @@ from flap_ros.core.topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
 __all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "apply_scheduling", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
-           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier",
+           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier", "run_lockstep_driver",
            "wait_for_graph", "Diagnostics", "wait_all_acked", "wait_matched"]
 
 def reliable(depth: int) -> QoSProfile:
@@ -218,6 +218,17 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
         if rclpy.ok():
             rclpy.shutdown()
     return int(code or 0)
+
+
+def run_lockstep_driver(label: str, make_node, args=None) -> int:
+    """The ``main()`` of a node that drives the lockstep (physics, flight): :func:`run_node` with its start barrier
+    (``node.wait_start(executor)``) and then its run (``node.run(executor)``, the exit code); after Ctrl-C its
+    ``exit_code``."""
+    def body(node, ex):
+        node.wait_start(ex)
+        return node.run(ex)
+
+    return run_node(label, make_node, args, body=body, on_interrupt=lambda node: node.exit_code)
 
 
 def parse_barrier(entries) -> list[tuple[str, int, int]]:
