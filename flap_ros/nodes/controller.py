@@ -37,7 +37,9 @@ from flap_ros.core.closed_loop import LoopController  # noqa: E402
 from flap_ros.core.lockstep import StrokePairer, ns_to_s  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.lockstep_roles import CommandDiagnostics  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, wait_matched  # noqa: E402
+from flap_ros.ros.node_common import (  # noqa: E402
+    QOS, TOPICS, Diagnostics, barrier_subscribers, load_node_inputs, wait_matched,
+)
 
 
 class ControllerNode(Node):
@@ -53,6 +55,7 @@ class ControllerNode(Node):
         self.declare_parameter("gains_file", "")
         self.declare_parameter("insect", "")
         self.declare_parameter("start", "")
+        self.declare_parameter("start_barrier", [""])
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         sc, insect = load_node_inputs(g("scenario"), g("insect"))
         gains = load_gains(g("gains_file") or sc.gains_path() or default_gains_path())
@@ -67,6 +70,7 @@ class ControllerNode(Node):
         self.diag = Diagnostics(self, "controller", lambda t_ns: {"stroke": self.pairer.last_stroke,
                                                                   "t_s": repr(ns_to_s(t_ns))})
         self.said = CommandDiagnostics(self.diag, self.core)
+        self.need = barrier_subscribers(self, g("start_barrier"))     # readers its first command waits for
         # raw: the readings' few fields are read from the CDR bytes (cv.wire_from_cdr), no message objects
         self.create_subscription(Imu, TOPICS["haltere"], self.on_imu, QOS["haltere"], raw=True)
         self.create_subscription(Odometry, TOPICS["vision"], self.on_vision, QOS["vision"], raw=True)
@@ -96,7 +100,8 @@ class ControllerNode(Node):
         first = self.core.reference_t_ns is None
         out = self.core.on_reading(n, cv.wire_from_cdr(imu, vision))
         if first:                       # the first command: not into a reader the writer has not matched yet
-            wait_matched(self, {self.pub_cmd: 1, self.pub_unlimited: 0})   # the physics
+            wait_matched(self, {self.pub_cmd: max(1, self.need.get(self.pub_cmd.topic_name, 0)),   # the physics
+                                self.pub_unlimited: self.need.get(self.pub_unlimited.topic_name, 0)})
         self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
         self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
                                                                     out.command_unlimited))

@@ -29,6 +29,8 @@ seed : int (-1 = the scenario's)  replaces the scenario seed (turbulence streams
 insect : str ('' = shipped)       for the stroke period
 lookahead_strokes : int (4)
 wind_samples_per_stroke : int (20)
+start_barrier : string[] ([])     ``topic:publishers:subscribers`` (the physics' barrier): the first tick waits (at most
+                                  5 s) until its writers are matched by that many readers
 """
 from __future__ import annotations
 
@@ -46,7 +48,9 @@ from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.lockstep_roles import (  # noqa: E402
     BURST_DEPTH, InjectRequests, perturbation_publishers, publish_perturbations,
 )
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs  # noqa: E402
+from flap_ros.ros.node_common import (  # noqa: E402
+    QOS, TOPICS, Diagnostics, barrier_subscribers, load_node_inputs, wait_matched,
+)
 
 
 class GustInjectorNode(Node):
@@ -61,6 +65,7 @@ class GustInjectorNode(Node):
         self.declare_parameter("insect", "")
         self.declare_parameter("lookahead_strokes", DEFAULT_LOOKAHEAD_STROKES)
         self.declare_parameter("wind_samples_per_stroke", 20)
+        self.declare_parameter("start_barrier", [""])
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         sc, insect = load_node_inputs(g("scenario"), g("insect"), seed)
@@ -75,6 +80,8 @@ class GustInjectorNode(Node):
         self.create_subscription(Clock, TOPICS["clock"], self.on_clock, QOS["clock"],
                                  event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.requests = InjectRequests(self, self.player, self.diag, self.T)
+        self.need = barrier_subscribers(self, g("start_barrier"))     # readers its first tick waits for
+        self.matched = False
 
     # ------------------------------------------------------------------ the timeline
     def on_clock(self, msg: Clock) -> None:
@@ -84,6 +91,9 @@ class GustInjectorNode(Node):
         if h <= self.player.horizon_ns:
             return
         self.requests.take_queued()
+        if not self.matched:            # the first tick: not into readers its writers have not matched yet
+            wait_matched(self, {p: self.need.get(p.topic_name, 0) for p in self.pub.values()})
+            self.matched = True
         publish_perturbations(self.pub, self.player.advance(h), h)
 
 

@@ -21,6 +21,8 @@ scenario : str (``hover``)        sensor configuration and seed come from it
 seed : int (-1 = the scenario's)  replaces the scenario seed (the sensor seed is derived from it)
 insect : str ('' = shipped)       for the stroke period
 publish_every_sample : bool (false)
+start_barrier : string[] ([])     ``topic:publishers:subscribers`` (the physics' barrier): the first reading waits
+                                  (at most 5 s) until its writers are matched by that many readers
 """
 from __future__ import annotations
 
@@ -38,7 +40,9 @@ from flap_ros.core.dynamics import SL  # noqa: E402
 from flap_ros.core.lockstep import stroke_of_stamp  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.lockstep_roles import declare_sensor  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, load_node_inputs, wait_matched  # noqa: E402
+from flap_ros.ros.node_common import (  # noqa: E402
+    QOS, TOPICS, Diagnostics, barrier_subscribers, load_node_inputs, wait_matched,
+)
 
 
 class HaltereNode(Node):
@@ -51,6 +55,7 @@ class HaltereNode(Node):
         self.declare_parameter("seed", -1)
         self.declare_parameter("insect", "")
         self.declare_parameter("publish_every_sample", False)
+        self.declare_parameter("start_barrier", [""])
         g = lambda n: self.get_parameter(n).value  # noqa: E731
         seed = int(g("seed"))
         sc, insect = load_node_inputs(g("scenario"), g("insect"), seed)
@@ -69,6 +74,7 @@ class HaltereNode(Node):
         self.enc_vision = cv.vision_template(cfg.position_noise_sigma_m, cfg.velocity_noise_sigma_m_s)
         self.T = T
         self.pending: list = []         # samples since the last one that published
+        self.need = barrier_subscribers(self, g("start_barrier"))     # readers its first reading waits for
         # raw: every state sample comes here; only stamp, pose and twist are read from the bytes
         self.create_subscription(Odometry, TOPICS["state"], self.on_state, QOS["state"], raw=True)
 
@@ -113,7 +119,8 @@ class HaltereNode(Node):
 
     def _publish(self, wire) -> None:
         if not self.matched:            # the first reading: not into a reader the writer has not matched yet
-            wait_matched(self, {self.pub_imu: 1, self.pub_vision: 1})   # the controller
+            wait_matched(self, {p: max(1, self.need.get(p.topic_name, 0))              # the controller, the recorder
+                                for p in (self.pub_imu, self.pub_vision)})
             self.matched = True
         self.pub_imu.publish(cv.encode_imu(self.enc_imu, wire))
         self.pub_vision.publish(cv.encode_vision(self.enc_vision, wire))

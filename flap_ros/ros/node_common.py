@@ -32,7 +32,7 @@ from flap_ros.core.topics import NODE_TOPICS, TOPIC_TYPES, TOPICS
 from flap_ros.ros.qos import CLOCK_QOS
 
 __all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "apply_scheduling", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
-           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier", "run_lockstep_driver",
+           "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier", "run_lockstep_driver", "barrier_subscribers",
            "wait_for_graph", "Diagnostics", "wait_all_acked", "wait_matched"]
 
 def reliable(depth: int) -> QoSProfile:
@@ -229,6 +229,13 @@ def run_lockstep_driver(label: str, make_node, args=None) -> int:
         return node.run(ex)
 
     return run_node(label, make_node, args, body=body, on_interrupt=lambda node: node.exit_code)
+
+
+def barrier_subscribers(node, entries) -> dict[str, int]:
+    """``{full topic name: subscribers}`` of ``start_barrier`` entries (``topic:publishers:subscribers``; empty ones
+    skipped): what a node's first publication waits to be matched by (:func:`wait_matched`), so that no reader the run
+    starts (the recorder's above all) misses the first samples because discovery was slower than the lockstep."""
+    return {node.resolve_topic_name(t): nsub for t, _npub, nsub in parse_barrier([e for e in (entries or []) if e])}
 
 
 def parse_barrier(entries) -> list[tuple[str, int, int]]:

@@ -245,6 +245,8 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                         command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(nodes),
                         start_timeout_s=float(start_timeout_s)),
     }
+    for node in ("haltere", "controller", "gust_injector"):   # their first publication waits for the readers too
+        params[node]["start_barrier"] = params["physics"]["start_barrier"]
     if fused:       # the four roles' parameters on one node (flap_ros.nodes.flight.PARAMETERS); no lockstep to time out
         params["flight"] = {k: v for k, v in params["physics"].items() if k != "command_timeout_s"}
     for node, extra in (node_params or {}).items():

@@ -185,7 +185,7 @@ def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_
     killed = {}
 
     def kill(launch, procs, elapsed):
-        if not killed and _after_start(procs, 0.25):
+        if not killed and _after_start(procs, 0.1):        # the pipeline may fly the 80 strokes in 0.3 s
             procs["controller"].send_signal(signal.SIGKILL)
             killed["t"] = time.monotonic()
 
@@ -222,7 +222,7 @@ def test_a_node_that_dies_stops_the_run_at_once_and_is_named(tmp_path):
     killed, said = {}, []
 
     def kill(launch, procs, elapsed):
-        if not killed and _after_start(procs, 0.25):
+        if not killed and _after_start(procs, 0.1):        # the pipeline may fly the 80 strokes in 0.3 s
             procs["controller"].send_signal(signal.SIGKILL)
             killed["t"] = time.monotonic()
 
