@@ -6,7 +6,8 @@
 
   The nodes use your own DDS set-up when FASTDDS_DEFAULT_PROFILES_FILE is set; otherwise each node
   applies flap_ros' localhost-only profile (config/dds/localhost_fastdds.xml) before rclpy.init.
-  Physics waits (start_barrier) until every endpoint of the topic contract (msg_docs/) is in the graph,
+  Physics waits (start_barrier) until every endpoint of the topic contract (msg_docs/) is in the graph (haltere,
+  controller and gust_injector take the same barrier: their first publication waits for its readers to match),
   runs the scenario and exits; the recorder then closes the bag and exits, which ends the launch.
   tests/ros/test_launch_file.py checks that every executable named here is in setup.py and that the
   barrier matches flap_ros.ros.sim.barrier_entries().
@@ -36,17 +37,20 @@
     <param name="use_sim_time" value="true"/>
     <param name="scenario" value="$(var scenario)"/>
     <param name="seed" value="$(var seed)"/>
+    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:3;flap/wing_joints:1:2;flap/aero_wrench:1:2;flap/aero_wrench/left:1:1;flap/aero_wrench/right:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/wing_command/unlimited:1:1;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:2;flap/applied/wind:1:2;flap/applied/wrench:1:2;flap/diagnostics:4:3;flap/markers:1:1"/>
   </node>
 
   <node pkg="flap_ros" exec="controller" name="controller" output="screen">
     <param name="use_sim_time" value="true"/>
     <param name="scenario" value="$(var scenario)"/>
+    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:3;flap/wing_joints:1:2;flap/aero_wrench:1:2;flap/aero_wrench/left:1:1;flap/aero_wrench/right:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/wing_command/unlimited:1:1;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:2;flap/applied/wind:1:2;flap/applied/wrench:1:2;flap/diagnostics:4:3;flap/markers:1:1"/>
   </node>
 
   <node pkg="flap_ros" exec="gust_injector" name="gust_injector" output="screen">
     <param name="use_sim_time" value="true"/>
     <param name="scenario" value="$(var scenario)"/>
     <param name="seed" value="$(var seed)"/>
+    <param name="start_barrier" value-sep=";" value="/clock:1:2;flap/state:1:3;flap/wing_joints:1:2;flap/aero_wrench:1:2;flap/aero_wrench/left:1:1;flap/aero_wrench/right:1:1;flap/stroke_power:1:1;flap/wing_command:1:2;flap/wing_command/unlimited:1:1;flap/haltere:1:2;flap/vision:1:2;flap/inject/velocity_kick:0:2;flap/inject/wind:0:2;flap/inject/wrench:0:2;flap/perturbation/velocity_kick:1:2;flap/perturbation/wind:1:2;flap/perturbation/wrench:1:2;flap/perturbation/horizon:1:2;flap/applied/velocity_kick:1:2;flap/applied/wind:1:2;flap/applied/wrench:1:2;flap/diagnostics:4:3;flap/markers:1:1"/>
   </node>
 
   <node pkg="flap_ros" exec="physics" name="physics" output="screen">

@@ -52,6 +52,9 @@ def test_parameters_are_declared_by_the_nodes_and_use_sim_time_is_on():
 
 
 def test_physics_start_barrier_matches_flap_ros_sim():
-    (phys,) = [n for n in _nodes() if n.get("exec") == "physics"]
-    (b,) = [p for p in phys.findall("param") if p.get("name") == "start_barrier"]
-    assert b.get("value").split(b.get("value-sep")) == barrier_entries()
+    """The physics' barrier is flap-ros sim's; haltere, controller and gust injector take the same (their first
+    publication waits for its readers)."""
+    for exe in ("physics", "haltere", "controller", "gust_injector"):
+        (node,) = [n for n in _nodes() if n.get("exec") == exe]
+        (b,) = [p for p in node.findall("param") if p.get("name") == "start_barrier"]
+        assert b.get("value").split(b.get("value-sep")) == barrier_entries(), exe
