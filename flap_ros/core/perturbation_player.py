@@ -190,8 +190,8 @@ class PerturbationPlayer:
         # where no scenario wind varies but at its breakpoints (a 1-cos gust before and after itself, steady and step
         # winds always; the injected wind is held), every cell between two breaks has the value of the first: only
         # those are evaluated (the same messages: a cell equal to the last value sent sends nothing)
-        held = not self.timeline.wind_varies(ns_to_s(h0), ns_to_s(h1) + T)
-        cells = (self._cells(h0, h1, grid_next, self._wind_breaks + self._user_wind_breaks, at_breaks_only=held)
+        cells = (self._cells(h0, h1, grid_next, self._wind_breaks + self._user_wind_breaks,
+                             at_breaks_only=not self.timeline.wind_varies(ns_to_s(h0), ns_to_s(h1) + T))
                  if self.timeline.winds or self._user_wind_breaks or np.any(self._last_wind) else [])
         for a, b in cells:
             v = self.wind_W(0.5 * (ns_to_s(a) + ns_to_s(b)))

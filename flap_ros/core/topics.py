@@ -7,7 +7,7 @@ file, the contract).
 """
 from __future__ import annotations
 
-__all__ = ["TOPICS", "TOPIC_TYPES", "NODE_TOPICS", "absolute"]
+__all__ = ["TOPICS", "TOPIC_TYPES", "NODE_TOPICS", "FLIGHT_ROLES", "absolute"]
 
 #: contract topic -> relative name
 TOPICS = {
@@ -83,9 +83,10 @@ NODE_TOPICS = {
 }
 #: the flight node (:mod:`flap_ros.nodes.flight`): physics, haltere, controller and gust injector in one loop, their
 #: writers and the injector's ``flap/inject/*`` readers (the links between the four are function calls)
+#: the lockstep nodes the flight node plays
+FLIGHT_ROLES = ("physics", "haltere", "controller", "gust_injector")
 NODE_TOPICS["flight"] = {
-    "pub": list(dict.fromkeys(k for n in ("physics", "haltere", "controller", "gust_injector")
-                              for k in NODE_TOPICS[n]["pub"])),
+    "pub": list(dict.fromkeys(k for n in FLIGHT_ROLES for k in NODE_TOPICS[n]["pub"])),
     "sub": ["inject_velocity_kick", "inject_wind", "inject_wrench"]}
 
 

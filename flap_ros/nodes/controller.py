@@ -36,7 +36,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from flap_ros.core.closed_loop import LoopController  # noqa: E402
 from flap_ros.core.lockstep import StrokePairer, ns_to_s  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.lockstep_roles import CommandDiagnostics  # noqa: E402
+from flap_ros.ros.lockstep_roles import CommandDiagnostics, publish_command  # noqa: E402
 from flap_ros.ros.node_common import (  # noqa: E402
     QOS, TOPICS, Diagnostics, barrier_subscribers, load_node_inputs, wait_matched,
 )
@@ -100,11 +100,8 @@ class ControllerNode(Node):
         first = self.core.reference_t_ns is None
         out = self.core.on_reading(n, cv.wire_from_cdr(imu, vision))
         if first:                       # the first command: not into a reader the writer has not matched yet
-            wait_matched(self, {self.pub_cmd: max(1, self.need.get(self.pub_cmd.topic_name, 0)),   # the physics
-                                self.pub_unlimited: self.need.get(self.pub_unlimited.topic_name, 0)})
-        self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
-        self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
-                                                                    out.command_unlimited))
+            wait_matched(self, {self.pub_cmd: 1, self.pub_unlimited: 0}, expected=self.need)   # the physics, the barrier's
+        publish_command(self.pub_cmd, self.pub_unlimited, self.enc_cmd, t_ns, out)
         if first and t_ns != 0:
             self.diag(t_ns, "config", "warn", f"reference attitude and position taken from the reading at "
                       f"{t_ns / 1e9:.6g} s, not t = 0 (the controller started late)")

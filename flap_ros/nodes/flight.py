@@ -65,10 +65,11 @@ from flap_ros.core.lockstep import ns_to_s, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.lockstep_roles import (  # noqa: E402
     BURST_DEPTH, CommandDiagnostics, InjectRequests, another_physics, declare_sensor, perturbation_publishers,
-    publish_divergence, publish_perturbations, run_finished,
+    perturbation_status, publish_command, publish_divergence, publish_perturbations, run_finished,
 )
 from flap_ros.ros.node_common import (  # noqa: E402
-    QOS, TOPICS, Diagnostics, latched, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
+    QOS, TOPICS, Diagnostics, declare_parameters, latched, load_node_inputs, parse_barrier, wait_all_acked,
+    wait_for_graph,
 )
 from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
 
@@ -89,9 +90,7 @@ class FlightNode(Node):
         from flap_ros.core.laws import load_gains
         from flap_ros.core.periodic_hover import resolve_start
 
-        for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        g = declare_parameters(self, PARAMETERS)
         self.scenario, insect = load_node_inputs(g("scenario"), g("insect"), int(g("seed")))
         sc = self.scenario
         sps = int(g("samples_per_stroke"))
@@ -169,23 +168,28 @@ class FlightNode(Node):
             self.pub_imu.publish(cv.encode_imu(self.enc_imu, w))
             self.pub_vision.publish(cv.encode_vision(self.enc_vision, w))
 
-    def _answers(self, answers) -> None:
-        """The physics' statuses on what the injector sent (as its node's: a rejection, or a late arrival)."""
-        for o, (reason, late) in answers:
-            topic = TOPICS[f"perturbation_{o.kind}"]
-            if reason is not None:
-                self.rejected += 1
-                self.diag(self.now_ns(), "perturbation", "warn", f"rejected perturbation on {topic}: {reason}",
-                          topic=topic, reason=reason, stamp_s=repr(ns_to_s(o.t_ns)))
-            elif late:
-                self.diag(self.now_ns(), "perturbation", "warn",
-                          f"perturbation on {topic} stamped {ns_to_s(o.t_ns):.6g} s arrived after that time was "
-                          f"integrated; applied from {ns_to_s(self.now_ns()):.6g} s",
-                          topic=topic, stamp_s=repr(ns_to_s(o.t_ns)), applied_at_s=repr(ns_to_s(self.now_ns())))
+    def _tick(self, n: int) -> list:
+        """The injector on ``/clock`` ``n T``: the requests queued so far judged, its messages up to
+        ``(n + 1 + L) T`` handed to the physics and published, then the horizon; returns the physics' answers."""
+        run = self.run_core
+        self.requests.take_queued()
+        answers = run.deliver()
+        publish_perturbations(self.pub_pert, [o for o, _ in answers],
+                              stroke_stamp_ns(n + 1 + run.lookahead_strokes, self.T))
+        return answers
+
+    def _command(self, n: int):
+        """The controller on the reading at ``n T``: stroke ``n``'s command published, its statuses; returns it."""
+        t_ns = stroke_stamp_ns(n, self.T)
+        self.commanded = n
+        out = self.ctrl.on_reading(n, self.run_core.wire)
+        publish_command(self.pub_cmd, self.pub_unlimited, self.enc_cmd, t_ns, out)
+        self.said.after(t_ns, out)
+        return out
 
     def run(self, executor) -> int:
         """The loop of the module docstring; returns the exit code."""
-        run, ctrl, T = self.run_core, self.ctrl, self.T
+        run, T = self.run_core, self.T
         sp = run.stepper
         # what the start-up made (rclpy, numba, numpy, the kernels' tables) is never collected: Python's full
         # collections during the run then walk only the run's own objects
@@ -195,7 +199,7 @@ class FlightNode(Node):
         self.diag(0, "run", "ok", "started", strokes=self.n_strokes, samples_per_stroke=sp.samples_per_stroke,
                   steps_per_stroke=sp.steps_per_stroke, scenario=self.scenario.name, seed=self.scenario.seed,
                   period_s=repr(T))
-        ctrl.declare_sensor(declare_sensor(self.diag_haltere, run.sensor, 0))
+        self.ctrl.declare_sensor(declare_sensor(self.diag_haltere, run.sensor, 0))
         self.said.notes(0)
         self._reading()
         for n in range(self.n_strokes):
@@ -205,18 +209,10 @@ class FlightNode(Node):
                 self.exit_code = EXIT_FAILED
                 break
             t_p = time.monotonic()
-            self.requests.take_queued()
-            h = stroke_stamp_ns(n + 1 + run.lookahead_strokes, T)
-            answers = run.deliver()
-            publish_perturbations(self.pub_pert, [o for o, _ in answers], h)
-            self._answers(answers)
-            t_ns = stroke_stamp_ns(n, T)
-            self.commanded = n
-            out = ctrl.on_reading(n, run.wire)
-            self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
-            self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
-                                                                        out.command_unlimited))
-            self.said.after(t_ns, out)
+            for o, (reason, late) in self._tick(n):       # the physics' statuses on what the injector sent
+                self.rejected += perturbation_status(self.diag, self.now_ns(), TOPICS[f"perturbation_{o.kind}"],
+                                                     o.t_ns, reason, late)
+            out = self._command(n)
             t_i = time.monotonic()
             self.wall_publish += t_i - t_p
             flown = run.fly(out.command)
@@ -232,16 +228,8 @@ class FlightNode(Node):
         if self.exit_code == 0 and sp.stroke == self.n_strokes:
             # the injector's and the controller's answers to the last /clock and reading (the physics, done, takes
             # no more perturbations: no statuses of its own on them)
-            self.requests.take_queued()
-            h = stroke_stamp_ns(sp.stroke + 1 + run.lookahead_strokes, T)
-            publish_perturbations(self.pub_pert, [o for o, _ in run.deliver()], h)
-            t_ns = stroke_stamp_ns(sp.stroke, T)
-            self.commanded = sp.stroke
-            out = ctrl.on_reading(sp.stroke, run.wire)
-            self.pub_cmd.publish(cv.encode_wing_command(self.enc_cmd, t_ns, out.command, out.command_unlimited))
-            self.pub_unlimited.publish(cv.encode_wing_command_unlimited(self.enc_cmd, t_ns, out.command,
-                                                                        out.command_unlimited))
-            self.said.after(t_ns, out)
+            self._tick(sp.stroke)
+            self._command(sp.stroke)
         run_finished(self.diag, self.now_ns(), self.exit_code, sp.stroke, T, time.monotonic() - self.wall_start,
                      timeouts=0, rejected=self.rejected, late_commands=0, wall_wait_s=0.0,
                      wall_integrate_s=self.wall_integrate, wall_publish_s=self.wall_publish,

@@ -92,7 +92,7 @@ class GustInjectorNode(Node):
             return
         self.requests.take_queued()
         if not self.matched:            # the first tick: not into readers its writers have not matched yet
-            wait_matched(self, {p: self.need.get(p.topic_name, 0) for p in self.pub.values()})
+            wait_matched(self, list(self.pub.values()), expected=self.need)
             self.matched = True
         publish_perturbations(self.pub, self.player.advance(h), h)
 

@@ -119,8 +119,7 @@ class HaltereNode(Node):
 
     def _publish(self, wire) -> None:
         if not self.matched:            # the first reading: not into a reader the writer has not matched yet
-            wait_matched(self, {p: max(1, self.need.get(p.topic_name, 0))              # the controller, the recorder
-                                for p in (self.pub_imu, self.pub_vision)})
+            wait_matched(self, {self.pub_imu: 1, self.pub_vision: 1}, expected=self.need)   # the controller, the barrier's
             self.matched = True
         self.pub_imu.publish(cv.encode_imu(self.enc_imu, wire))
         self.pub_vision.publish(cv.encode_vision(self.enc_vision, wire))

@@ -52,9 +52,11 @@ from flap_ros.core.commands import N_COMMAND  # noqa: E402
 from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED  # noqa: E402
 from flap_ros.core.lockstep import LockstepGate, ns_to_s, stroke_of_stamp, stroke_stamp_ns  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
-from flap_ros.ros.lockstep_roles import another_physics, publish_divergence, run_finished  # noqa: E402
+from flap_ros.ros.lockstep_roles import (  # noqa: E402
+    another_physics, perturbation_status, publish_divergence, run_finished,
+)
 from flap_ros.ros.node_common import (  # noqa: E402
-    QOS, TOPICS, Diagnostics, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
+    QOS, TOPICS, Diagnostics, declare_parameters, load_node_inputs, parse_barrier, wait_all_acked, wait_for_graph,
 )
 from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
 
@@ -73,9 +75,7 @@ class PhysicsNode(Node):
         super().__init__("physics", **kwargs)
         from flap_ros.core.physics_stepper import PhysicsStepper
 
-        for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        g = declare_parameters(self, PARAMETERS)
         seed = int(g("seed"))
         self.scenario, insect = load_node_inputs(g("scenario"), g("insect"), seed)
         self.stepper = PhysicsStepper.from_insect(
@@ -141,16 +141,7 @@ class PhysicsNode(Node):
             self.diag(self.now_ns(), "lockstep", "warn", f"command ignored: {reason}", topic=TOPICS["wing_command"])
 
     def _perturbation(self, topic: str, t_ns: int, result) -> None:
-        reason, late = result
-        if reason is not None:
-            self.rejected += 1
-            self.diag(self.now_ns(), "perturbation", "warn", f"rejected perturbation on {topic}: {reason}",
-                      topic=topic, reason=reason, stamp_s=repr(ns_to_s(t_ns)))
-        elif late:
-            self.diag(self.now_ns(), "perturbation", "warn",
-                      f"perturbation on {topic} stamped {ns_to_s(t_ns):.6g} s arrived after that time was "
-                      f"integrated; applied from {ns_to_s(self.now_ns()):.6g} s",
-                      topic=topic, stamp_s=repr(ns_to_s(t_ns)), applied_at_s=repr(ns_to_s(self.now_ns())))
+        self.rejected += perturbation_status(self.diag, self.now_ns(), topic, t_ns, *result)
 
     def _bad_stamp(self, topic: str, msg) -> bool:
         bad = cv.stamp_problem(msg.header.stamp)

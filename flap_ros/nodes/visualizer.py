@@ -46,7 +46,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from flap_ros.bags.completeness import json_counts  # noqa: E402
 from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.markers import MarkerEncoder  # noqa: E402
-from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics  # noqa: E402
+from flap_ros.ros.node_common import QOS, TOPICS, Diagnostics, declare_parameters  # noqa: E402
 
 #: the node's parameters and their defaults (module docstring)
 PARAMETERS = {"insect": "", "marker_scale": 1.0, "trail_length": 100, "publish_every": 1, "kick_display_s": -1.0,
@@ -61,9 +61,7 @@ class VisualizerNode(Node):
         from flap_ros.core.bee_view import BeeShape, SceneFeed
         from flap_ros.core.params import load_insect
 
-        for name, default in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        g = declare_parameters(self, PARAMETERS)
         shape = BeeShape.from_insect(load_insect(g("insect") or None), int(g("wing_stations")))
         kd = float(g("kick_display_s"))
         self.feed = SceneFeed(shape, float(g("marker_scale")), int(g("trail_length")), int(g("publish_every")),

@@ -9,8 +9,10 @@ plays all four roles in one process (:mod:`flap_ros.nodes.flight`).
   the command limits taking or releasing hold);
 - :func:`declare_sensor`: the haltere's ``sensor`` status, the delays its readings carry (the controller checks
   them against the gains);
-- :func:`another_physics`, :func:`publish_divergence`, :func:`run_finished`: the physics' check for a second run on
-  its domain, what it publishes when the state diverges, and its final ``run`` status.
+- :func:`publish_command`: the controller's two writers' messages for one command;
+- :func:`perturbation_status`, :func:`another_physics`, :func:`publish_divergence`, :func:`run_finished`: the
+  physics' status on a perturbation it rejects or applies late, its check for a second run on its domain, what it
+  publishes when the state diverges, and its final ``run`` status.
 
 The contract is ``msg_docs/``; the statuses are ``msg_docs/diagnostics.md``.
 """
@@ -30,7 +32,8 @@ from flap_ros.ros import conversions as cv
 from flap_ros.ros.node_common import QOS, TOPICS, reliable
 
 __all__ = ["BURST_DEPTH", "InjectRequests", "perturbation_publishers", "publish_perturbations", "CommandDiagnostics",
-           "declare_sensor", "another_physics", "publish_divergence", "run_finished"]
+           "declare_sensor", "publish_command", "perturbation_status", "another_physics", "publish_divergence",
+           "run_finished"]
 
 #: the injector's queue of injected requests: a burst this long waits in its reader (beyond it, the oldest are
 #: overwritten by the middleware)
@@ -157,6 +160,14 @@ class CommandDiagnostics:
             self.saturated = out.saturated
 
 
+def publish_command(pub_cmd, pub_unlimited, template, t_ns: int, out) -> None:
+    """The controller's command ``out`` (``ControllerOutput``) stamped ``t_ns``: the applied one on ``pub_cmd``
+    (``flap/wing_command``), the law's before the limits on ``pub_unlimited``, both pre-serialised (``template``:
+    :func:`flap_ros.ros.conversions.wing_command_template`)."""
+    pub_cmd.publish(cv.encode_wing_command(template, t_ns, out.command, out.command_unlimited))
+    pub_unlimited.publish(cv.encode_wing_command_unlimited(template, t_ns, out.command, out.command_unlimited))
+
+
 def declare_sensor(diag, sensor, t_ns: int) -> dict:
     """The haltere's ``sensor`` status (named ``haltere``): the delays of ``sensor``'s readings
     (:meth:`flap_ros.core.closed_loop.LoopSensor.declaration`), before its first reading; returns the declaration."""
@@ -164,6 +175,21 @@ def declare_sensor(diag, sensor, t_ns: int) -> dict:
     diag(t_ns, "sensor", "ok", f"rate delay {d['rate_delay_strokes']:.6g} strokes, position delay "
          f"{d['position_delay_strokes']:.6g} strokes", **{k: repr(v) for k, v in d.items()})
     return d
+
+
+def perturbation_status(diag, now_ns: int, topic: str, t_ns: int, reason: str | None, late: bool) -> bool:
+    """The physics' status on a perturbation stamped ``t_ns`` on ``topic``: rejected with ``reason``, or applied from
+    ``now_ns`` because it came after its time was integrated (``late``); nothing when neither. Returns whether it was
+    rejected."""
+    if reason is not None:
+        diag(now_ns, "perturbation", "warn", f"rejected perturbation on {topic}: {reason}",
+             topic=topic, reason=reason, stamp_s=repr(ns_to_s(t_ns)))
+    elif late:
+        diag(now_ns, "perturbation", "warn",
+             f"perturbation on {topic} stamped {ns_to_s(t_ns):.6g} s arrived after that time was "
+             f"integrated; applied from {ns_to_s(now_ns):.6g} s",
+             topic=topic, stamp_s=repr(ns_to_s(t_ns)), applied_at_s=repr(ns_to_s(now_ns)))
+    return reason is not None
 
 
 def another_physics(node, diag, now_ns: int) -> bool:

@@ -33,6 +33,7 @@ from flap_ros.ros.qos import CLOCK_QOS
 
 __all__ = ["TOPICS", "TOPIC_TYPES", "QOS", "CLOCK_QOS", "prepare_dds", "apply_scheduling", "make_executor", "reliable", "latched", "best_effort", "keep_all_like",
            "NODE_TOPICS", "spin", "scenario_path", "load_node_inputs", "parse_barrier", "run_lockstep_driver", "barrier_subscribers",
+           "declare_parameters",
            "wait_for_graph", "Diagnostics", "wait_all_acked", "wait_matched"]
 
 def reliable(depth: int) -> QoSProfile:
@@ -220,6 +221,14 @@ def run_node(label: str, make_node, args=None, body=None, on_interrupt=None, fin
     return int(code or 0)
 
 
+def declare_parameters(node, defaults):
+    """Declare ``node``'s parameters ``{name: default}`` (a node module's ``PARAMETERS``); returns the getter
+    ``get(name) -> value``."""
+    for name, default in defaults.items():
+        node.declare_parameter(name, default)
+    return lambda name: node.get_parameter(name).value
+
+
 def run_lockstep_driver(label: str, make_node, args=None) -> int:
     """The ``main()`` of a node that drives the lockstep (physics, flight): :func:`run_node` with its start barrier
     (``node.wait_start(executor)``) and then its run (``node.run(executor)``, the exit code); after Ctrl-C its
@@ -322,20 +331,23 @@ class Diagnostics:
             log.error(text)
 
 
-def wait_matched(node, publishers, timeout_s: float = 5.0) -> list[str]:
+def wait_matched(node, publishers, timeout_s: float = 5.0, expected=None) -> list[str]:
     """Wait (wall time, at most ``timeout_s``) until each publisher is matched by as many subscriptions as the
     graph shows on its topic, and at least its given minimum; returns the topics still short (warned in the log).
 
-    ``publishers``: ``{publisher: minimum matched subscriptions}`` (a list: minimum 0). For a lockstep node's first
-    publication: a volatile sample sent before the reader is matched is lost (the physics' start barrier sees
-    its own graph, not whether the haltere's writer and the controller's reader have matched each other)."""
+    ``publishers``: ``{publisher: minimum matched subscriptions}`` (a list: minimum 0). ``expected``: ``{full topic
+    name: subscribers}`` the run starts (:func:`barrier_subscribers`), a higher minimum where it says more (the
+    graph a node sees may not show a late reader yet). For a lockstep node's first publication: a volatile sample
+    sent before the reader is matched is lost (the physics' start barrier sees its own graph, not whether the
+    haltere's writer and the controller's reader have matched each other)."""
     import time
 
     need = publishers if isinstance(publishers, dict) else {p: 0 for p in publishers}
+    need = {p: max(int(n), (expected or {}).get(p.topic_name, 0)) for p, n in need.items()}
     end = time.monotonic() + timeout_s
     while True:
         short = [p.topic_name for p, n in need.items()
-                 if p.get_subscription_count() < max(int(n), node.count_subscribers(p.topic_name))]
+                 if p.get_subscription_count() < max(n, node.count_subscribers(p.topic_name))]
         if not short or time.monotonic() >= end:
             break
         time.sleep(0.005)

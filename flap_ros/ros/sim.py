@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from flap_ros.core.exit_codes import EXIT_DIVERGED, EXIT_FAILED, EXIT_INTERRUPTED
+from flap_ros.core.topics import FLIGHT_ROLES
 from flap_ros.ros.dds_env import FLAP_ROS_DOMAIN_ID, DomainLock
 
 __all__ = ["run_simulation", "SimResult", "barrier_entries", "NODES"]
@@ -245,12 +246,12 @@ def run_simulation(scenario: str = "gust_1cos", *, strokes: int | None = None, b
                         command_timeout_s=float(command_timeout_s), start_barrier=barrier_entries(nodes),
                         start_timeout_s=float(start_timeout_s)),
     }
-    for node in ("haltere", "controller", "gust_injector"):   # their first publication waits for the readers too
+    for node in (r for r in FLIGHT_ROLES if r != "physics"):     # their first publication waits for the readers too
         params[node]["start_barrier"] = params["physics"]["start_barrier"]
     if fused:       # the four roles' parameters on one node (flap_ros.nodes.flight.PARAMETERS); no lockstep to time out
         params["flight"] = {k: v for k, v in params["physics"].items() if k != "command_timeout_s"}
     for node, extra in (node_params or {}).items():
-        if fused and node in ("physics", "haltere", "controller", "gust_injector"):
+        if fused and node in FLIGHT_ROLES:
             raise ValueError(f"node_params names {node!r}: in a fused run the flight node plays it (its parameters "
                              f"go to 'flight', flap_ros.nodes.flight.PARAMETERS)")
         params.setdefault(node, {}).update(extra)
