@@ -29,10 +29,12 @@ pytest.importorskip("rclpy")
 from mcap.reader import make_reader  # noqa: E402
 
 from flap_ros.bags import reader as br  # noqa: E402
-from flap_ros.core.closed_loop import run_closed_loop  # noqa: E402
+from flap_ros.core.closed_loop import DEFAULT_LOOKAHEAD_STROKES, run_closed_loop  # noqa: E402
+from flap_ros.core.lockstep import stroke_stamp_ns  # noqa: E402
+from flap_ros.ros import conversions as cv  # noqa: E402
 from flap_ros.ros.sim import run_simulation  # noqa: E402
 
-from tests.ros.test_nodes import ALL_KINDS, state_arrays, write_scenario  # noqa: E402
+from tests.ros.test_nodes import ALL_KINDS, T, state_arrays, write_scenario  # noqa: E402
 
 #: a DDS domain of this test process (test_nodes uses 100 + pid % 100)
 DOMAIN = 100 + (os.getpid() + 71) % 100
@@ -81,10 +83,14 @@ def test_the_fused_run_records_the_same_bag_as_the_five_processes(tmp_path):
     assert set(fused.report["processes"]) == {"recorder", "flight"} and fused.report["fused"]
     a, b = messages(five.bag), messages(fused.bag)
     assert set(a) == set(b)
-    # the injector's answer to the last /clock: the recorder of the five processes may close before it comes
+    # the horizon: the flight node answers every /clock tick, 0 .. 25 T; the five processes' injector reads /clock
+    # best effort at depth 1 and skips a tick it was too busy to take (the next horizon covers it; the perturbation
+    # messages are the same, checked below), and the recorder may close before its answer to the last tick
     horizon = "/flap/perturbation/horizon"
-    assert len(b[horizon]) == 26 and len(a[horizon]) in (25, 26)
-    b[horizon] = b[horizon][:len(a[horizon])]
+    fused_h = [cv.time_ns(m.clock) for m in b.pop(horizon)]
+    five_h = [cv.time_ns(m.clock) for m in a.pop(horizon)]
+    assert fused_h == [stroke_stamp_ns(n + 1 + DEFAULT_LOOKAHEAD_STROKES, T) for n in range(26)]
+    assert five_h and five_h == [h for h in fused_h if h in set(five_h)]
     for topic in sorted(set(a) - {"/flap/diagnostics"}):
         assert len(a[topic]) == len(b[topic]), f"{topic}: {len(a[topic])} messages, fused {len(b[topic])}"
         assert a[topic] == b[topic], f"{topic}: the fused run's messages differ"

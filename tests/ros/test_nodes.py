@@ -237,12 +237,15 @@ def test_a_node_that_dies_stops_the_run_at_once_and_is_named(tmp_path):
 
 
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
-    sc = write_scenario(tmp_path / "kick.yaml", "kick_kill", 120,
+    sc = write_scenario(tmp_path / "kick.yaml", "kick_kill", 2000,
                         [{"kind": "angular_velocity_kick", "at_stroke": 5, "delta_w_B_rad_s": [5.0, 0, 0]}])
     killed = {}
 
     def kill(launch, procs, elapsed):
-        if not killed and _after_start(procs, 0.4):
+        # well into the run: the recorder's metadata shows 20 strokes recorded (the first command may wait for
+        # discovery; the run stops at the kill, so its length costs nothing)
+        m = re.search(r"duration:\s*\n\s*nanoseconds:\s*(\d+)", _read(tmp_path / "bag" / "metadata.yaml"))
+        if not killed and m and int(m.group(1)) >= stroke_stamp_ns(20, T):
             procs["recorder"].send_signal(signal.SIGKILL)
             killed["t"] = time.monotonic()
 
@@ -255,7 +258,7 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(tmp_path):
     assert not s["complete"], "the recorder was killed: the bag has no footer"
     n = len(s["stamp_ns"])
     assert n > 50 and np.all(np.diff(s["stamp_ns"]) > 0)
-    ref = run_closed_loop(str(sc))
+    ref = run_closed_loop(str(sc), strokes=n // 10 + 1)
     assert np.array_equal(s["stamp_ns"], ref.t_ns[:n])
     assert np.array_equal(s["p"], ref.x[:n, 0:3]) and np.array_equal(s["w"], ref.x[:n, 10:13])
 
