@@ -25,17 +25,23 @@ except Exception:  # pragma: no cover - other numba versions
     _HAS_NRT_FLAG = False
 
 
-def fast_njit(fn):
+def fast_njit(fn=None, *, nogil: bool = False):
     """njit for functions that allocate nothing: without NRT reference counting when numba offers it.
 
     Array views, array arguments and namedtuple members otherwise cost atomic incref/decref pairs at
     every call and view (in the integrator's loop they took about a fifth of its time; ``bench/dynamics.py``
     measures it). ``_nrt`` is a private numba option: when a numba version lacks it, plain ``njit`` is used
-    (same results, slower).
+    (same results, slower). ``@fast_njit(nogil=True)``: the compiled function releases the GIL while it runs
+    (the same code: another Python thread runs meanwhile, e.g. the flight node's publications).
     """
+    if fn is None:
+        return lambda f: fast_njit(f, nogil=nogil)
+    opts = {"cache": True, "fastmath": False}
+    if nogil:
+        opts["nogil"] = True
     if _HAS_NRT_FLAG:
-        return njit(cache=True, fastmath=False, _nrt=False)(fn)
-    return njit(cache=True, fastmath=False)(fn)
+        return njit(**opts, _nrt=False)(fn)
+    return njit(**opts)(fn)
 
 #: layout of the coefficient vector passed to the kernel
 COEFF_LAYOUT = cdam.WING_TERMS + ("cp_d0", "cp_d1", "C_tan", "C_tan_rot", "extended", "C_m_rd", "C_m_am")

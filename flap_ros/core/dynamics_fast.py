@@ -782,7 +782,7 @@ def _check(x, max_w, max_qd, max_v):
     return 0
 
 
-@_fast_njit
+@_fast_njit(nogil=True)     # the GIL released: the flight node publishes while a stroke integrates
 def _integrate_kernel(x0, t0, h, n_steps, n_per, T, cmd, m0, wind_mode, wind_const, wind_tab,
                       ext_mode, ext_const, ext_tab,
                       mb, Ib, mw, IW, cW, hB, RBS, g, hinges, presc, hov, phim, phia,

@@ -38,7 +38,7 @@ from flap_ros.core.memo import LastValue
 from flap_ros.core.sensor import quat_conj, quat_log, quat_mul
 
 __all__ = ["StrokeResult", "AppliedKick", "Divergence", "PhysicsStepper", "kick_reason", "wind_reason",
-           "wrench_reason", "initial_hover_state", "wing_wrenches_B"]
+           "wrench_reason", "initial_hover_state", "wing_wrenches_B", "stroke_wing_wrenches_B"]
 
 #: kick stamps within this fraction of an RK4 step of a boundary snap to it (ns rounding of stamps)
 _STEP_SNAP = 1e-4   # 7 ns at 100 steps per stroke: covers the 0.5 ns rounding of stamps
@@ -100,7 +100,11 @@ class StrokeResult(NamedTuple):
     wind_changes, wrench_changes : list of (t_s, value)
         Changes of the held wind (world, m/s) / external wrench (body, N and N m) within the stroke.
     wing_wrench_B : (N, 2, 6) the (left, right) wing's share of ``aero_wrench_B`` (:func:`wing_wrenches_B`);
-        ``aero_wrench_B`` minus both is the body's own aerodynamic load (eq. 2.24-2.27).
+        ``aero_wrench_B`` minus both is the body's own aerodynamic load (eq. 2.24-2.27). None unless the stepper's
+        ``wing_wrenches``: :func:`stroke_wing_wrenches_B` computes it from ``wing_loads_W`` when it is wanted.
+    wing_loads_W : (N, 12) each wing's aerodynamic force (N) and moment about its hinge (N m) in its own wing frame,
+        the kernel's per-wing loads (added mass included): the left and right forces, then the left and right
+        moments (``DIAG_LAYOUT``'s ``F_aero_W``, ``M_aero_W``).
     """
 
     stroke: int
@@ -115,6 +119,18 @@ class StrokeResult(NamedTuple):
     wind_changes: list
     wrench_changes: list
     wing_wrench_B: np.ndarray | None = None
+    wing_loads_W: np.ndarray | None = None
+
+
+def stroke_wing_wrenches_B(morph, res: StrokeResult) -> np.ndarray | None:
+    """Each wing's body-frame wrench of a stroke's samples (N, 2, 6): ``res.wing_wrench_B`` when the stepper
+    computed it, else :func:`wing_wrenches_B` of ``res.wing_loads_W`` (the same numbers); None without either."""
+    if res.wing_wrench_B is not None:
+        return res.wing_wrench_B
+    if res.wing_loads_W is None:
+        return None
+    L = res.wing_loads_W
+    return wing_wrenches_B(morph, res.x, L[:, :6].reshape(-1, 2, 3), L[:, 6:].reshape(-1, 2, 3))
 
 
 class Divergence(RuntimeError):
@@ -417,7 +433,8 @@ class PhysicsStepper:
         if bad is not None:
             k, qty, val, why = bad
             cut = res._replace(t_s=res.t_s[:k], x=res.x[:k], tau_N_m=res.tau_N_m[:k],
-                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=None if res.wing_wrench_B is None else res.wing_wrench_B[:k]) if k else None
+                               aero_wrench_B=res.aero_wrench_B[:k], wing_wrench_B=None if res.wing_wrench_B is None else res.wing_wrench_B[:k],
+                               wing_loads_W=res.wing_loads_W[:k]) if k else None
             raise Divergence(float(res.t_s[k]), qty, val, why, cut)
         t_next = float(res.t_s[-1])                 # the boundary (n + 1) T
         res = res._replace(wind_changes=self.wind.changes(t_n if n else -math.inf, t_next),
@@ -457,7 +474,7 @@ class PhysicsStepper:
         wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
                                aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
         return StrokeResult(n, t_rows, x_rows, np.ascontiguousarray(Dk[:, d["tau"]]), aero_all[:, :6], pa, pp,
-                            u.copy(), [], [], [], wing)
+                            u.copy(), [], [], [], wing, aero_all[:, 6:18])
 
     def _stroke_with_kicks(self, n: int, t_n: float, table, u, bounds, due, applied) -> StrokeResult:
         """A stroke integrated in segments between the step boundaries ``bounds`` at which kicks (``due``) apply."""
@@ -558,4 +575,5 @@ class PhysicsStepper:
                                aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
         return StrokeResult(n, t_rows, x_rows, tau_rows, aero_all[:, :6],
                             pa if pa is not None else np.full(2, np.nan),
-                            pp if pp is not None else float("nan"), u.copy(), applied, [], [], wing)
+                            pp if pp is not None else float("nan"), u.copy(), applied, [], [], wing,
+                            aero_all[:, 6:18])

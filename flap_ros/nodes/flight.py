@@ -71,6 +71,7 @@ from flap_ros.ros.node_common import (  # noqa: E402
     QOS, TOPICS, Diagnostics, declare_parameters, latched, load_node_inputs, parse_barrier, wait_all_acked,
     wait_for_graph,
 )
+from flap_ros.ros.deferred import DeferredPublishing  # noqa: E402
 from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
 
 #: the node's parameters and their defaults (module docstring)
@@ -104,7 +105,7 @@ class FlightNode(Node):
                                 wind_samples_per_stroke=int(g("wind_samples_per_stroke")), lookahead_strokes=lookahead,
                                 max_position_deviation_m=float(g("max_position_deviation_m")),
                                 max_attitude_deviation_rad=float(g("max_attitude_deviation_rad")), initial=initial,
-                                wing_wrenches=True, keep=False)
+                                keep=False)
         self.ctrl = LoopController(gains, insect, sc.controller.enabled, reference_pose=pose)
         self.T = self.run_core.period_s
         self.n_strokes = int(g("strokes")) or sc.strokes
@@ -113,18 +114,21 @@ class FlightNode(Node):
         self.start_settle_s = float(g("start_settle_s"))
         # the four roles' writers: the physics' (PhysicsOutputs), the haltere's, the controller's, the injector's;
         # one diagnostics writer, each role's statuses under its own name
-        self.out = PhysicsOutputs(self, self.T)
-        self.pub_imu = self.create_publisher(Imu, TOPICS["haltere"], QOS["haltere"])
-        self.pub_vision = self.create_publisher(Odometry, TOPICS["vision"], QOS["vision"])
+        # every publication queued and sent while the next stroke integrates (flap_ros.ros.deferred)
+        self.sending = DeferredPublishing()
+        wrap = self.sending.wrap
+        self.out = PhysicsOutputs(self, self.T, self.run_core.stepper.params.morphology, sending=self.sending)
+        self.pub_imu = wrap(self.create_publisher(Imu, TOPICS["haltere"], QOS["haltere"]))
+        self.pub_vision = wrap(self.create_publisher(Odometry, TOPICS["vision"], QOS["vision"]))
         cfg = sc.sensor
         self.enc_imu = cv.imu_template(cfg.rate_noise_sigma_rad_s)
         self.enc_vision = cv.vision_template(cfg.position_noise_sigma_m, cfg.velocity_noise_sigma_m_s)
-        self.pub_cmd = self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"])
-        self.pub_unlimited = self.create_publisher(JointState, TOPICS["wing_command_unlimited"],
-                                                   QOS["wing_command_unlimited"])
+        self.pub_cmd = wrap(self.create_publisher(JointState, TOPICS["wing_command"], QOS["wing_command"]))
+        self.pub_unlimited = wrap(self.create_publisher(JointState, TOPICS["wing_command_unlimited"],
+                                                        QOS["wing_command_unlimited"]))
         self.enc_cmd = cv.wing_command_template()      # both commands pre-serialised
-        self.pub_pert = perturbation_publishers(self)
-        diag_pub = self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], latched(BURST_DEPTH))
+        self.pub_pert = {k: wrap(p) for k, p in perturbation_publishers(self).items()}
+        diag_pub = wrap(self.create_publisher(DiagnosticArray, TOPICS["diagnostics"], latched(BURST_DEPTH)))
         # the stroke each role's statuses carry: the physics' strokes integrated, the controller's stroke commanded
         self.diag = Diagnostics(self, "physics", lambda t_ns: {"stroke": self.run_core.stepper.stroke,
                                                                "t_s": repr(ns_to_s(t_ns))}, publisher=diag_pub)
@@ -215,7 +219,7 @@ class FlightNode(Node):
             out = self._command(n)
             t_i = time.monotonic()
             self.wall_publish += t_i - t_p
-            flown = run.fly(out.command)
+            flown = self.sending.during(run.fly, out.command)     # what was queued goes out meanwhile
             t_p = time.monotonic()
             self.wall_integrate += t_p - t_i
             if not flown:
@@ -230,10 +234,13 @@ class FlightNode(Node):
             # no more perturbations: no statuses of its own on them)
             self._tick(sp.stroke)
             self._command(sp.stroke)
+        self.sending.flush()
         run_finished(self.diag, self.now_ns(), self.exit_code, sp.stroke, T, time.monotonic() - self.wall_start,
-                     timeouts=0, rejected=self.rejected, late_commands=0, wall_wait_s=0.0,
-                     wall_integrate_s=self.wall_integrate, wall_publish_s=self.wall_publish,
+                     timeouts=0, rejected=self.rejected, late_commands=0, wall_wait_s=self.sending.wait_s,
+                     wall_integrate_s=self.wall_integrate - self.sending.wait_s, wall_publish_s=self.wall_publish,
                      published=self.out.published())
+        self.sending.flush()
+        self.sending.close()
         wait_all_acked(self.reliable(), timeout_s=12.0)
         return self.exit_code
 

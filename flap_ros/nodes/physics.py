@@ -81,7 +81,8 @@ class PhysicsNode(Node):
         self.stepper = PhysicsStepper.from_insect(
             insect, samples_per_stroke=int(g("samples_per_stroke")),
             max_position_deviation_m=float(g("max_position_deviation_m")),
-            max_attitude_deviation_rad=float(g("max_attitude_deviation_rad")))
+            max_attitude_deviation_rad=float(g("max_attitude_deviation_rad")),
+            wing_wrenches=False)            # each wing's wrench: computed by PhysicsOutputs, which publishes it
         from flap_ros.core.periodic_hover import periodic_hover, resolve_start
 
         self.start = resolve_start(self.scenario, g("start"))
@@ -101,7 +102,7 @@ class PhysicsNode(Node):
         self.barrier = parse_barrier([e for e in (g("start_barrier") or []) if e])
         self.start_timeout_s = float(g("start_timeout_s"))
         self.start_settle_s = float(g("start_settle_s"))
-        self.out = PhysicsOutputs(self, self.T)
+        self.out = PhysicsOutputs(self, self.T, self.stepper.params.morphology)
         self.diag = Diagnostics(self, "physics", lambda t_ns: {"stroke": self.stepper.stroke, "t_s": repr(ns_to_s(t_ns))})
         # inputs
         self.gate = LockstepGate(self.T, N_COMMAND, wait_for_injector=bool(g("wait_for_injector")))

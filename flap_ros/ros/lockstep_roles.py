@@ -28,6 +28,7 @@ import math
 
 from flap_ros.core.exit_codes import EXIT_DIVERGED
 from flap_ros.core.lockstep import ns_to_s, s_to_ns
+from flap_ros.core.physics_stepper import stroke_wing_wrenches_B
 from flap_ros.ros import conversions as cv
 from flap_ros.ros.node_common import QOS, TOPICS, reliable
 
@@ -211,7 +212,7 @@ def publish_divergence(out, diag, stroke: int, exc) -> None:
     if exc.partial is not None and len(exc.partial.t_s):
         p = exc.partial
         out.samples(stroke, p.t_s, p.x, p.tau_N_m, p.aero_wrench_B, stamps=[s_to_ns(t) for t in p.t_s],
-                    wing=p.wing_wrench_B)
+                    wing=stroke_wing_wrenches_B(out.morphology, p))
     diag(s_to_ns(max(exc.t_s, 0.0)), "divergence", "error", f"physics stopped: {exc}",
          quantity=exc.quantity, value=repr(exc.value), reason=exc.reason, stroke=stroke)
 
