@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 from flap_ros.core import cdam
 
@@ -42,6 +43,17 @@ def fast_njit(fn=None, *, nogil: bool = False):
     if _HAS_NRT_FLAG:
         return njit(**opts, _nrt=False)(fn)
     return njit(**opts)(fn)
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma.f64``; an FMA instruction where the CPU has one), for compiled
+    code that must give the bits of a library computing that way (numpy's 3 x 3 ``matmul`` through OpenBLAS)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+    return sig, codegen
+
 
 #: layout of the coefficient vector passed to the kernel
 COEFF_LAYOUT = cdam.WING_TERMS + ("cp_d0", "cp_d1", "C_tan", "C_tan_rot", "extended", "C_m_rd", "C_m_am")
@@ -374,5 +386,5 @@ class FastInsectAero:
         return F_B, M_B, P
 
 
-__all__ = ["fast_njit", "FastInsectAero", "insect_loads_kernel", "element_factors", "N_ELEMENT_FACTORS", "wing_sample_loads", "body_sample_loads", "centre_of_pressure",
+__all__ = ["fast_njit", "fma", "FastInsectAero", "insect_loads_kernel", "element_factors", "N_ELEMENT_FACTORS", "wing_sample_loads", "body_sample_loads", "centre_of_pressure",
            "coefficient_vector", "COEFF_LAYOUT"]

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flap_ros.core import frames, gusts
-from flap_ros.core.cdam_fast import fast_njit
+from flap_ros.core.cdam_fast import fast_njit, fma
 from flap_ros.core.commands import N_COMMAND, apply_limits
 from flap_ros.core.dynamics import SL, DynamicsParams, initial_state
 from flap_ros.core.insect_model import params_from_insect
@@ -224,18 +224,56 @@ def wing_wrenches_B(morph, x, F_aero_W, M_aero_W) -> np.ndarray:
     ``F_aero_W``, ``M_aero_W`` (n, 2, 3): the wing's force and moment about its hinge in its own frame (the
     integrator's per-wing loads, added-mass terms included); with ``R_BW = R_BS R_SW(side, angles)`` (eq.
     2.4-2.11) and the hinge ``h_B``: ``F_B = R_BW F_W``, ``M_B = h_B x F_B + R_BW M_W`` (the terms the dynamics
-    sums into ``aero_wrench_B``, eq. 2.37-2.46)."""
+    sums into ``aero_wrench_B``, eq. 2.37-2.46). Compiled (:func:`_wing_wrenches_kernel`); the bits of the numpy
+    formulation it replaced (``tests/core/test_bee_view.py``)."""
     x = np.asarray(x, float).reshape(-1, x.shape[-1])
     out = np.empty((x.shape[0], 2, 6))
-    R_BS = morph.R_BS                       # a property that builds the rotation: once, not per wing
-    for k, side in enumerate(frames.SIDES):
-        a = x[:, SL.angles][:, 3 * k:3 * k + 3]
-        R = R_BS @ frames.R_SW(side, a[:, 0], a[:, 1], a[:, 2])                 # (n, 3, 3) wing -> body
-        F = np.einsum("nij,nj->ni", R, F_aero_W[:, k])
-        h = frames.hinge_B(side, morph.hinge_left_B_m)
-        out[:, k, :3] = F
-        out[:, k, 3:] = frames.cross3(h, F) + np.einsum("nij,nj->ni", R, M_aero_W[:, k])
+    _wing_wrenches_kernel(morph.R_BS, np.asarray(morph.hinge_left_B_m, float), np.ascontiguousarray(x[:, SL.angles]),
+                          np.ascontiguousarray(F_aero_W, float), np.ascontiguousarray(M_aero_W, float), np.empty((2, 3, 3)),
+                          out)
     return out
+
+
+@fast_njit
+def _wing_wrenches_kernel(R_BS, hinge_left_B, angles, F_W, M_W, work, out):
+    """:func:`wing_wrenches_B` into ``out`` (n, 2, 6) (``work`` (2, 3, 3): scratch, the kernel allocates nothing):
+    ``angles`` (n, 6) the hinge angles (left phi, theta, eta, then right), ``R_SW`` as :func:`flap_ros.core.frames.R_SW` evaluates it, the products in numpy's order (``R_BS @ R_SW``:
+    the fused multiply-adds of OpenBLAS's 3 x 3 kernel; ``einsum("nij,nj->ni")``: terms 0 + 2, then 1)."""
+    R, Q = work[0], work[1]
+    for k in range(2):
+        s = 1.0 if k == 0 else -1.0
+        hx, hy, hz = hinge_left_B[0], hinge_left_B[1] * s, hinge_left_B[2]
+        for i in range(angles.shape[0]):
+            a, b, e = -s * angles[i, 3 * k], s * angles[i, 3 * k + 1], -angles[i, 3 * k + 2]
+            ca, sa, cb, sb, ce, se = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(e), math.sin(e)
+            R[0, 0] = ca * ce - sa * sb * se
+            R[0, 1] = -sa * cb
+            R[0, 2] = ca * se + sa * sb * ce
+            R[1, 0] = sa * ce + ca * sb * se
+            R[1, 1] = ca * cb
+            R[1, 2] = sa * se - ca * sb * ce
+            R[2, 0] = -cb * se
+            R[2, 1] = sb
+            R[2, 2] = cb * ce
+            if s < 0:                   # right multiplication by Rx(pi) flips columns y and z
+                for r in range(3):
+                    R[r, 1] *= -1.0
+                    R[r, 2] *= -1.0
+            for r in range(3):
+                for c in range(3):
+                    Q[r, c] = fma(R_BS[r, 2], R[2, c], fma(R_BS[r, 1], R[1, c], R_BS[r, 0] * R[0, c]))
+            f0 = (Q[0, 0] * F_W[i, k, 0] + Q[0, 2] * F_W[i, k, 2]) + Q[0, 1] * F_W[i, k, 1]
+            f1 = (Q[1, 0] * F_W[i, k, 0] + Q[1, 2] * F_W[i, k, 2]) + Q[1, 1] * F_W[i, k, 1]
+            f2 = (Q[2, 0] * F_W[i, k, 0] + Q[2, 2] * F_W[i, k, 2]) + Q[2, 1] * F_W[i, k, 1]
+            m0 = (Q[0, 0] * M_W[i, k, 0] + Q[0, 2] * M_W[i, k, 2]) + Q[0, 1] * M_W[i, k, 1]
+            m1 = (Q[1, 0] * M_W[i, k, 0] + Q[1, 2] * M_W[i, k, 2]) + Q[1, 1] * M_W[i, k, 1]
+            m2 = (Q[2, 0] * M_W[i, k, 0] + Q[2, 2] * M_W[i, k, 2]) + Q[2, 1] * M_W[i, k, 1]
+            out[i, k, 0] = f0
+            out[i, k, 1] = f1
+            out[i, k, 2] = f2
+            out[i, k, 3] = (hy * f2 - hz * f1) + m0
+            out[i, k, 4] = (hz * f0 - hx * f2) + m1
+            out[i, k, 5] = (hx * f1 - hy * f0) + m2
 
 
 def initial_hover_state(params: DynamicsParams, insect) -> np.ndarray:

@@ -134,3 +134,55 @@ def test_a_feed_behind_on_joints_and_forces_still_draws_every_sample_in_order(sh
     got = [round(s.t_s * 1e9) for s in out]
     assert got == stamps                                    # every sample, once, in stamp order
     assert all(any(a.kind == "aero_force" for a in s.arrows) for s in out)
+
+
+def _wing_wrenches_numpy(morph, x, F_aero_W, M_aero_W):
+    """The numpy formulation ``wing_wrenches_B`` had before it was compiled (the independent reference)."""
+    from flap_ros.core import frames
+
+    out = np.empty((x.shape[0], 2, 6))
+    for k, side in enumerate(frames.SIDES):
+        a = x[:, SL.angles][:, 3 * k:3 * k + 3]
+        R = morph.R_BS @ frames.R_SW(side, a[:, 0], a[:, 1], a[:, 2])
+        F = np.einsum("nij,nj->ni", R, F_aero_W[:, k])
+        h = frames.hinge_B(side, morph.hinge_left_B_m)
+        out[:, k, :3] = F
+        out[:, k, 3:] = frames.cross3(h, F) + np.einsum("nij,nj->ni", R, M_aero_W[:, k])
+    return out
+
+
+def _numpy_matmul_is_an_fma_chain() -> bool:
+    """Whether numpy's 3 x 3 ``matmul`` rounds as ``fma(a2, b2, fma(a1, b1, a0 b0))`` here (OpenBLAS's kernel on a CPU
+    with FMA), checked exactly with fractions on random matrices."""
+    from fractions import Fraction
+
+    rng = np.random.default_rng(7)
+    A, B = rng.normal(size=(3, 3)), rng.normal(size=(40, 3, 3))
+    C = A @ B
+
+    def fma(a, b, c):
+        return float(Fraction(a) * Fraction(b) + Fraction(c))
+    return all(C[n, r, c] == fma(A[r, 2], B[n, 2, c], fma(A[r, 1], B[n, 1, c], A[r, 0] * B[n, 0, c]))
+               for n in range(40) for r in range(3) for c in range(3))
+
+
+@pytest.mark.parametrize("n", [1, 3, 10, 4000])
+def test_the_compiled_wing_wrenches_give_the_numpy_formulation_s_numbers(n):
+    from flap_ros.core.physics_stepper import PhysicsStepper, wing_wrenches_B
+
+    morph = PhysicsStepper.from_insect().params.morphology
+    rng = np.random.default_rng(n)
+    x = np.zeros((n, 25))
+    x[:, SL.angles] = rng.uniform(-3.2, 3.2, (n, 6))
+    F, M = rng.normal(0, 1e-3, (n, 2, 3)), rng.normal(0, 1e-5, (n, 2, 3))
+    ref = _wing_wrenches_numpy(morph, x, F, M)
+    got = wing_wrenches_B(morph, x, F, M)
+    assert got.shape == (n, 2, 6)
+    if _numpy_matmul_is_an_fma_chain():          # the machines this was written on: the same bits
+        assert np.array_equal(got.view(np.uint64), ref.view(np.uint64))
+    else:                                        # another BLAS kernel: the same numbers to round-off
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-18)
+    # non-contiguous inputs (the stepper's per-wing loads are a slice of the kernel's rows)
+    L = np.concatenate([F.reshape(n, 6), M.reshape(n, 6), np.zeros((n, 3))], axis=1)
+    again = wing_wrenches_B(morph, x, L[:, :6].reshape(-1, 2, 3), L[:, 6:12].reshape(-1, 2, 3))
+    assert np.array_equal(again, got)
