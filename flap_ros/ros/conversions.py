@@ -18,6 +18,7 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
+from flap_ros.core.cdam_fast import fast_njit
 from flap_ros.core.commands import COMMAND_NAMES
 from flap_ros.core.dynamics import SL
 
@@ -283,6 +284,7 @@ class CdrTemplate:
         self._runs = [(off, first, cnt, struct.Struct(f"<{cnt}d")) for off, first, cnt in runs]
         self.n = n
         self._rows = np.frombuffer(data, np.uint8)
+        self._offsets = np.array(offsets, np.int64)
 
     def encode(self, t_ns: int, values) -> bytes:
         """Serialized message with ``header.stamp = t_ns`` and the slots set to ``values`` (n floats)."""
@@ -296,20 +298,36 @@ class CdrTemplate:
 
     def encode_many(self, t_ns, values) -> list[bytes]:
         """:meth:`encode` of many messages at once (the same bytes): stamps ``t_ns`` (M,) ns, ``values``
-        (M, n) floats. A few numpy operations for the whole batch instead of a Python call per message."""
+        (M, n) floats. One compiled call for the whole batch (:func:`_fill_rows`) instead of a Python call per
+        message."""
         st = np.asarray(t_ns, dtype=np.int64).reshape(-1)
         m = st.size
-        vals = np.asarray(values, dtype="<f8").reshape(m, self.n)
+        vals = np.ascontiguousarray(np.asarray(values, dtype="<f8").reshape(m, self.n))
         buf = np.empty((m, self._rows.size), np.uint8)
-        buf[:] = self._rows
-        sec, nsec = np.divmod(st, 1_000_000_000)
-        stamp = np.empty((m, 2), "<u4")
-        stamp[:, 0] = sec.astype("<i4").view("<u4")
-        stamp[:, 1] = nsec
-        buf[:, 4:12] = stamp.view(np.uint8)
-        for off, first, cnt, _st in self._runs:
-            buf[:, off:off + 8 * cnt] = np.ascontiguousarray(vals[:, first:first + cnt]).view(np.uint8)
-        return [r.tobytes() for r in buf]
+        _fill_rows(self._rows, st, vals.view(np.uint8), self._offsets, buf)
+        b, L = buf.tobytes(), self._rows.size
+        return [b[k:k + L] for k in range(0, m * L, L)]
+
+
+@fast_njit
+def _fill_rows(template, stamps, vals_u8, offsets, out):
+    """``out[i]``: ``template`` with ``header.stamp`` (bytes 4-11: seconds as a 32-bit integer, nanoseconds
+    unsigned; ``divmod`` by 1e9, floor) from ``stamps[i]`` (ns) and the 8 bytes of ``vals_u8[i, 8 j : 8 j + 8]`` (the
+    little-endian double of slot j) at ``offsets[j]``."""
+    for i in range(out.shape[0]):
+        for b in range(template.shape[0]):
+            out[i, b] = template[b]
+        s = stamps[i]
+        sec = s // 1000000000
+        nsec = s - sec * 1000000000
+        u = sec & 0xFFFFFFFF
+        for b in range(4):
+            out[i, 4 + b] = (u >> (8 * b)) & 0xFF
+            out[i, 8 + b] = (nsec >> (8 * b)) & 0xFF
+        for j in range(offsets.shape[0]):
+            o = offsets[j]
+            for b in range(8):
+                out[i, o + b] = vals_u8[i, 8 * j + b]
 
 
 def _attr_slot(path: str):

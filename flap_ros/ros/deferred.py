@@ -72,8 +72,12 @@ class DeferredPublishing:
         self._queue: list = []
         self._batch: list = []
         self._error: BaseException | None = None
-        self._go = threading.Semaphore(0)
-        self._done = threading.Semaphore(0)
+        # two C locks used as binary semaphores (held = nothing to do): a waiter blocks in C, without the GIL
+        self._go = threading.Lock()
+        self._go.acquire()
+        self._done = threading.Lock()
+        self._done.acquire()
+        self._busy = False
         self._closed = False
         #: wall time the caller waited for the sender after its own work (:meth:`during`), s
         self.wait_s = 0.0
@@ -100,26 +104,45 @@ class DeferredPublishing:
         """Entries queued and not handed to the sender yet (a :meth:`put_call` counts one)."""
         return len(self._queue)
 
-    def during(self, fn: Callable, *args):
-        """Send what is queued from the sender thread while ``fn(*args)`` runs here; returns its result once both
-        are done (``fn``'s exception first, then the sender's)."""
+    def start(self) -> None:
+        """Hand what is queued to the sender thread, which sends it as soon as it gets the GIL (while this thread
+        is in code that released it); :meth:`wait` before the next :meth:`start`. Started early (before the work
+        that releases the GIL), the thread's wake-up overlaps this thread's own work."""
         self._raise()
-        if not self._queue:
-            return fn(*args)
-        self._batch, self._queue[:] = list(self._queue), []
-        self._go.release()
-        try:
-            result = fn(*args)
-        finally:
+        if self._busy:
+            raise RuntimeError("DeferredPublishing.start: the previous batch is still being sent (wait() first)")
+        if self._queue:
+            self._batch, self._queue[:] = list(self._queue), []
+            self._busy = True
+            self._go.release()
+
+    def wait(self) -> None:
+        """Until the sender has sent what :meth:`start` handed it (its error raised here)."""
+        if self._busy:
             t0 = time.monotonic()
             self._done.acquire()
             self.wait_s += time.monotonic() - t0
+            self._busy = False
+        self._raise()
+
+    def during(self, fn: Callable, *args):
+        """Send what is queued from the sender thread while ``fn(*args)`` runs here; returns its result once both
+        are done (``fn``'s exception first, then the sender's)."""
+        self.start()
+        try:
+            result = fn(*args)
+        finally:
+            if self._busy:
+                t0 = time.monotonic()
+                self._done.acquire()
+                self.wait_s += time.monotonic() - t0
+                self._busy = False
         self._raise()
         return result
 
     def flush(self) -> None:
-        """Send what is queued now, from the calling thread."""
-        self._raise()
+        """Send what is queued now, from the calling thread (after what the sender was handed)."""
+        self.wait()
         items, self._queue[:] = list(self._queue), []
         if items:
             self.sent += send(items)
@@ -127,8 +150,10 @@ class DeferredPublishing:
     def close(self) -> None:
         """Stop the sender thread (what is queued is not sent: :meth:`flush` first)."""
         if not self._closed:
+            if self._busy:                  # let the sender finish its batch (its error is dropped: closing)
+                self._done.acquire()
+                self._busy = False
             self._closed = True
-            self._batch = []
             self._go.release()
             self._thread.join(timeout=5.0)
 

@@ -88,20 +88,27 @@ class PhysicsOutputs:
         self._emit(self._samples(stroke, t_s, x, tau, aero, stamps, what, wing))
 
     def _samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux"), wing=None) -> list:
-        st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
-        st = np.array([int(v) for v in st], dtype=np.int64)
+        st = self._stamps(stroke, t_s, stamps)
         x = np.asarray(x, float)
-        items = []
-        if "state" in what:
-            items += self._burst("state", self.enc_state.encode_many(st, x[:, SL.body]))
+        items = self._states(st, x) if "state" in what else []
         if "aux" in what:
-            ew = self.enc_wrench.encode_many
-            joints = self.enc_joints.encode_many(st, np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1))
-            wrench = ew(st, np.asarray(aero, float))
-            items += self._burst(("wing_joints", "aero_wrench"), joints, wrench)
-            if wing is not None:
-                w = np.asarray(wing, float)
-                items += self._burst(("aero_wrench_left", "aero_wrench_right"), ew(st, w[:, 0]), ew(st, w[:, 1]))
+            items += self._aux(st, x, tau, aero, wing)
+        return items
+
+    def _stamps(self, stroke: int, t_s, stamps=None) -> np.ndarray:
+        st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
+        return np.array([int(v) for v in st], dtype=np.int64)
+
+    def _states(self, st, x) -> list:
+        return self._burst("state", self.enc_state.encode_many(st, x[:, SL.body]))
+
+    def _aux(self, st, x, tau, aero, wing) -> list:
+        ew = self.enc_wrench.encode_many
+        joints = self.enc_joints.encode_many(st, np.concatenate([x[:, SL.joints], np.asarray(tau, float)], axis=1))
+        items = self._burst(("wing_joints", "aero_wrench"), joints, ew(st, np.asarray(aero, float)))
+        if wing is not None:
+            w = np.asarray(wing, float)
+            items += self._burst(("aero_wrench_left", "aero_wrench_right"), ew(st, w[:, 0]), ew(st, w[:, 1]))
         return items
 
     def _burst(self, keys, *columns) -> list:
@@ -128,10 +135,9 @@ class PhysicsOutputs:
         return [item for part in self._stroke_parts(n, res) for item in part]
 
     def _stroke_parts(self, n: int, res):
-        yield self._samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("state",)) + [
-            self._clock(stroke_stamp_ns(n + 1, self.T))]
-        items = self._samples(n, res.t_s, res.x, res.tau_N_m, res.aero_wrench_B, what=("aux",),
-                              wing=stroke_wing_wrenches_B(self.morphology, res))
+        st = self._stamps(n, res.t_s)
+        yield self._states(st, res.x) + [self._clock(stroke_stamp_ns(n + 1, self.T))]
+        items = self._aux(st, res.x, res.tau_N_m, res.aero_wrench_B, stroke_wing_wrenches_B(self.morphology, res))
         items.append(self._item("stroke_power", cv.encode_stroke_power(
             self.enc_power, stroke_stamp_ns(n, self.T), res.power_aero_mean_W, res.power_positive_mean_W)))
         for k in res.kicks:

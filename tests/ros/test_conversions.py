@@ -156,9 +156,13 @@ def test_encode_many_is_encode_per_message():
     for tmpl in (cv.state_template(), cv.wing_joints_template(), cv.wrench_template(), cv.imu_template()):
         for m in (1, 4, 11):
             t = RNG.integers(0, 10**13, size=m)
+            t[0] = -1_000_000_001 if m > 1 else t[0]       # a stamp before t = 0: seconds -2, 999999999 ns
             v = RNG.normal(size=(m, tmpl.n)) * 10.0 ** RNG.integers(-300, 300, size=(m, tmpl.n))
             v[0, 0] = -0.0
-            assert tmpl.encode_many(t, v) == [tmpl.encode(a, b) for a, b in zip(t.tolist(), v.tolist())]
+            v[-1, -1] = np.nan
+            got = tmpl.encode_many(t, v)
+            assert got == [tmpl.encode(a, b) for a, b in zip(t.tolist(), v.tolist())]
+            assert all(isinstance(g, bytes) and len(g) == len(tmpl.template) for g in got)
 
 
 def test_diagnostics_round_trip():
