@@ -9,7 +9,9 @@ another process, and the lockstep's links (physics -> haltere -> controller -> p
 processes: on two cores it flies at about a tenth of the compiled dynamics' speed alone (``docs/speed.md``). This
 node runs the four cores in one loop, as :func:`flap_ros.core.closed_loop.run_closed_loop` does
 (:class:`~flap_ros.core.closed_loop.LoopRun` and :class:`~flap_ros.core.closed_loop.LoopController`, the objects the
-four nodes delegate to), and only publishes. Whoever listens (the recorder, the visualizer, Foxglove, a subscriber of
+four nodes delegate to), and only publishes, from a thread of its own (:mod:`flap_ros.ros.deferred`): what
+steps 1-3 and the previous stroke's 4-5 below queued is built and sent while stroke ``n`` integrates, in that order.
+Whoever listens (the recorder, the visualizer, Foxglove, a subscriber of
 your own) gets the same topics, messages and diagnostics as from the four nodes; the diagnostics carry the four roles'
 names (``flap_ros/physics/run``, ``flap_ros/haltere/sensor``, ...), so the bag tools read its bags unchanged. Its bag
 equals the five-process run's topic by topic and message by message (``tests/ros/test_flight_node.py``).
@@ -35,7 +37,8 @@ Stroke ``n`` (the order of the nodes' lockstep):
 Before stroke 0: the start barrier (as the physics node's; started by hand, without one, start it last, after the
 recorder and the other readers, as the physics node), ``/clock`` 0 and the initial sample, the ``run`` and
 ``sensor`` statuses, the reading at t = 0. At the end, or on divergence, as the physics node: the ``run`` status
-(its ``wall_wait_s`` is 0: nothing is waited for), every reliable message acknowledged, exit 0 (3 after a
+(its ``wall_wait_s``: the time the loop waited for its sender thread after a stroke's integration), the last
+queued messages sent, every reliable message acknowledged, exit 0 (3 after a
 divergence; 1 when another run's physics shares the domain).
 
 Parameters

@@ -1,18 +1,21 @@
 """Publications held in their order and sent by a thread of their own while the caller computes.
 
-The flight node (:mod:`flap_ros.nodes.flight`) publishes about 60 messages a stroke; each costs rclpy's and
-Fast DDS's write (about 10 us, holding the GIL), together about as long as the stroke's compiled integration,
-which releases the GIL (``_integrate_kernel``, ``nogil``). :class:`DeferredPublishing` lets the two overlap: the
-node's publishers are wrapped (:meth:`DeferredPublishing.wrap`), every ``publish`` only appends the message to a
-queue, and :meth:`DeferredPublishing.during` hands the queue to the sender thread and runs the next stroke in the
-caller meanwhile. Nothing else changes: every message goes out once, on its own publisher, in the order it was
-published, the bytes or message object as given (an object is not copied: the callers build a new one for
-each publication); only later in wall time, by at most one stroke's computation.
+The flight node (:mod:`flap_ros.nodes.flight`) publishes about 60 messages a stroke; rclpy's and Fast DDS's write
+of each holds the GIL, and together with building the messages (encoding the samples, each wing's wrench) they take
+about as long as the stroke's compiled integration, which releases the GIL (``_integrate_kernel``, ``nogil``).
+:class:`DeferredPublishing` lets the two overlap: the node's publishers are wrapped (:meth:`DeferredPublishing.wrap`),
+every ``publish`` only appends the message to a queue (:meth:`~DeferredPublishing.put_call`: a function that builds
+messages, called by the sender in its place), and :meth:`DeferredPublishing.during` hands the queue to the sender
+thread and runs the next stroke in the caller meanwhile. Nothing else changes: every message goes out once, on its
+own publisher, in the order it was published, the bytes or message object as given (an object is not copied: the
+callers build a new one for each publication); only later in wall time, by at most one stroke's computation.
 
 The GIL decides who runs: the sender publishes while the caller is in code that released it (the kernel), and
 the caller, back in Python, waits (:attr:`DeferredPublishing.wait_s`) until the sender has sent what it was
-handed. An error of the sender (e.g. the context shut down by a signal) is raised in the caller at the next
-:meth:`~DeferredPublishing.during` or :meth:`~DeferredPublishing.flush`.
+handed. Handed over earlier (:meth:`~DeferredPublishing.start` before the caller's own Python work), the sender
+takes the GIL from that work instead: measured slower, which is why the flight node hands over at the integration.
+An error of the sender (e.g. the context shut down by a signal) is raised in the caller at the next
+:meth:`~DeferredPublishing.during`, :meth:`~DeferredPublishing.wait` or :meth:`~DeferredPublishing.flush`.
 """
 from __future__ import annotations
 

@@ -2,7 +2,9 @@
 published as the topic contract says (``msg_docs/``): the state samples first (the haltere, the next link of
 the lockstep, starts on them), then ``/clock``, then the wing joints and aerodynamic wrench, the stroke power and
 what was applied. The per-sample messages, ``/clock`` and the stroke power are pre-serialised
-(:class:`flap_ros.ros.conversions.CdrTemplate`): this is the node's hot path.
+(:class:`flap_ros.ros.conversions.CdrTemplate`): this is the node's hot path. Each wing's wrench is computed here,
+for publishing (:func:`flap_ros.core.physics_stepper.stroke_wing_wrenches_B`, after the states went out); the
+flight node's stroke is built by its sender thread (``sending``).
 """
 from __future__ import annotations
 
@@ -12,8 +14,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from flap_ros.core.closed_loop import sample_stamps_ns
-from flap_ros.core.dynamics import SL
-from flap_ros.core.physics_stepper import stroke_wing_wrenches_B
+from flap_ros.core.dynamics import N_STATE, SL
+from flap_ros.core.physics_stepper import stroke_wing_wrenches_B, wing_wrenches_B
 from flap_ros.core.lockstep import s_to_ns, stroke_stamp_ns
 from flap_ros.ros import conversions as cv
 from flap_ros.ros.deferred import send
@@ -47,6 +49,10 @@ class PhysicsOutputs:
         #: messages published per contract topic (the ``published`` value of the final ``run`` diagnostic)
         self.count = {k: 0 for k in self.pub}
         self._names = {k: node.resolve_topic_name(TOPICS[k]) for k in self.pub}
+        # the compiled encoder and wing wrenches loaded now (numba's cache), not at the run's first stroke
+        self.enc_state.encode_many([0], np.zeros((1, self.enc_state.n)))
+        z = np.zeros((1, 2, 3))
+        wing_wrenches_B(morphology, np.zeros((1, N_STATE)), z, z)
 
     def published(self) -> dict:
         """``{full topic name: messages published}`` (``/clock`` is best effort and left out)."""

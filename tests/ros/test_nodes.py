@@ -165,6 +165,14 @@ def test_bad_perturbations_are_rejected_and_the_run_goes_on(tmp_path):
     assert ns(k.header.stamp) == stroke_stamp_ns(12, T) and k.twist.angular.z == 5.0
 
 
+def _file_bytes(path) -> int:
+    """Size of ``path`` in bytes, 0 while it does not exist."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
 def _after_start(procs, delay_s: float) -> bool:
     """True ``delay_s`` after physics logged the start of the run (wall time)."""
     text = procs["physics"].stderr()
@@ -185,7 +193,10 @@ def test_killing_the_controller_keeps_the_last_command_and_reports_timeouts(tmp_
     killed = {}
 
     def kill(launch, procs, elapsed):
-        if not killed and _after_start(procs, 0.1):        # the pipeline may fly the 80 strokes in 0.3 s
+        # once the recorder has written a few strokes (its chunks are flushed every 32 KiB, about 3 strokes): the
+        # controller has commanded by then (a kill at a fixed time after the start could land before its first
+        # command, which waits for its readers to match: seen under load, every stroke timed out)
+        if not killed and _file_bytes(tmp_path / "bag" / "bag_0.mcap") >= 96 * 1024:
             procs["controller"].send_signal(signal.SIGKILL)
             killed["t"] = time.monotonic()
 
