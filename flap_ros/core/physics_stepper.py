@@ -237,8 +237,10 @@ def wing_wrenches_B(morph, x, F_aero_W, M_aero_W) -> np.ndarray:
 @fast_njit
 def _wing_wrenches_kernel(R_BS, hinge_left_B, angles, F_W, M_W, work, out):
     """:func:`wing_wrenches_B` into ``out`` (n, 2, 6) (``work`` (2, 3, 3): scratch, the kernel allocates nothing):
-    ``angles`` (n, 6) the hinge angles (left phi, theta, eta, then right), ``R_SW`` as :func:`flap_ros.core.frames.R_SW` evaluates it, the products in numpy's order (``R_BS @ R_SW``:
-    the fused multiply-adds of OpenBLAS's 3 x 3 kernel; ``einsum("nij,nj->ni")``: terms 0 + 2, then 1)."""
+    ``angles`` (n, 6) the hinge angles (left phi, theta, eta, then right), ``R_SW`` as
+    :func:`flap_ros.core.frames.R_SW` evaluates it, the products in numpy's order, from +0.0 as numpy accumulates
+    (``R_BS @ R_SW``: the fused multiply-adds of OpenBLAS's 3 x 3 kernel; ``einsum("nij,nj->ni")``: terms 0 + 2,
+    then 1): the same bits, signed zeros included."""
     R, Q = work[0], work[1]
     for k in range(2):
         s = 1.0 if k == 0 else -1.0
@@ -261,13 +263,13 @@ def _wing_wrenches_kernel(R_BS, hinge_left_B, angles, F_W, M_W, work, out):
                     R[r, 2] *= -1.0
             for r in range(3):
                 for c in range(3):
-                    Q[r, c] = fma(R_BS[r, 2], R[2, c], fma(R_BS[r, 1], R[1, c], R_BS[r, 0] * R[0, c]))
-            f0 = (Q[0, 0] * F_W[i, k, 0] + Q[0, 2] * F_W[i, k, 2]) + Q[0, 1] * F_W[i, k, 1]
-            f1 = (Q[1, 0] * F_W[i, k, 0] + Q[1, 2] * F_W[i, k, 2]) + Q[1, 1] * F_W[i, k, 1]
-            f2 = (Q[2, 0] * F_W[i, k, 0] + Q[2, 2] * F_W[i, k, 2]) + Q[2, 1] * F_W[i, k, 1]
-            m0 = (Q[0, 0] * M_W[i, k, 0] + Q[0, 2] * M_W[i, k, 2]) + Q[0, 1] * M_W[i, k, 1]
-            m1 = (Q[1, 0] * M_W[i, k, 0] + Q[1, 2] * M_W[i, k, 2]) + Q[1, 1] * M_W[i, k, 1]
-            m2 = (Q[2, 0] * M_W[i, k, 0] + Q[2, 2] * M_W[i, k, 2]) + Q[2, 1] * M_W[i, k, 1]
+                    Q[r, c] = fma(R_BS[r, 2], R[2, c], fma(R_BS[r, 1], R[1, c], fma(R_BS[r, 0], R[0, c], 0.0)))
+            f0 = (Q[0, 0] * F_W[i, k, 0] + Q[0, 2] * F_W[i, k, 2]) + Q[0, 1] * F_W[i, k, 1] + 0.0
+            f1 = (Q[1, 0] * F_W[i, k, 0] + Q[1, 2] * F_W[i, k, 2]) + Q[1, 1] * F_W[i, k, 1] + 0.0
+            f2 = (Q[2, 0] * F_W[i, k, 0] + Q[2, 2] * F_W[i, k, 2]) + Q[2, 1] * F_W[i, k, 1] + 0.0
+            m0 = (Q[0, 0] * M_W[i, k, 0] + Q[0, 2] * M_W[i, k, 2]) + Q[0, 1] * M_W[i, k, 1] + 0.0
+            m1 = (Q[1, 0] * M_W[i, k, 0] + Q[1, 2] * M_W[i, k, 2]) + Q[1, 1] * M_W[i, k, 1] + 0.0
+            m2 = (Q[2, 0] * M_W[i, k, 0] + Q[2, 2] * M_W[i, k, 2]) + Q[2, 1] * M_W[i, k, 1] + 0.0
             out[i, k, 0] = f0
             out[i, k, 1] = f1
             out[i, k, 2] = f2

@@ -112,6 +112,8 @@ class DeferredPublishing:
         is in code that released it); :meth:`wait` before the next :meth:`start`. Started early (before the work
         that releases the GIL), the thread's wake-up overlaps this thread's own work."""
         self._raise()
+        if self._closed:
+            raise RuntimeError("DeferredPublishing.start: closed (its sender thread has stopped)")
         if self._busy:
             raise RuntimeError("DeferredPublishing.start: the previous batch is still being sent (wait() first)")
         if self._queue:

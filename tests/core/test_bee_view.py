@@ -151,19 +151,24 @@ def _wing_wrenches_numpy(morph, x, F_aero_W, M_aero_W):
     return out
 
 
-def _numpy_matmul_is_an_fma_chain() -> bool:
-    """Whether numpy's 3 x 3 ``matmul`` rounds as ``fma(a2, b2, fma(a1, b1, a0 b0))`` here (OpenBLAS's kernel on a CPU
-    with FMA), checked exactly with fractions on random matrices."""
+def _numpy_rounds_as_the_kernel() -> bool:
+    """Whether numpy here rounds as the compiled kernel does (checked exactly, with fractions, on random numbers): its
+    3 x 3 ``matmul`` as ``fma(a2, b2, fma(a1, b1, a0 b0))`` (OpenBLAS's kernel on a CPU with FMA), ``einsum("nij,nj->ni")``
+    as ``(p0 + p2) + p1``, ``sin`` and ``cos`` as the C library's (``math``)."""
     from fractions import Fraction
 
     rng = np.random.default_rng(7)
-    A, B = rng.normal(size=(3, 3)), rng.normal(size=(40, 3, 3))
-    C = A @ B
+    A, B, v = rng.normal(size=(3, 3)), rng.normal(size=(40, 3, 3)), rng.normal(size=(40, 3))
+    C, E = A @ B, np.einsum("nij,nj->ni", B, v)
 
     def fma(a, b, c):
         return float(Fraction(a) * Fraction(b) + Fraction(c))
-    return all(C[n, r, c] == fma(A[r, 2], B[n, 2, c], fma(A[r, 1], B[n, 1, c], A[r, 0] * B[n, 0, c]))
-               for n in range(40) for r in range(3) for c in range(3))
+    a = rng.uniform(-4, 4, 200)
+    return (all(C[n, r, c] == fma(A[r, 2], B[n, 2, c], fma(A[r, 1], B[n, 1, c], A[r, 0] * B[n, 0, c]))
+                for n in range(40) for r in range(3) for c in range(3))
+            and all(E[n, r] == (B[n, r, 0] * v[n, 0] + B[n, r, 2] * v[n, 2]) + B[n, r, 1] * v[n, 1]
+                    for n in range(40) for r in range(3))
+            and np.array_equal(np.sin(a), [math.sin(t) for t in a]) and np.array_equal(np.cos(a), [math.cos(t) for t in a]))
 
 
 @pytest.mark.parametrize("n", [1, 3, 10, 4000])
@@ -175,10 +180,15 @@ def test_the_compiled_wing_wrenches_give_the_numpy_formulation_s_numbers(n):
     x = np.zeros((n, 25))
     x[:, SL.angles] = rng.uniform(-3.2, 3.2, (n, 6))
     F, M = rng.normal(0, 1e-3, (n, 2, 3)), rng.normal(0, 1e-5, (n, 2, 3))
+    if n > 1:       # exact zeros of both signs (a wing at rest) and angles where the rotation has exact 0 and 1
+        half = n // 2
+        x[:half, SL.angles] = rng.choice([0.0, -0.0, math.pi / 2, -math.pi, 0.5], size=(half, 6))
+        F[:half] = rng.choice([0.0, -0.0, 1e-3, -2e-3], size=(half, 2, 3))
+        M[:half] = rng.choice([0.0, -0.0, 1e-5], size=(half, 2, 3))
     ref = _wing_wrenches_numpy(morph, x, F, M)
     got = wing_wrenches_B(morph, x, F, M)
     assert got.shape == (n, 2, 6)
-    if _numpy_matmul_is_an_fma_chain():          # the machines this was written on: the same bits
+    if _numpy_rounds_as_the_kernel():            # the machines this was written on: the same bits
         assert np.array_equal(got.view(np.uint64), ref.view(np.uint64))
     else:                                        # another BLAS kernel: the same numbers to round-off
         assert got == pytest.approx(ref, rel=1e-12, abs=1e-18)

@@ -72,6 +72,11 @@ try:
 except Exception as exc:
     errors["sender"] = type(exc).__name__
 sending.close()
+a.publish(enc.encode(n + 3, Z))
+try:
+    sending.during(time.sleep, 0.001)
+except RuntimeError as exc:
+    errors["closed"] = str(exc)
 end = time.monotonic() + 20
 while time.monotonic() < end and (len(got["a"]) < 152 or len(got["b"]) < 150):
     rclpy.spin_once(node, timeout_sec=0.05)
@@ -93,3 +98,4 @@ def test_deferred_publications_arrive_complete_and_in_order():
     assert out["sent"] == 50 * 6 + 2
     assert "still being sent" in out["errors"]["start twice"]
     assert out["errors"]["sender"]                      # the destroyed publisher's error, raised in the caller
+    assert "closed" in out["errors"]["closed"]           # refused after close, not a wait for a thread that is gone
