@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flap_ros.core import frames, gusts
-from flap_ros.core.cdam_fast import fast_njit, fma
+from flap_ros.core.cdam_fast import _R_SW_trig, fast_njit, fma, wing_trig
 from flap_ros.core.commands import N_COMMAND, apply_limits
 from flap_ros.core.dynamics import SL, DynamicsParams, initial_state
 from flap_ros.core.insect_model import params_from_insect
@@ -237,8 +237,9 @@ def wing_wrenches_B(morph, x, F_aero_W, M_aero_W) -> np.ndarray:
 @fast_njit
 def _wing_wrenches_kernel(R_BS, hinge_left_B, angles, F_W, M_W, work, out):
     """:func:`wing_wrenches_B` into ``out`` (n, 2, 6) (``work`` (2, 3, 3): scratch, the kernel allocates nothing):
-    ``angles`` (n, 6) the hinge angles (left phi, theta, eta, then right), ``R_SW`` as
-    :func:`flap_ros.core.frames.R_SW` evaluates it, the products in numpy's order, from +0.0 as numpy accumulates
+    ``angles`` (n, 6) the hinge angles (left phi, theta, eta, then right), ``R_SW`` as the
+    dynamics kernel evaluates it (:func:`flap_ros.core.cdam_fast.wing_trig`, ``_R_SW_trig``: the bits of
+    :func:`flap_ros.core.frames.R_SW`), the products in numpy's order, from +0.0 as numpy accumulates
     (``R_BS @ R_SW``: the fused multiply-adds of OpenBLAS's 3 x 3 kernel; ``einsum("nij,nj->ni")``: terms 0 + 2,
     then 1): the same bits, signed zeros included."""
     R, Q = work[0], work[1]
@@ -246,21 +247,8 @@ def _wing_wrenches_kernel(R_BS, hinge_left_B, angles, F_W, M_W, work, out):
         s = 1.0 if k == 0 else -1.0
         hx, hy, hz = hinge_left_B[0], hinge_left_B[1] * s, hinge_left_B[2]
         for i in range(angles.shape[0]):
-            a, b, e = -s * angles[i, 3 * k], s * angles[i, 3 * k + 1], -angles[i, 3 * k + 2]
-            ca, sa, cb, sb, ce, se = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(e), math.sin(e)
-            R[0, 0] = ca * ce - sa * sb * se
-            R[0, 1] = -sa * cb
-            R[0, 2] = ca * se + sa * sb * ce
-            R[1, 0] = sa * ce + ca * sb * se
-            R[1, 1] = ca * cb
-            R[1, 2] = sa * se - ca * sb * ce
-            R[2, 0] = -cb * se
-            R[2, 1] = sb
-            R[2, 2] = cb * ce
-            if s < 0:                   # right multiplication by Rx(pi) flips columns y and z
-                for r in range(3):
-                    R[r, 1] *= -1.0
-                    R[r, 2] *= -1.0
+            ca, sa, cb, sb, ceta, seta = wing_trig(s, angles[i, 3 * k], angles[i, 3 * k + 1], angles[i, 3 * k + 2])
+            _R_SW_trig(s, ca, sa, cb, sb, ceta, seta, R)
             for r in range(3):
                 for c in range(3):
                     Q[r, c] = fma(R_BS[r, 2], R[2, c], fma(R_BS[r, 1], R[1, c], fma(R_BS[r, 0], R[0, c], 0.0)))

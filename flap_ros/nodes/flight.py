@@ -16,7 +16,10 @@ your own) gets the same topics, messages and diagnostics as from the four nodes;
 names (``flap_ros/physics/run``, ``flap_ros/haltere/sensor``, ...), so the bag tools read its bags unchanged. Its bag
 equals the five-process run's topic by topic and message by message (``tests/ros/test_flight_node.py``).
 
-What it does not do: take a node's place. Nothing between the four roles goes over DDS, so a controller of your
+What it does not do: wait for its readers. A reader that falls more than its history and the writer's behind (a
+recorder 1 ms a message behind the loop: near 5800 samples of a topic, ``tests/ros/test_recording_complete.py``)
+loses the samples beyond, and the recording check reports them by topic and stroke range. Nor does it take a node's
+place. Nothing between the four roles goes over DDS, so a controller of your
 own on ``flap/haltere`` and ``flap/vision`` is not flown (run the five processes for that), and there is no
 lockstep to time out. ``flap/inject/*`` requests are taken and judged as the gust injector does, before each stroke;
 the loop does not spin its executor, so requests after the last stroke get no verdict, the injector's QoS-event
@@ -46,8 +49,7 @@ Parameters
 The physics node's (``scenario``, ``strokes``, ``seed``, ``insect``, ``gains_file``, ``start``,
 ``samples_per_stroke``, ``start_barrier``, ``start_timeout_s``, ``start_settle_s``, ``max_position_deviation_m``,
 ``max_attitude_deviation_rad``) and the gust injector's (``lookahead_strokes``, ``wind_samples_per_stroke``), with
-their defaults; ``ack_timeout_s`` (5.0): every 25 strokes the loop waits until its readers acknowledged every reliable
-message so far, at most this long (a recorder behind the loop holds it back instead of losing samples).
+their defaults.
 """
 from __future__ import annotations
 
@@ -78,16 +80,11 @@ from flap_ros.ros.node_common import (  # noqa: E402
 from flap_ros.ros.deferred import DeferredPublishing  # noqa: E402
 from flap_ros.ros.physics_outputs import PhysicsOutputs  # noqa: E402
 
-#: strokes between two waits for every reliable message to be acknowledged (a quarter of the shallowest history a
-#: stroke writes into: 100 commands): a reader behind the loop (a slow recorder) holds it back instead of losing the
-#: samples its writer's keep-last history no longer holds
-ACK_EVERY_STROKES = 25
-
 #: the node's parameters and their defaults (module docstring)
 PARAMETERS = {"scenario": "hover", "strokes": 0, "seed": -1, "insect": "", "gains_file": "", "start": "",
               "samples_per_stroke": 10, "start_barrier": [""], "start_timeout_s": 30.0, "start_settle_s": 0.5,
               "max_position_deviation_m": 1.0, "max_attitude_deviation_rad": 2.0,
-              "lookahead_strokes": DEFAULT_LOOKAHEAD_STROKES, "wind_samples_per_stroke": 20, "ack_timeout_s": 5.0}
+              "lookahead_strokes": DEFAULT_LOOKAHEAD_STROKES, "wind_samples_per_stroke": 20}
 
 
 class FlightNode(Node):
@@ -121,9 +118,6 @@ class FlightNode(Node):
         self.barrier = parse_barrier([e for e in (g("start_barrier") or []) if e])
         self.start_timeout_s = float(g("start_timeout_s"))
         self.start_settle_s = float(g("start_settle_s"))
-        self.ack_timeout_s = float(g("ack_timeout_s"))
-        if not self.ack_timeout_s > 0:
-            raise ValueError(f"ack_timeout_s must be > 0, got {self.ack_timeout_s}")
         # the four roles' writers: the physics' (PhysicsOutputs), the haltere's, the controller's, the injector's;
         # one diagnostics writer, each role's statuses under its own name
         # every publication queued and sent while the next stroke integrates (flap_ros.ros.deferred)
@@ -203,14 +197,6 @@ class FlightNode(Node):
         self.said.after(t_ns, out)
         return out
 
-    def _keep_pace(self) -> None:
-        """Until every reliable message sent so far is acknowledged by its readers (at most ``ack_timeout_s``; wall
-        time, counted in the ``run`` status' ``wall_wait_s``). Nothing waits for the loop otherwise: without this a
-        reader that falls behind by a writer's history depth loses samples (the gaps the recording check reports)."""
-        t0 = time.monotonic()
-        wait_all_acked(self.reliable(), timeout_s=self.ack_timeout_s)
-        self.sending.wait_s += time.monotonic() - t0
-
     def run(self, executor) -> int:
         """The loop of the module docstring; returns the exit code."""
         run, T = self.run_core, self.T
@@ -240,8 +226,6 @@ class FlightNode(Node):
             t_i = time.monotonic()
             self.wall_publish += t_i - t_p
             flown = self.sending.during(run.fly, out.command)     # what was queued goes out meanwhile
-            if n % ACK_EVERY_STROKES == ACK_EVERY_STROKES - 1:
-                self._keep_pace()
             t_p = time.monotonic()
             self.wall_integrate += t_p - t_i
             if not flown:

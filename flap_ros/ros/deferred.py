@@ -123,12 +123,15 @@ class DeferredPublishing:
 
     def wait(self) -> None:
         """Until the sender has sent what :meth:`start` handed it (its error raised here)."""
+        self._join()
+        self._raise()
+
+    def _join(self) -> None:
         if self._busy:
             t0 = time.monotonic()
             self._done.acquire()
             self.wait_s += time.monotonic() - t0
             self._busy = False
-        self._raise()
 
     def during(self, fn: Callable, *args):
         """Send what is queued from the sender thread while ``fn(*args)`` runs here; returns its result once both
@@ -137,11 +140,7 @@ class DeferredPublishing:
         try:
             result = fn(*args)
         finally:
-            if self._busy:
-                t0 = time.monotonic()
-                self._done.acquire()
-                self.wait_s += time.monotonic() - t0
-                self._busy = False
+            self._join()
         self._raise()
         return result
 
@@ -155,9 +154,7 @@ class DeferredPublishing:
     def close(self) -> None:
         """Stop the sender thread (what is queued is not sent: :meth:`flush` first)."""
         if not self._closed:
-            if self._busy:                  # let the sender finish its batch (its error is dropped: closing)
-                self._done.acquire()
-                self._busy = False
+            self._join()                    # let the sender finish its batch (its error is dropped: closing)
             self._closed = True
             self._go.release()
             self._thread.join(timeout=5.0)

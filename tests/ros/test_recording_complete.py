@@ -59,22 +59,24 @@ def test_a_slow_recorder_loses_nothing(slow_run):
         assert published[topic] == received[topic] == counts[topic]
 
 
-def test_a_recorder_far_behind_the_flight_node_loses_nothing(tmp_path):
-    """The flight node (``--fused``) waits for nobody but its acknowledgements: a recorder 1 ms a message behind it
-    (about 60 ms a stroke against 3) falls behind by more than its readers hold, and without the loop's wait for every
-    reliable message to be acknowledged (every 25 strokes) this 600-stroke run lost strokes 583-599 of every sample
-    topic (measured). With it the loop is held back to the recorder's pace and the bag is complete."""
-    n = 600
+def test_a_recorder_far_behind_the_flight_node_loses_samples_and_says_so(tmp_path):
+    """The flight node (``--fused``) waits for no reader: a recorder 1 ms a message behind it (about 60 ms a stroke
+    against 3) falls behind by more than its readers and the writers hold (about 6000 samples of a topic: measured,
+    strokes 583-599 of a 600-stroke run lost), and loses the samples beyond. Not silently: the run's report and
+    notes name every topic and stroke range missing, and what was recorded is the run's start, in order."""
+    n = 900
     r = run_simulation("hover", strokes=n, bag=tmp_path / "bag", domain_id=DOMAIN, fused=True, view=False,
                        node_params={"recorder": {"write_delay_s": 0.001}})
     assert r.exit_code == 0, r.report["reason"]
     rec = r.report["recording"]
-    assert rec["complete"] is True, rec["gaps"]
-    rows = rec["topics"]
-    for topic in ("/flap/state", "/flap/wing_joints", "/flap/aero_wrench", "/flap/aero_wrench/left"):
-        assert rows[topic]["recorded"] == rows[topic]["published"] == 1 + 10 * n
-    assert rows["/flap/wing_command"]["recorded"] == n + 1
-    assert r.report["real_time_factor"] < 0.5          # held back: the recorder, not the loop, set the pace
+    assert rec["complete"] is False
+    gaps = {g["topic"]: g for g in rec["gaps"]}
+    assert "/flap/state" in gaps and gaps["/flap/state"]["missing"] > 0
+    first_missing = gaps["/flap/state"]["strokes"][0][0]
+    assert 300 < first_missing < n                     # the start was recorded, the end is what is lost
+    assert any(note.startswith("/flap/state: ") and "missing" in note for note in r.report["notes"]), r.report["notes"]
+    row = rec["topics"]["/flap/state"]
+    assert row["published"] == 1 + 10 * n and row["recorded"] == row["published"] - gaps["/flap/state"]["missing"]
 
 
 def _copy_without(src: Path, dst: Path, drop) -> None:
