@@ -127,10 +127,13 @@ def stroke_wing_wrenches_B(morph, res: StrokeResult) -> np.ndarray | None:
     computed it, else :func:`wing_wrenches_B` of ``res.wing_loads_W`` (the same numbers); None without either."""
     if res.wing_wrench_B is not None:
         return res.wing_wrench_B
-    if res.wing_loads_W is None:
-        return None
-    L = res.wing_loads_W
-    return wing_wrenches_B(morph, res.x, L[:, :6].reshape(-1, 2, 3), L[:, 6:].reshape(-1, 2, 3))
+    return None if res.wing_loads_W is None else _wing_wrenches_of_loads(morph, res.x, res.wing_loads_W)
+
+
+def _wing_wrenches_of_loads(morph, x, loads_W) -> np.ndarray:
+    """:func:`wing_wrenches_B` of the (N, 12) per-wing loads as the kernel lays them out (``StrokeResult.wing_loads_W``:
+    both forces, then both moments)."""
+    return wing_wrenches_B(morph, x, loads_W[:, :6].reshape(-1, 2, 3), loads_W[:, 6:].reshape(-1, 2, 3))
 
 
 class Divergence(RuntimeError):
@@ -499,8 +502,7 @@ class PhysicsStepper:
         # total (6), then each wing's force and moment in its own frame (2 x 3, 2 x 3), as _fill lays them out
         aero_all = np.concatenate((Dk[:, d["aero_wrench_B"]], Dk[:, d["F_aero_W"]], Dk[:, d["M_aero_W"]]), axis=1)
         pa, pp = self._powers(Ds[:, d["p_aero"]], Ds[:, d["p_actuator"]])
-        wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
-                               aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
+        wing = _wing_wrenches_of_loads(self.params.morphology, x_rows, aero_all[:, 6:18]) if self.wing_wrenches else None
         return StrokeResult(n, t_rows, x_rows, np.ascontiguousarray(Dk[:, d["tau"]]), aero_all[:, :6], pa, pp,
                             u.copy(), [], [], [], wing, aero_all[:, 6:18])
 
@@ -599,8 +601,7 @@ class PhysicsStepper:
             out = sorted(list(rows.values()) + extra, key=lambda r: r[0])
             col = lambda k, width: np.array([r[k] for r in out], float).reshape(-1, width)     # noqa: E731
             t_rows, x_rows, tau_rows, aero_all = col(0, 1)[:, 0], col(1, X_all.shape[1]), col(2, 6), col(3, 18)
-        wing = wing_wrenches_B(self.params.morphology, x_rows, aero_all[:, 6:12].reshape(-1, 2, 3),
-                               aero_all[:, 12:18].reshape(-1, 2, 3)) if self.wing_wrenches else None
+        wing = _wing_wrenches_of_loads(self.params.morphology, x_rows, aero_all[:, 6:18]) if self.wing_wrenches else None
         return StrokeResult(n, t_rows, x_rows, tau_rows, aero_all[:, :6],
                             pa if pa is not None else np.full(2, np.nan),
                             pp if pp is not None else float("nan"), u.copy(), applied, [], [], wing,

@@ -88,18 +88,15 @@ class PhysicsOutputs:
                    + [self._item("applied_wind", cv.fill_vector3(Vector3Stamped(), 0, cv.WORLD, np.zeros(3))),
                       self._item("applied_wrench", cv.fill_wrench(WrenchStamped(), 0, np.zeros(6)))])
 
-    def samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux"), wing=None) -> None:
-        """States (``"state"``) and/or wing joints + aerodynamic wrench (``"aux"``) of the samples; with
-        ``wing`` (N, 2, 6) also each wing's wrench (``flap/aero_wrench/left``, ``/right``)."""
-        self._emit(self._samples(stroke, t_s, x, tau, aero, stamps, what, wing))
+    def samples(self, stroke: int, t_s, x, tau, aero, stamps=None, wing=None) -> None:
+        """States, then wing joints and aerodynamic wrench of the samples; with ``wing`` (N, 2, 6) also each wing's
+        wrench (``flap/aero_wrench/left``, ``/right``)."""
+        self._emit(self._samples(stroke, t_s, x, tau, aero, stamps, wing))
 
-    def _samples(self, stroke: int, t_s, x, tau, aero, stamps=None, what=("state", "aux"), wing=None) -> list:
+    def _samples(self, stroke: int, t_s, x, tau, aero, stamps=None, wing=None) -> list:
         st = self._stamps(stroke, t_s, stamps)
         x = np.asarray(x, float)
-        items = self._states(st, x) if "state" in what else []
-        if "aux" in what:
-            items += self._aux(st, x, tau, aero, wing)
-        return items
+        return self._states(st, x) + self._aux(st, x, tau, aero, wing)
 
     def _stamps(self, stroke: int, t_s, stamps=None) -> np.ndarray:
         st = sample_stamps_ns(t_s, stroke, self.T) if stamps is None else stamps
